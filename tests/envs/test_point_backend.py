@@ -106,10 +106,10 @@ def test_springs_rendered_inside_the_step_equal_the_closed_loop_zoh(coupled):
     for j in range(20):
         x, v = z[:2], z[2:]
         # atol: u0 and K (x_d - x) nearly cancel on X, so a relative tolerance alone is
-            # below the rounding of the two terms (about 1e-13 N).
-            np.testing.assert_allclose(
-                trace.robot_force[j], u0 + K * (x_d[j] - x), rtol=1e-12, atol=1e-11
-            )
+        # below the rounding of the two terms (about 1e-13 N).
+        np.testing.assert_allclose(
+            trace.robot_force[j], u0 + K * (x_d[j] - x), rtol=1e-12, atol=1e-11
+        )
         np.testing.assert_allclose(trace.human_force[j], f0 + Kh * (p - x) - Dh * v, rtol=1e-12)
         z = Ad @ z + Bd @ (u0 + f0 + K * x_d[j] + Kh * p)
         np.testing.assert_allclose(trace.position[j], z[:2], rtol=1e-11)
