@@ -17,6 +17,7 @@ Modules:
 - :mod:`.runner` and :mod:`.executors`: the grid through a serial or process-pool executor,
   resumable; :mod:`.store`: atomic files and provenance.
 - :mod:`.series`, :mod:`.metrics`, :mod:`.agent_metrics`: time series and per-episode metrics.
+- :mod:`.outcomes`: how an episode ended (ok, diverged, error, safety stop), for every output.
 - :mod:`.tables`, :mod:`.report`, :mod:`.plots`, :mod:`.outputs`: aggregation and presentation.
 - :mod:`.perf`: the performance suite (DESIGN.md targets).
 """

@@ -453,7 +453,7 @@ def _format(rows: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m hri_games.benchmarks.perf",
+    parser = argparse.ArgumentParser(prog="hri-games perf",
                                      description=__doc__.splitlines()[0])  # fmt: skip
     parser.add_argument("--quick", action="store_true", help="short runs (a smoke test)")
     parser.add_argument("--only", action="append", default=[], help="cases containing this")

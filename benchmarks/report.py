@@ -25,6 +25,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from hri_games.benchmarks.outcomes import is_ok
 from hri_games.benchmarks.tables import MetricSpec, bootstrap_rng, summarize
 
 __all__ = ["CLAIMS", "Claim", "paper_report"]
@@ -110,17 +111,9 @@ CLAIMS = (
 )
 
 
-def _ok(record: dict) -> bool:
-    return (
-        record.get("status", "ok") == "ok"
-        and not record.get("diverged")
-        and not record.get("terminated")
-    )
-
-
 def _holds(claim: Claim, record: dict, baseline: dict | None) -> bool | None:
     """Per seed: True/False, or None when the measure does not apply (NaN) or is missing."""
-    if not _ok(record):
+    if not is_ok(record):
         return False
     measure = record.get(claim.measure)
     if not isinstance(measure, int | float) or not math.isfinite(measure):
@@ -219,7 +212,7 @@ def _baseline_line(records, backend: str, baseline: str, rng) -> str:
     for scenario in ("case1", "case2"):
         mine = _select(records, backend, baseline, scenario)
         if mine:
-            ok = sum(_ok(r) for r in mine)
+            ok = sum(is_ok(r) for r in mine)
             effort = _value_text(mine, "human_effort", rng) if scenario == "case2" else ""
             parts.append(
                 f"{scenario}: {ok}/{len(mine)} episodes completed"

@@ -21,8 +21,8 @@ import json
 import math
 import os
 import platform
+import secrets
 import subprocess
-import tempfile
 from collections.abc import Iterable
 from functools import cache
 from importlib import metadata
@@ -55,7 +55,10 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so readers see the old file or the new one, never a part."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    # Not tempfile.mkstemp: it creates mode 0600 whatever the umask, and os.replace keeps that
+    # mode, so results would be private. os.open's 0666 is masked by the umask like open()'s.
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)

@@ -185,6 +185,7 @@ def _demo(args) -> int:
     import numpy as np
 
     from hri_games.benchmarks.episode import run_episode
+    from hri_games.benchmarks.outcomes import episode_outcome
     from hri_games.benchmarks.spec import load_suite
 
     seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % 2**31)
@@ -193,7 +194,8 @@ def _demo(args) -> int:
     )
     print(
         f"demo: case 2 (the human pulls the robot P1 -> P1' along X), backend {args.backend}, "
-        f"seed {seed} (rerun: hri-games demo --seed {seed})"
+        f"seed {seed} (rerun: hri-games demo --backend {args.backend} --robot {args.robot} "
+        f"--seed {seed})"
     )
     results = {}
     for template in {c.robot: c for c in suite.cells}.values():
@@ -206,14 +208,14 @@ def _demo(args) -> int:
         f"min while the human pushes {rec['stiffness_engaged_min_x']:.0f}/"
         f"{rec['stiffness_engaged_min_y']:.0f}, at release {rec['stiffness_release_x']:.0f}/"
         f"{rec['stiffness_release_y']:.0f}, final {rec['stiffness_final_x']:.0f}/"
-        f"{rec['stiffness_final_y']:.0f}; status {rec['status']}"
+        f"{rec['stiffness_final_y']:.0f}; status {episode_outcome(rec)}"
     )
     for label, res in results.items():
         r = res.record
         print(
             f"  {label:<18} human effort {r['human_effort']:6.2f} N s, peak force "
             f"{r['human_peak_force']:5.1f} N, felt stiffness {r['felt_stiffness']:6.1f} N/m, "
-            f"final error {100 * r['final_error']:.2f} cm"
+            f"final error {100 * r['final_error']:.2f} cm, {episode_outcome(r)}"
         )
     return 0
 
@@ -234,14 +236,42 @@ def _train(argv: list[str]) -> int:
     return int(entry(argv) or 0)
 
 
+def _version() -> str:
+    """The installed distribution's version (the source tree's when not installed)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("hri-games")
+    except metadata.PackageNotFoundError:
+        from hri_games import __version__
+
+        return __version__
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hri-games", description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--version", action="version", version=f"hri-games {_version()}", help="print the version"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _bench_parser(sub)
-    t = sub.add_parser("tables", help="rebuild tables, report and figures of a results folder")
+    t = sub.add_parser(
+        "tables",
+        help="rebuild tables, report and figures of a results folder",
+        description="Rebuild tables.md, summary.csv, report.md and the figures of a folder "
+        "written by hri-games bench, from its records and manifest (no episode is re-run).",
+    )
     t.add_argument("folder", help="a folder written by hri-games bench")
     t.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    d = sub.add_parser("demo", help="a short case-2 run printing the stiffness drop")
+    d = sub.add_parser(
+        "demo",
+        help="a short case-2 run printing the stiffness drop",
+        description="Play the paper's case 2 (the human pulls the robot from P1 towards P1' "
+        "along X) once with an adaptive robot and once with fixed 300 N/m impedance, on the "
+        "same seed, and print the robot's stiffness, the human's effort, the final error and "
+        "each episode's outcome (ok, diverged, error or safety stop, as the benchmark "
+        "classifies it).",
+    )
     d.add_argument("--backend", choices=("point", "kuka"), default="point")
     d.add_argument("--robot", default="adaptive_optimal", help="adaptive_optimal|adaptive_robust")
     d.add_argument("--seed", type=int, help="seed (default: fresh entropy, printed)")

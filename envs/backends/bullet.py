@@ -16,6 +16,11 @@ PyBullet is imported lazily, so importing :mod:`hri_games.envs.backends` does no
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import os
+import sys
+import tempfile
+import weakref
 from typing import Any
 
 import numpy as np
@@ -23,19 +28,104 @@ from scipy.linalg import lapack
 
 from hri_games._validation import check_positive_scalar
 
-__all__ = ["BulletSim", "capped_inverse", "quaternion_error", "task_maps"]
+__all__ = ["BulletSim", "capped_inverse", "gui_owner", "quaternion_error", "task_maps"]
+
+
+@contextlib.contextmanager
+def _quiet_c_output():
+    """Hold back what is written to file descriptors 1 and 2 (C-level prints included).
+
+    PyBullet prints its build-time banner on import (stderr) and ``argv[0]=`` on every connect
+    (stdout) with C's stdio, which bypasses ``sys.stdout``/``sys.stderr``: both would cut
+    through a progress bar. The output goes to an anonymous temporary file, dropped on success
+    and copied to stderr if the block raises (a failed GUI connect says why there). Python's
+    and C's buffers are flushed at both ends, so nothing printed outside the block is lost or
+    held back.
+    """
+    _flush_python_streams()
+    try:
+        saved = [os.dup(1), os.dup(2)]
+    except OSError:  # a process without the standard descriptors: nothing to hold back
+        yield
+        return
+    try:
+        with tempfile.TemporaryFile() as capture:
+            try:
+                for fd in (1, 2):
+                    os.dup2(capture.fileno(), fd)
+                yield
+            except BaseException:
+                _restore(saved)
+                capture.seek(0)
+                held = capture.read().decode(errors="replace")
+                if held.strip():
+                    sys.stderr.write(held)
+                raise
+            _restore(saved)
+    finally:
+        for fd in saved:
+            os.close(fd)
+
+
+def _flush_python_streams() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            stream.flush()
+
+
+def _restore(saved: list[int]) -> None:
+    """Flush C's buffers into the capture, then put the original descriptors back."""
+    _flush_c_stdio()
+    _flush_python_streams()
+    for fd, original in zip((1, 2), saved, strict=True):
+        os.dup2(original, fd)
+
+
+def _flush_c_stdio() -> None:
+    """``fflush(NULL)``: C's stdout is block-buffered when it is not a terminal."""
+    with contextlib.suppress(Exception):
+        ctypes.CDLL(None).fflush(None)
 
 
 def _import_pybullet():
     try:
-        import pybullet
-        import pybullet_data
-        from pybullet_utils import bullet_client
+        with _quiet_c_output():
+            import pybullet
+            import pybullet_data
+            from pybullet_utils import bullet_client
     except ImportError as err:  # pragma: no cover - pybullet is a declared dependency
         raise ImportError(
             "the kuka backend needs PyBullet: pip install pybullet (a dependency of hri-games)"
         ) from err
     return pybullet, pybullet_data, bullet_client
+
+
+# PyBullet allows one GUI connection per process ("Only one local in-process GUI/GUI_SERVER
+# connection allowed"): the simulator holding it, checked before connecting.
+_gui_owner: weakref.ref | None = None
+
+
+def gui_owner() -> BulletSim | None:
+    """The open simulator holding this process's PyBullet GUI, or None."""
+    sim = _gui_owner() if _gui_owner is not None else None
+    return sim if sim is not None and sim.connected else None
+
+
+def _claim_gui(sim: BulletSim) -> None:
+    global _gui_owner
+    if gui_owner() is not None:
+        raise RuntimeError(
+            "render_mode='human': PyBullet allows only one GUI window per process, and another "
+            "kuka env with render_mode='human' still holds it; close that env first "
+            "(env.close()) or create this one with render_mode='rgb_array' (or None)"
+        )
+    _gui_owner = weakref.ref(sim)
+
+
+def _release_gui(sim: BulletSim) -> None:
+    global _gui_owner
+    if _gui_owner is not None and _gui_owner() is sim:
+        _gui_owner = None
 
 
 class BulletSim:
@@ -52,7 +142,15 @@ class BulletSim:
         pb, pybullet_data, bullet_client = _import_pybullet()
         self.pb = pb  # the module, for its constants only (never its global client)
         mode = pb.GUI if render_gui else pb.DIRECT
-        self._client = bullet_client.BulletClient(connection_mode=mode)
+        self._connected = False
+        if render_gui:
+            _claim_gui(self)  # before connecting: PyBullet's own refusal names no cause
+        try:
+            with _quiet_c_output():
+                self._client = bullet_client.BulletClient(connection_mode=mode)
+        except BaseException:
+            _release_gui(self)
+            raise
         self._connected = True
         self._client.setAdditionalSearchPath(pybullet_data.getDataPath())
         self._client.setTimeStep(self.physics_dt)
@@ -84,6 +182,7 @@ class BulletSim:
         if self._connected:
             self._connected = False
             self._states.clear()
+            _release_gui(self)
             self._client.disconnect()
 
     def __del__(self):  # pragma: no cover - best effort when the owner forgot close()
