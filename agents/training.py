@@ -39,6 +39,7 @@ import argparse
 import copy
 import json
 import shlex
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -408,6 +409,17 @@ def _callbacks(eval_env, eval_freq: int, n_envs: int, n_eval_episodes: int, prog
     return callbacks, history
 
 
+def _console_logger(verbose: int):
+    """An SB3 logger that writes no files (stdout at ``verbose >= 1``, else nothing).
+
+    Without a logger of its own, ``learn`` calls SB3's ``configure``, which creates an empty
+    folder ``SB3-<date>`` in the system temp folder on every call, even when it logs nothing.
+    """
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+    return Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)] if verbose else [])
+
+
 def _check_tensorboard(tensorboard_log) -> None:
     if tensorboard_log is None:
         return
@@ -510,6 +522,8 @@ def train(
         "MlpPolicy", env, seed=seed, device="cpu", verbose=verbose,
         tensorboard_log=tensorboard_log, **kwargs,
     )  # fmt: skip
+    if tensorboard_log is None:  # else SB3 logs there
+        model.set_logger(_console_logger(verbose))
     callbacks, history = _callbacks(eval_env, eval_freq, n_envs, n_eval_episodes, progress_bar)
     start = time.perf_counter()
     model.learn(total_timesteps=total_timesteps, callback=callbacks or None)
@@ -676,8 +690,17 @@ def main(argv: list[str] | None = None) -> int:
         verbose=args.verbose,
     )  # fmt: skip
     summary = {"wall_time_s": round(result.config["wall_time_s"], 1)}
-    if result.config["evaluations"]:
-        summary["last_eval_mean_return"] = result.config["evaluations"]["mean_return"][-1]
+    evaluations = result.config["evaluations"]
+    if evaluations is not None:
+        returns = evaluations["mean_return"]
+        summary["evaluations"] = len(returns)
+        summary["last_eval_mean_return"] = returns[-1] if returns else None
+        if not returns:  # EvalCallback evaluates every --eval-freq steps, none fit in the run
+            print(
+                f"hri-games train: no evaluation ran: one runs every --eval-freq "
+                f"{args.eval_freq} steps, the run had --timesteps {args.timesteps}",
+                file=sys.stderr,
+            )
     if result.model_path is not None:
         summary["model"] = str(result.model_path)
         summary["config"] = str(result.config_path)

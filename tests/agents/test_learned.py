@@ -268,3 +268,28 @@ def test_learned_agent_beats_a_random_policy_on_held_out_seeds(name):
     learned = _mean_cost(agent, agent.config)
     chance = _mean_cost(RandomPolicy(agent.action_space, seed=0), agent.config)
     assert learned < 0.5 * chance, (learned, chance)
+
+
+def test_cli_with_eval_freq_beyond_the_run_saves_and_says_no_evaluation_ran(tmp_path, capsys):
+    argv = ["--algo", "ppo", "--timesteps", "64", "--n-envs", "1", "--seed", "0",
+            "--hyperparams", json.dumps(TINY["ppo"]), "--no-progress-bar"]  # fmt: skip
+    assert main([*argv, "--eval-freq", "1000", "--out", str(tmp_path / "none")]) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert (summary["evaluations"], summary["last_eval_mean_return"]) == (0, None)
+    assert "no evaluation ran: one runs every --eval-freq 1000 steps" in captured.err
+    assert json.loads((tmp_path / "none.json").read_text())["evaluations"]["timesteps"] == []
+    assert (tmp_path / "none.zip").is_file()
+    assert main([*argv, "--eval-freq", "32", "--eval-episodes", "1"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["evaluations"] == 2 and np.isfinite(summary["last_eval_mean_return"])
+
+
+def test_training_writes_nothing_to_the_system_temp_folder(tmp_path, monkeypatch, capsys):
+    temp = tmp_path / "system-temp"
+    temp.mkdir()
+    monkeypatch.setattr("tempfile.tempdir", str(temp))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    train("ppo", hri_games.ROBOT_VIEW_ID, {}, 64, seed=0, hyperparams=TINY["ppo"], verbose=1)
+    assert list(temp.iterdir()) == []
+    assert "total_timesteps" in capsys.readouterr().out  # verbose=1 still logs to stdout
