@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hri_games.benchmarks import store
+from hri_games.benchmarks.outcomes import describe_failures, episode_outcome, is_ok
 from hri_games.benchmarks.report import paper_report
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.benchmarks.tables import (
@@ -28,7 +29,7 @@ from hri_games.benchmarks.tables import (
     summary_csv,
 )
 
-__all__ = ["write_outputs"]
+__all__ = ["bar_failures", "write_outputs"]
 
 FIG_ROBOTS = {
     "adaptive_optimal": "proposed (literal)",
@@ -50,7 +51,7 @@ def _paper_figures(out: Path, records: Sequence[dict]) -> dict[str, Path]:
     seed = min(int(r["seed"]) for r in records)
     for backend in dict.fromkeys(r["backend"] for r in records):
         for scenario, fig in (("case1", "fig2"), ("case2", "fig3")):
-            series = {}
+            series, failures = {}, {}
             for robot, label in FIG_ROBOTS.items():
                 for r in records:
                     if (r["backend"], r["scenario"], r["robot"], int(r["seed"])) == (
@@ -62,18 +63,33 @@ def _paper_figures(out: Path, records: Sequence[dict]) -> dict[str, Path]:
                         ts = _series(out, r)
                         if ts is not None and len(ts):
                             series[label] = ts
+                            if not is_ok(r):
+                                failures[label] = episode_outcome(r)
             if series:
                 name = f"{fig}_{scenario}_{backend}.png"
-                files[name] = _figure(out / "figures" / name, series, scenario, backend, seed)
+                files[name] = _figure(
+                    out / "figures" / name, series, scenario, backend, seed, failures
+                )
     return files
 
 
-def _figure(path: Path, series, scenario: str, backend: str, seed: int) -> Path:
+def _figure(path: Path, series, scenario: str, backend: str, seed: int, failures) -> Path:
     from hri_games.benchmarks.plots import figure_case
 
     fig = "Fig. 2" if scenario == "case1" else "Fig. 3"
     title = f"{fig} layout: {scenario}, backend {backend}, seed {seed}"
-    return figure_case(series, path, title=title, force=scenario != "case1")
+    return figure_case(series, path, title=title, force=scenario != "case1", failures=failures)
+
+
+def bar_failures(records: Sequence[dict], by: Sequence[str]) -> dict[str, str]:
+    """``{condition label: "diverged 1/3, ..."}`` for the conditions of a bar chart (labels are
+    the ``by`` values joined by "/", as :func:`~hri_games.benchmarks.plots.metric_bars` draws
+    them) in which some episode failed."""
+    groups: dict[str, list[dict]] = {}
+    for r in records:
+        groups.setdefault("/".join(str(r.get(c)) for c in by), []).append(r)
+    described = {label: describe_failures(group) for label, group in groups.items()}
+    return {label: text for label, text in described.items() if text}
 
 
 def _robustness_figures(out: Path, records: Sequence[dict]) -> dict[str, Path]:
@@ -128,7 +144,13 @@ def write_outputs(
             usable = [m for m in BAR_METRICS if _has_values(rows, m)]
             if usable:
                 name = f"bars_{scenario}.png"
-                files[name] = metric_bars(rows, out / "figures" / name, metrics=usable, by=varying)
+                files[name] = metric_bars(
+                    rows,
+                    out / "figures" / name,
+                    metrics=usable,
+                    by=varying,
+                    failures=bar_failures(members, varying),
+                )
         if report == "paper":
             files.update(_paper_figures(out, records))
         if report == "robustness":

@@ -26,9 +26,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from hri_games.benchmarks.outcomes import is_ok
-from hri_games.benchmarks.tables import MetricSpec, bootstrap_rng, summarize
+from hri_games.benchmarks.tables import (
+    MetricSpec,
+    bootstrap_rng,
+    condition_columns,
+    summarize,
+)
 
-__all__ = ["CLAIMS", "Claim", "paper_report"]
+__all__ = ["CLAIMS", "Claim", "paper_report", "seeds_line"]
 
 K0 = 300.0  # N/m, the paper's initial and comparison stiffness
 TOL = 0.02  # m
@@ -161,11 +166,10 @@ def paper_report(
     """Markdown: claim by claim, per backend and adaptive variant, whether it holds."""
     rng = bootstrap_rng(records)
     backends = list(dict.fromkeys(r["backend"] for r in records))
-    seeds = sorted({int(r["seed"]) for r in records})
     lines = [
         "# Paper reproduction: Li et al. (IROS 2015), Figs. 2 and 3",
         "",
-        f"Seeds: {', '.join(map(str, seeds))}. Reproduce: `{command}`",
+        f"{seeds_line(records)} Reproduce: `{command}`",
         "",
         "Verdict per claim: holds (every seed), partly, fails (no seed), n/a (no data); the "
         "value is the measure's mean [95% bootstrap CI] over seeds. An episode that diverged, "
@@ -184,6 +188,32 @@ def paper_report(
             lines.append("| " + " | ".join(row) + " |")
         lines += ["", _baseline_line(records, backend, baseline, rng)]
     return "\n".join(lines) + "\n"
+
+
+_GROUPINGS = ((), ("scenario",), ("scenario", "backend"), ("scenario", "backend", "robot"))
+
+
+def seeds_line(records: Sequence[dict]) -> str:
+    """``"Seeds: 0, 1, 2."``, or per group (``"Seeds: case1: 0; case2: 0, 1, 2."``) at the
+    coarsest grouping (scenario, then backend, then robot, then every column that tells cells
+    apart) inside which every cell ran the same seeds."""
+    if not records:
+        return "Seeds: none (no records)."
+    identity = [c for c in condition_columns(records) if c != "seed"]
+    cells: dict[tuple, set[int]] = {}
+    for r in records:
+        cells.setdefault(tuple(str(r.get(c)) for c in identity), set()).add(int(r["seed"]))
+    for grouping in (*_GROUPINGS, tuple(identity)):
+        index = [identity.index(c) for c in grouping if c in identity]
+        groups: dict[tuple, set[tuple[int, ...]]] = {}
+        for key, seeds in cells.items():
+            groups.setdefault(tuple(key[i] for i in index), set()).add(tuple(sorted(seeds)))
+        if all(len(seed_sets) == 1 for seed_sets in groups.values()):
+            break
+    text = {"/".join(g): ", ".join(map(str, next(iter(v)))) for g, v in groups.items()}
+    if list(text) == [""]:
+        return f"Seeds: {text['']}."
+    return "Seeds: " + "; ".join(f"{group}: {seeds}" for group, seeds in text.items()) + "."
 
 
 def _select(records, backend, robot, scenario):

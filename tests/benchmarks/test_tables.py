@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hri_games.benchmarks.report import paper_report
+from hri_games.benchmarks.report import paper_report, seeds_line
 from hri_games.benchmarks.tables import MetricSpec, condition_columns, render_tables, summarize
 
 GOLDEN = Path(__file__).parent / "golden"
@@ -157,3 +157,16 @@ def test_paper_report_verdicts():
         assert "partly (1/2)" in lines[key]  # seed 1 diverged: fails every claim
     assert lines["C1"].rstrip(" |").endswith("n/a (not run)")  # no adaptive_robust records
     assert "vs stiff 250" in lines["C7"]
+
+
+def test_paper_report_states_the_seeds_each_cell_group_ran():
+    case1 = [_paper_record(robot, "case1", 0) for robot in ("adaptive_optimal", "stiff")]
+    case2 = [_paper_record(r, "case2", s) for r in ("adaptive_optimal", "stiff") for s in (0, 1, 2)]
+    text = paper_report(case1 + case2, command="hri-games bench")
+    assert "Seeds: case1: 0; case2: 0, 1, 2." in text
+    assert "Seeds: 0, 1, 2" not in text  # what it said before: case 1 never ran seeds 1 and 2
+    same = [_paper_record("stiff", sc, s) for sc in ("case1", "case2") for s in (0, 1)]
+    assert seeds_line(same) == "Seeds: 0, 1."
+    # seeds that differ by robot inside a scenario are listed at that level
+    mixed = [*case1, _paper_record("stiff", "case1", 1)]
+    assert seeds_line(mixed) == "Seeds: case1/point/adaptive_optimal: 0; case1/point/stiff: 0, 1."
