@@ -44,16 +44,20 @@ def test_wheel_contains_every_subpackage_and_asset(tmp_path):
         dest = clean / path
         dest.parent.mkdir(parents=True, exist_ok=True)
         dest.write_bytes((ROOT / path).read_bytes())
-    subprocess.run(
+    build = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
          "-w", str(tmp_path / "dist"), str(clean)],
-        check=True,
+        check=True, capture_output=True, text=True,
     )  # fmt: skip
+    # setuptools >= 77 warns about a TOML-table license (pyproject: an SPDX string instead)
+    assert "project.license" not in build.stdout + build.stderr, build.stderr
     (wheel,) = (tmp_path / "dist").glob("hri_games-*.whl")
     members = set(zipfile.ZipFile(wheel).namelist())
     missing = sorted(_expected_members(files) - members)
     assert not missing, f"missing from the wheel: {missing}"
     assert not any(name.startswith(("tests/", "envs/", "agents/")) for name in members)
+    (metadata_file,) = [n for n in members if n.endswith(".dist-info/METADATA")]
+    assert "License-Expression: MIT" in zipfile.ZipFile(wheel).read(metadata_file).decode()
 
 
 def test_tests_run_against_the_installed_package():

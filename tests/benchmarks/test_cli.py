@@ -128,3 +128,56 @@ def test_bench_with_worker_processes_from_the_checkout_root(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     assert "2 cells run, 0 reused, 0 with errors" in result.stdout
     assert (out / "records.jsonl").read_text(encoding="utf-8").count("\n") == 2
+
+
+def test_version_and_python_dash_m_run_the_command_line(tmp_path, capsys):
+    import subprocess
+    from importlib import metadata
+
+    version = f"hri-games {metadata.version('hri-games')}\n"
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out == version
+    run = subprocess.run(
+        [sys.executable, "-m", "hri_games", "--version"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert (run.returncode, run.stdout) == (0, version), run.stderr
+    run = subprocess.run(
+        [sys.executable, "-m", "hri_games", "bench", "--suite", "nope"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert run.returncode == 2 and "unknown suite 'nope'" in run.stderr  # same exit codes
+    # the core stays below the command line: importing it (and __main__) imports no CLI
+    code = (
+        "import sys, hri_games, hri_games.__main__\n"
+        "print(sorted(m for m in sys.modules if m.startswith(('hri_games.cli', "
+        "'hri_games.benchmarks'))))"
+    )
+    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=120, check=True)  # fmt: skip
+    assert run.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("command", ["bench", "tables", "demo", "train", "perf"])
+def test_every_subcommand_has_its_name_and_a_description_in_its_help(command, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"usage: hri-games {command} ")
+    description = text.split("\n\n")[1]  # argparse: usage, blank line, description
+    assert not description.startswith(("options:", "positional arguments:")), text
+    assert len(description.split()) >= 5, description
+
+
+@pytest.mark.kuka
+def test_demo_prints_the_outcome_the_benchmark_gives(capsys):
+    """Case 2 on kuka, seed 0: the literal law diverges (stiffness off STIFFNESS_RANGE, 28 cm
+    final error), which the demo used to report as "status ok"."""
+    assert main(["demo", "--backend", "kuka", "--seed", "0"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "rerun: hri-games demo --backend kuka --robot adaptive_optimal --seed 0" in lines[0]
+    assert lines[1].startswith("adaptive_optimal:") and lines[1].endswith("; status diverged")
+    rows = {line.split()[0]: line for line in lines[2:]}
+    assert rows["adaptive_optimal"].endswith(", diverged") and rows["stiff"].endswith(", ok")
