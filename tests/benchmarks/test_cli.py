@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import stat
 import sys
 
 import pytest
@@ -41,6 +43,10 @@ def test_bench_on_a_spec_file_writes_everything(tmp_path, capsys):
     ):
         assert (out / name).is_file(), name
     assert f"writing to {out}/" in printed
+    umask = os.umask(0o022)
+    os.umask(umask)
+    modes = {str(p): stat.S_IMODE(p.stat().st_mode) for p in out.rglob("*") if p.is_file()}
+    assert set(modes.values()) == {0o666 & ~umask}, modes  # the user's umask, as open() does
     assert f"Reproduce: `hri-games bench --spec {spec} --out {out}`" in printed
     assert "| point | stiff | corrective | 1 |" in printed
     # rebuilding the tables from the folder gives the same Markdown
