@@ -112,7 +112,7 @@ def _bench(args) -> int:
     workers = max(1, min(args.workers, len(suite.cells)))
     print(
         f"hri-games bench: suite {suite.name!r}, {len(suite.cells)} cells, seeds "
-        f"{list(suite.seeds)}, {workers} worker(s); writing to {out}/"
+        f"{sorted({c.seed for c in suite.cells})}, {workers} worker(s); writing to {out}/"
     )
     try:
         result = run_suite(
