@@ -175,7 +175,7 @@ class CorrectiveHuman(HumanModel):
     ``K_h (p - x) - D_h x'`` equals the law above at each instant with
     ``D_h = HUMAN_DAMPING_TIME K_h`` (the interface fixes D_h; the noise and integral force are
     moved onto the virtual point). The offset ``p - x`` is clipped to +-HUMAN_OFFSET_SCALE
-    (0.2 m) per axis, K_h to HUMAN_STIFFNESS_RANGE.
+    (0.1 m) per axis, K_h to HUMAN_STIFFNESS_RANGE.
 
     ``action_mode="force"`` computes f from the observation and holds it over the control step.
 

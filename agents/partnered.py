@@ -5,12 +5,12 @@ The envs package knows only the policy protocol (:class:`~hri_games.envs.views.S
 :func:`~hri_games.agents.base.make_human` / :func:`~hri_games.agents.base.make_robot`. They are
 the entry points of the Gymnasium ids registered by :func:`hri_games.register_envs`:
 
-- ``hri_games/CoAssemblyRobot-v0``: the robot learns against ``human`` (default
+- ``hri_games/CoAssemblyRobot-v1``: the robot learns against ``human`` (default
   ``"corrective"``); defaults ``robot_action="stiffness"``, ``control_dt=0.01`` and
   ``randomize=True`` (a random scenario variant per episode, for learning);
   ``human_stiffness_range=(low, high)`` draws the human's stiffness ``K_h`` (N/m, both axes)
   uniformly per episode (single views only).
-- ``hri_games/CoAssemblyHuman-v0``: the human learns against ``robot`` (default
+- ``hri_games/CoAssemblyHuman-v1``: the human learns against ``robot`` (default
   ``"fixed_impedance"``); defaults ``human_action="impedance"``, ``control_dt=0.01``.
 
 The partner's ``action_mode`` sets the env's action mode on its side, and the partner is built
@@ -94,7 +94,7 @@ def robot_view(
     *, human: str = "corrective", human_kwargs: dict | None = None,
     human_stiffness_range=None, deterministic_partner: bool = True, **env_kwargs,
 ) -> SingleAgentView:  # fmt: skip
-    """``hri_games/CoAssemblyRobot-v0``: the robot's view, a named human inside (module doc)."""
+    """``hri_games/CoAssemblyRobot-v1``: the robot's view, a named human inside (module doc)."""
     factory_kwargs = dict(
         human=human, human_kwargs=human_kwargs, human_stiffness_range=human_stiffness_range,
         deterministic_partner=deterministic_partner, **env_kwargs,
@@ -110,7 +110,7 @@ def human_view(
     *, robot: str = "fixed_impedance", robot_kwargs: dict | None = None,
     deterministic_partner: bool = True, **env_kwargs,
 ) -> SingleAgentView:  # fmt: skip
-    """``hri_games/CoAssemblyHuman-v0``: the human's view, a named robot inside (module doc)."""
+    """``hri_games/CoAssemblyHuman-v1``: the human's view, a named robot inside (module doc)."""
     factory_kwargs = dict(robot=robot, robot_kwargs=robot_kwargs,
                           deterministic_partner=deterministic_partner, **env_kwargs)  # fmt: skip
     dt = _control_dt(HUMAN_DEFAULTS, env_kwargs)
@@ -124,7 +124,7 @@ def robot_vector_env(
     num_envs: int, *, human: str = "corrective", human_kwargs: dict | None = None,
     deterministic_partner: bool = True, **env_kwargs,
 ) -> CoAssemblyVectorEnv:  # fmt: skip
-    """Vector entry point of ``hri_games/CoAssemblyRobot-v0`` (point backend, batched human)."""
+    """Vector entry point of ``hri_games/CoAssemblyRobot-v1`` (point backend, batched human)."""
     if env_kwargs.pop("human_stiffness_range", None) is not None:
         raise ValueError(
             "human_stiffness_range is not supported by the native vector env (one batched human "
@@ -140,7 +140,7 @@ def human_vector_env(
     num_envs: int, *, robot: str = "fixed_impedance", robot_kwargs: dict | None = None,
     deterministic_partner: bool = True, **env_kwargs,
 ) -> CoAssemblyVectorEnv:  # fmt: skip
-    """Vector entry point of ``hri_games/CoAssemblyHuman-v0`` (point backend, batched robot)."""
+    """Vector entry point of ``hri_games/CoAssemblyHuman-v1`` (point backend, batched robot)."""
     dt = _control_dt(HUMAN_DEFAULTS, env_kwargs)
     partner = make_robot(robot, **{"dt": dt, **(robot_kwargs or {})})
     kwargs = _env_kwargs(HUMAN_DEFAULTS, env_kwargs, "robot", partner)

@@ -3,8 +3,8 @@
 Python API (the shipped PPO robot; its exact command is in ``agents/checkpoints/README.md``)::
 
     from hri_games.agents.training import train
-    result = train("ppo", "hri_games/CoAssemblyRobot-v0", {}, total_timesteps=400_000, seed=0,
-                   n_envs=4, population="default", termination_penalty=10.0,
+    result = train("ppo", "hri_games/CoAssemblyRobot-v1", {}, total_timesteps=400_000, seed=0,
+                   n_envs=4, population="default",
                    action_transform={"name": "log_stiffness", "low": 10.0, "high": 3000.0},
                    out="agents/checkpoints/ppo_robot")
 
@@ -21,8 +21,8 @@ What the learner sees, beyond the paper's task (each a documented choice, saved 
   orders of magnitude), rewards too (``-cost dt`` is about 1e-3 per step), for training only.
 - ``population``: the partner drawn per episode (:class:`HumanPopulationEnv`): by default
   corrective humans (case 2, randomised target, timing and arm stiffness) and passive ones.
-- ``termination_penalty``: rewards are negative costs, so an episode cut short by a safety limit
-  would otherwise be cheap (:class:`TerminationPenalty`).
+- ``termination_penalty``: the env's own keyword (its spec page, Rewards), passed through;
+  ``None`` keeps the env's default (``"auto"``: a safety stop never pays).
 - ``action_transform``: e.g. a log-stiffness scale for the robot (``learned.
   apply_action_transform``); the loaded agent applies it too and emits the env's actions.
 
@@ -56,7 +56,6 @@ __all__ = [
     "VEC_ENVS",
     "HumanPopulationEnv",
     "PolicyAction",
-    "TerminationPenalty",
     "TrainResult",
     "as_sb3_vec_env",
     "main",
@@ -170,41 +169,19 @@ class PolicyAction(gym.ActionWrapper):
         return apply_action_transform(action, self.transform)
 
 
-def wrap_for_training(
-    env: gym.Env, termination_penalty: float = 0.0, action_transform: dict | None = None
-) -> gym.Env:
-    """``PolicyAction`` if ``action_transform``, then ``TerminationPenalty`` if the penalty > 0."""
+def wrap_for_training(env: gym.Env, action_transform: dict | None = None) -> gym.Env:
+    """``PolicyAction`` if ``action_transform``."""
     if action_transform is not None:
         env = PolicyAction(env, action_transform)
-    if termination_penalty:
-        env = TerminationPenalty(env, termination_penalty)
     return env
 
 
-class TerminationPenalty(gym.Wrapper):
-    """Training-only reward shaping (not in the paper): ``-penalty`` on a safety termination.
-
-    The rewards are negative costs, so without it ending an episode early (a force spike over
-    the scenario's force limit) is a way to stop paying; a penalty of 10 makes it the worst
-    outcome (on the default population an episode costs about 2 under the 300 N/m impedance,
-    about 9 under uniformly random stiffness).
-    """
-
-    def __init__(self, env: gym.Env, penalty: float) -> None:
-        super().__init__(env)
-        self.penalty = float(penalty)
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return obs, reward - self.penalty * bool(terminated), terminated, truncated, info
-
-
-def as_sb3_vec_env(venv, termination_penalty: float = 0.0, action_transform: dict | None = None):
+def as_sb3_vec_env(venv, action_transform: dict | None = None):
     """An SB3 ``VecEnv`` over a ``gymnasium.vector.VectorEnv`` with same-step autoreset (SB3's
     convention: the step that ends an episode returns the reset observation, the last one in
     ``info["terminal_observation"]``); ``seed(s)`` then seeds sub-env ``i`` with ``s + i``.
-    ``termination_penalty`` and ``action_transform`` as :func:`wrap_for_training`."""
-    return _vector_env_adapter()(venv, termination_penalty, action_transform)
+    ``action_transform`` as :func:`wrap_for_training`."""
+    return _vector_env_adapter()(venv, action_transform)
 
 
 def _vector_env_adapter():
@@ -212,7 +189,7 @@ def _vector_env_adapter():
     from stable_baselines3.common.vec_env import VecEnv
 
     class _Adapter(VecEnv):
-        def __init__(self, venv, termination_penalty: float, action_transform) -> None:
+        def __init__(self, venv, action_transform) -> None:
             mode = venv.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
             if mode != AutoresetMode.SAME_STEP:
                 raise ValueError(
@@ -221,7 +198,7 @@ def _vector_env_adapter():
                     "autoreset would feed SB3 one bogus transition per episode; use "
                     "vec_env='dummy' or 'subproc'"
                 )
-            self.venv, self.penalty = venv, float(termination_penalty)
+            self.venv = venv
             self.transform = action_transform
             self.render_mode = None
             super().__init__(venv.num_envs, venv.single_observation_space,
@@ -244,8 +221,7 @@ def _vector_env_adapter():
                      for te, tr in zip(terminated, truncated, strict=True)]  # fmt: skip
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = info["final_obs"][i]
-            reward = np.asarray(reward, dtype=np.float32) - self.penalty * np.asarray(terminated)
-            return obs, reward.astype(np.float32), dones, infos
+            return obs, np.asarray(reward, dtype=np.float32), dones, infos
 
         def close(self) -> None:
             self.venv.close()
@@ -293,14 +269,15 @@ def make_training_env(
     seed: int,
     vec_env: str = "dummy",
     population: str | list | None = None,
-    termination_penalty: float = 0.0,
+    termination_penalty: float | str | None = None,
     action_transform: dict | None = None,
 ):
     """The SB3 ``VecEnv`` of a run (Monitor-wrapped, not normalised); env ``i`` seeded ``seed + i``.
 
     ``population`` draws the partner per episode (:class:`HumanPopulationEnv`); it needs
     ``vec_env`` "dummy" or "subproc" (the native vector env holds one partner for all its envs).
-    ``termination_penalty`` and ``action_transform``: :func:`wrap_for_training`.
+    ``termination_penalty``: the env keyword (None: the env's default); ``action_transform``:
+    :func:`wrap_for_training`.
     """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
@@ -310,6 +287,8 @@ def make_training_env(
     if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
     env_kwargs = dict(env_kwargs or {})
+    if termination_penalty is not None:
+        env_kwargs["termination_penalty"] = termination_penalty
     if vec_env == "native":
         if population is not None:
             raise ValueError(
@@ -318,7 +297,7 @@ def make_training_env(
             )
         venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                             **env_kwargs)  # fmt: skip
-        adapter = as_sb3_vec_env(venv, termination_penalty, action_transform)
+        adapter = as_sb3_vec_env(venv, action_transform)
         adapter.seed(seed)
         return VecMonitor(adapter)
     factory, kwargs = env_id, env_kwargs
@@ -329,8 +308,7 @@ def make_training_env(
         factory, n_envs=n_envs, seed=seed, env_kwargs=kwargs,
         vec_env_cls=SubprocVecEnv if vec_env == "subproc" else DummyVecEnv,
         wrapper_class=wrap_for_training,
-        wrapper_kwargs={"termination_penalty": termination_penalty,
-                        "action_transform": action_transform},
+        wrapper_kwargs={"action_transform": action_transform},
     )  # fmt: skip
 
 
@@ -432,7 +410,7 @@ def train(
     out: str | Path | None = None,
     *,
     population: str | list | None = None,
-    termination_penalty: float = 0.0,
+    termination_penalty: float | str | None = None,
     action_transform: dict | None = None,
     hyperparams: dict | None = None,
     n_eval_episodes: int = 5,
@@ -443,7 +421,7 @@ def train(
 
     Args:
         algo: SB3 algorithm; defaults from ``hri_games.agents.hyperparams``.
-        env_id: a registered Gymnasium id, e.g. ``hri_games/CoAssemblyRobot-v0``.
+        env_id: a registered Gymnasium id, e.g. ``hri_games/CoAssemblyRobot-v1``.
         env_kwargs: the view's keyword arguments (``robot_action``, ``human``, ...).
         total_timesteps: env steps summed over the ``n_envs`` envs.
         seed: seeds SB3 (torch, numpy), env ``i`` with ``seed + i``, the evaluation env with
@@ -451,12 +429,13 @@ def train(
         n_envs: parallel envs; ``vec_env`` "dummy" | "subproc" (SB3 ``make_vec_env``) or
             "native" (the package's vector env via ``gymnasium.make_vec``).
         eval_freq: env steps between ``EvalCallback`` evaluations (0: none); evaluation runs
-            on the unshaped reward, deterministic actions.
+            on the env's reward (unnormalised), deterministic actions.
         tensorboard_log: a directory for TensorBoard logs (needs the ``tensorboard`` extra).
         out: path prefix: writes ``<out>.zip`` and ``<out>.json`` (None writes nothing).
         population: partners drawn per episode, a name in ``POPULATIONS`` or a member list
             (:class:`HumanPopulationEnv`); member kwargs override ``env_kwargs``.
-        termination_penalty: training reward shaping, :class:`TerminationPenalty`.
+        termination_penalty: the env's ``termination_penalty`` keyword (None: its default,
+            ``"auto"``); evaluation uses the same env, so it sees the same rewards.
         action_transform: the policy's action parametrisation, e.g. ``{"name":
             "log_stiffness", "low": 10.0, "high": 3000.0}`` (``learned.apply_action_transform``);
             saved with the checkpoint, applied by the loaded agent too.
@@ -481,7 +460,7 @@ def train(
         "total_timesteps": total_timesteps, "seed": seed, "n_envs": n_envs, "vec_env": vec_env,
         "eval_freq": eval_freq, "n_eval_episodes": n_eval_episodes,
         "population": None if population is None else population_spec(population),
-        "termination_penalty": float(termination_penalty), "action_transform": action_transform,
+        "termination_penalty": termination_penalty, "action_transform": action_transform,
     }  # fmt: skip
     learner = _learner(run)
     if action_transform is not None and (learner["role"], learner["action_mode"]) != (
@@ -503,7 +482,8 @@ def train(
     if eval_freq > 0:
         eval_env = make_training_env(
             env_id, run["env_kwargs"], n_envs=1, seed=seed + EVAL_SEED_OFFSET,
-            population=population, action_transform=action_transform,
+            population=population, termination_penalty=termination_penalty,
+            action_transform=action_transform,
         )  # fmt: skip
         eval_env = VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False)
     model = algorithm(
@@ -615,8 +595,8 @@ def _command(run: dict, population, hyperparams, out) -> str:
     if population is not None:
         args += ["--population", population if isinstance(population, str) else
                  json.dumps(population)]  # fmt: skip
-    if run["termination_penalty"]:
-        args += ["--termination-penalty", repr(run["termination_penalty"])]
+    if run["termination_penalty"] is not None:
+        args += ["--termination-penalty", str(run["termination_penalty"])]
     if run["action_transform"]:
         args += ["--action-transform", json.dumps(run["action_transform"], sort_keys=True)]
     if hyperparams:
@@ -626,12 +606,16 @@ def _command(run: dict, population, hyperparams, out) -> str:
     return shlex.join(args)
 
 
+def _penalty(text: str) -> float | str:
+    return text if text == "auto" else float(text)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="hri-games train", description="Train an SB3 baseline on a CoAssembly view."
     )
     p.add_argument("--algo", choices=sorted(ALGORITHMS), required=True)
-    p.add_argument("--env", default="hri_games/CoAssemblyRobot-v0", help="Gymnasium env id")
+    p.add_argument("--env", default="hri_games/CoAssemblyRobot-v1", help="Gymnasium env id")
     p.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of env kwargs")
     p.add_argument("--timesteps", type=int, default=100_000)
     p.add_argument("--seed", type=int, help="default: a fresh seed, recorded in the config")
@@ -644,8 +628,9 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help=f"human population: one of {sorted(POPULATIONS)} or a JSON member list",
     )
-    p.add_argument("--termination-penalty", type=float, default=0.0,
-                   help="training reward -penalty on a safety termination")  # fmt: skip
+    p.add_argument("--termination-penalty", type=_penalty, default=None,
+                   help="the env's termination_penalty: 'auto' (its default) or a number "
+                        ">= 0 (0 disables it)")  # fmt: skip
     p.add_argument("--action-transform", type=json.loads, default=None,
                    help='JSON, e.g. {"name": "log_stiffness", "low": 10, "high": 3e3}')  # fmt: skip
     p.add_argument("--hyperparams", type=json.loads, default=None, help="JSON overrides")

@@ -26,7 +26,7 @@ from hri_games.benchmarks.agent_metrics import agent_metrics
 from hri_games.benchmarks.metrics import episode_metrics
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.benchmarks.spec import Cell
-from hri_games.interface import STIFFNESS_RANGE, ObservationLayout
+from hri_games.interface import SAFETY, STIFFNESS_RANGE, ObservationLayout
 
 __all__ = ["EpisodeResult", "build_agents", "default_env_factory", "run_episode"]
 
@@ -40,10 +40,10 @@ class EpisodeResult:
 
 
 def default_env_factory(**kwargs):
-    """``hri_games.envs.coassembly_v0.parallel_env(**kwargs)``, imported when first used."""
-    from hri_games.envs import coassembly_v0
+    """``hri_games.envs.coassembly_v1.parallel_env(**kwargs)``, imported when first used."""
+    from hri_games.envs import coassembly_v1
 
-    return coassembly_v0.parallel_env(**kwargs)
+    return coassembly_v1.parallel_env(**kwargs)
 
 
 def _action_mode(agent, role: str, name: str) -> str:
@@ -107,7 +107,7 @@ def _play(env, robot, human, seeds: dict[str, int], m: int) -> dict[str, Any]:
                 break
     except Exception as exc:
         end["status"], end["error"] = "error", f"{type(exc).__name__}: {exc}"
-    end["safety"] = str(steps[-1].get("safety", "")) if steps else ""
+    end["safety"] = SAFETY[int(steps[-1]["safety"])] if steps else ""  # the code's name
     return {
         "x0": x0,
         "steps": steps,

@@ -180,18 +180,18 @@ def _trivial(quick: bool) -> float:
 @case("point_env_step", "us/step", reference="trivial_parallel_env_step", target="<= 6")
 def _point_step(quick: bool) -> float:
     """CoAssembly ParallelEnv, point backend, 1 kHz physics and control, fixed impedances."""
-    from hri_games.envs import coassembly_v0
+    from hri_games.envs import coassembly_v1
 
-    env = coassembly_v0.parallel_env()
+    env = coassembly_v1.parallel_env()
     return _parallel_step_time(env, _paper_actions(env, False), quick)
 
 
 @case("point_env_step_varying", "us/step", reference="trivial_parallel_env_step")
 def _point_step_varying(quick: bool) -> float:
     """As point_env_step with both stiffnesses changing every step (no target: informational)."""
-    from hri_games.envs import coassembly_v0
+    from hri_games.envs import coassembly_v1
 
-    env = coassembly_v0.parallel_env()
+    env = coassembly_v1.parallel_env()
     return _parallel_step_time(env, _paper_actions(env, True), quick)
 
 
@@ -229,7 +229,7 @@ def _native_vector(quick: bool, **kwargs) -> float:
 
 @case("native_vector_env_4096", "env-steps/s", reference="pendulum_sync_vector_x8", target=">= 100")
 def _native_default(quick: bool) -> float:
-    """hri_games/CoAssemblyRobot-v0 native vector env, 4096 envs (256 with --quick), its
+    """hri_games/CoAssemblyRobot-v1 native vector env, 4096 envs (256 with --quick), its
     defaults (random scenario variants, control_dt = 10 ms = 10 physics steps, the corrective
     human inside)."""
     return _native_vector(quick)
@@ -290,9 +290,9 @@ def _kuka_backend(quick: bool) -> float:
 
 
 def _kuka_env_rate(quick: bool, control_dt: float) -> float:
-    from hri_games.envs import coassembly_v0
+    from hri_games.envs import coassembly_v1
 
-    env = coassembly_v0.parallel_env(backend="kuka", control_dt=control_dt)
+    env = coassembly_v1.parallel_env(backend="kuka", control_dt=control_dt)
     try:
         per_step = _parallel_step_time(env, _paper_actions(env, False), quick) * 1e-6
         return env.config.substeps / per_step
@@ -327,9 +327,9 @@ def _rss_mib() -> float:
 def _memory(quick: bool) -> float:
     """Resident memory growth of the point env over 10^6 steps (2000 with --quick), after a
     warm-up of 10^4 steps; episodes end and restart along the way."""
-    from hri_games.envs import coassembly_v0
+    from hri_games.envs import coassembly_v1
 
-    env = coassembly_v0.parallel_env(control_dt=1e-3)
+    env = coassembly_v1.parallel_env(control_dt=1e-3)
     actions = _paper_actions(env, True)
     env.reset(seed=0)
 
@@ -351,7 +351,7 @@ def _kuka_leaks(quick: bool) -> float:
     --quick): PyBullet hands out the lowest free id, so a leak raises the next one."""
     import pybullet
 
-    from hri_games.envs import coassembly_v0
+    from hri_games.envs import coassembly_v1
 
     def free_id() -> int:
         client = pybullet.connect(pybullet.DIRECT)
@@ -360,7 +360,7 @@ def _kuka_leaks(quick: bool) -> float:
 
     before = free_id()
     for _ in range(3 if quick else 1000):
-        coassembly_v0.parallel_env(backend="kuka").close()
+        coassembly_v1.parallel_env(backend="kuka").close()
     return float(free_id() - before)
 
 

@@ -1,4 +1,4 @@
-"""The CoAssembly PettingZoo ParallelEnv (spec page: :mod:`hri_games.envs.coassembly_v0`).
+"""The CoAssembly PettingZoo ParallelEnv (spec page: :mod:`hri_games.envs.coassembly_v1`).
 
 A thin dict-API shell over :class:`~hri_games.envs.core.Simulation` with one env: it checks the
 actions, turns the simulation's batched arrays into per-agent dicts and infos, manages
@@ -14,7 +14,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.core import SAFETY, TERMS, Simulation
+from hri_games.envs.core import COST_TERM_KEYS, Simulation
 from hri_games.envs.spaces import action_space, observation_space, state_slices, state_space
 
 __all__ = ["CoAssemblyEnv"]
@@ -25,7 +25,7 @@ _HUMAN_FPS = 30.0  # refresh cap of the human-mode window (wall clock)
 
 
 class CoAssemblyEnv(ParallelEnv):
-    """Robot and human co-carry a workpiece; see :mod:`hri_games.envs.coassembly_v0`.
+    """Robot and human co-carry a workpiece; see :mod:`hri_games.envs.coassembly_v1`.
 
     Keyword arguments: the Arguments table of the spec page (unknown ones raise TypeError).
     """
@@ -33,7 +33,7 @@ class CoAssemblyEnv(ParallelEnv):
     metadata: ClassVar[dict] = {
         "render_modes": ["human", "rgb_array"],
         "render_fps": 1000,
-        "name": "coassembly_v0",
+        "name": "coassembly_v1",
         "is_parallelizable": True,
     }
 
@@ -114,7 +114,7 @@ class CoAssemblyEnv(ParallelEnv):
             )
         sim = self._sim
         sim.step(self._check_actions(actions))
-        rewards = {a: -float(sim.cost[a][0]) for a in AGENTS}
+        rewards = {a: float(sim.reward[a][0]) for a in AGENTS}
         terminated, truncated = bool(sim.terminated[0]), bool(sim.truncated[0])
         terminations = {"robot": terminated, "human": terminated}
         truncations = {"robot": truncated, "human": truncated}
@@ -168,7 +168,8 @@ class CoAssemblyEnv(ParallelEnv):
         return {a: row[: self._obs_size[a]].astype(np.float32) for a in AGENTS}
 
     def _infos(self) -> dict[str, dict]:
-        """COMMON.md's infos; arrays are copies (shared between the two agents' dicts)."""
+        """The spec page's infos: numbers and numeric arrays only (copies, shared between the two
+        agents' dicts); the cost terms are flat keys ``cost_<term>``."""
         sim, sl = self._sim, self._slices
         row = sim.state[0].copy()
         common = {name: row[sl[name]] for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h")}
@@ -180,12 +181,14 @@ class CoAssemblyEnv(ParallelEnv):
             f_measured=row[sl["f_measured"]],
             robot_stiffness=row[sl["robot_stiffness"]],
             human_stiffness=row[sl["human_stiffness"]],
-            safety=SAFETY[sim.safety_code(0)],
+            safety=int(sim.safety_codes()[0]),
         )
         infos = {}
         for agent in AGENTS:
-            terms = dict(zip(TERMS, sim.terms[agent][:, 0].tolist(), strict=True))
-            infos[agent] = {**common, "cost": float(sim.cost[agent][0]), "cost_terms": terms}
+            info = {**common, "cost": float(sim.cost[agent][0])}
+            info.update(zip(COST_TERM_KEYS, sim.terms[agent][:, 0].tolist(), strict=True))
+            info["termination_penalty"] = float(-sim.reward[agent][0] - sim.cost[agent][0])
+            infos[agent] = info
         return infos
 
     def state(self) -> np.ndarray:

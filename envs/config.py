@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
+import numpy as np
+
 from hri_games._validation import check_positive_scalar
 from hri_games.cost import QuadraticCost
 from hri_games.envs.backends import BACKENDS
@@ -22,6 +24,7 @@ __all__ = [
     "ROBOT_ACTIONS",
     "CoAssemblyConfig",
     "config_from_kwargs",
+    "termination_penalties",
 ]
 
 GAMES = ("coordination", "general_sum")
@@ -64,6 +67,8 @@ class CoAssemblyConfig:
     force_noise_lowpass_std: float = 0.0
     force_noise_bandwidth_hz: float = 2.0
     randomize: bool = False
+    termination_penalty: float | str = "auto"
+    max_cycles: int | None = None
     human_cost: QuadraticCost | None = None
     robot_cost: QuadraticCost | None = None
     impedance: ImpedanceModel | None = None
@@ -99,6 +104,18 @@ class CoAssemblyConfig:
         set_(self, "force_noise_bandwidth_hz", bandwidth)
         for name in ("human_cost", "robot_cost"):
             set_(self, name, _cost(getattr(self, name), name))
+        set_(self, "termination_penalty", _termination_penalty(self.termination_penalty))
+        if self.max_cycles is not None and (
+            isinstance(self.max_cycles, bool)
+            or not isinstance(self.max_cycles, (int, np.integer))
+            or self.max_cycles < 1
+        ):
+            raise ValueError(
+                f"max_cycles must be a positive integer (control steps) or None, "
+                f"got {self.max_cycles!r}"
+            )
+        if self.max_cycles is not None:
+            set_(self, "max_cycles", int(self.max_cycles))
         impedance = ImpedanceModel.paper() if self.impedance is None else self.impedance
         if not isinstance(impedance, ImpedanceModel) or impedance.m != 2:
             raise ValueError(f"impedance must be an ImpedanceModel with m = 2, got {impedance!r}")
@@ -108,6 +125,38 @@ class CoAssemblyConfig:
     def m(self) -> int:
         """Cartesian axes (the planar task: 2)."""
         return 2
+
+
+def _termination_penalty(value) -> float | str:
+    if value == "auto" and isinstance(value, str):
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(
+            f"termination_penalty must be 'auto' or a finite number >= 0 (0 disables it), "
+            f"got {value!r}"
+        )
+    return _non_negative(value, "termination_penalty")
+
+
+def termination_penalties(config: CoAssemblyConfig, scenario: Scenario) -> dict[str, float]:
+    """Each agent's reward penalty for a safety termination in ``scenario``.
+
+    ``"auto"``: the agent's cost of holding the force limit on every axis for the whole episode,
+    ``duration * trace(R2) * force_limit**2`` (R2: the human-force weight of the agent's cost
+    (5); coordination: the human's weights for both). With the paper's weights and case 1/2
+    (150 N, 12 s) that is 162, two orders of magnitude above a complete episode of the fixed
+    300 N/m robot, so a policy never gains by ending the episode at a safety limit. A number
+    is used as given for both agents; 0 disables the term.
+    """
+    if config.termination_penalty != "auto":
+        value = float(config.termination_penalty)
+        return {"robot": value, "human": value}
+    bound = scenario.duration * scenario.force_limit**2
+    robot_cost = config.robot_cost if config.game == "general_sum" else config.human_cost
+    return {
+        "robot": bound * float(np.trace(robot_cost.R2)),
+        "human": bound * float(np.trace(config.human_cost.R2)),
+    }
 
 
 def _scenario(value, name: str) -> Scenario:

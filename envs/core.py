@@ -7,7 +7,9 @@ vector env ``N``) and steps them together: one control step is
 2. the backend's ``simulate``: ``substeps`` physics steps with the command held and ``x_d``
    sampled per physics step (:class:`~hri_games.envs.reference.References`);
 3. ``_reward``: each agent's cost (5) integrated over the physics substeps;
-4. ``_safety``: workspace and force limits -> terminated; the scenario's duration -> truncated;
+4. ``_safety``: workspace and force limits -> terminated, the agents' rewards then carry the
+   termination penalty (:func:`~hri_games.envs.config.termination_penalties`); the scenario's
+   duration or ``max_cycles`` -> truncated;
 5. ``_state_rows``: the global state vector (:mod:`hri_games.envs.spaces`), whose first entries
    are the agents' observations.
 
@@ -24,7 +26,7 @@ import math
 import numpy as np
 
 from hri_games.envs.backends import PhysicsCommand, make_backend
-from hri_games.envs.config import CoAssemblyConfig, resolve_scenario
+from hri_games.envs.config import CoAssemblyConfig, resolve_scenario, termination_penalties
 from hri_games.envs.noise import ForceNoise
 from hri_games.envs.reference import References, Window
 from hri_games.envs.spaces import state_slices
@@ -34,17 +36,29 @@ from hri_games.interface import (
     HUMAN_STIFFNESS_RANGE,
     MAX_HUMAN_FORCE,
     MAX_ROBOT_FORCE,
+    SAFETY,
+    SAFETY_FORCE,
+    SAFETY_OK,
+    SAFETY_WORKSPACE,
     STIFFNESS_RANGE,
 )
 from hri_games.scenarios import Scenario, randomize
 
-__all__ = ["SAFETY", "TERMS", "Simulation"]
+__all__ = [
+    "COST_TERM_KEYS",
+    "SAFETY",
+    "SAFETY_FORCE",
+    "SAFETY_OK",
+    "SAFETY_WORKSPACE",
+    "TERMS",
+    "Simulation",
+]
 
 TERMS = ("tracking", "velocity", "robot_effort", "human_effort")
+COST_TERM_KEYS = tuple(f"cost_{term}" for term in TERMS)  # info keys of the integrated terms
 # From this batch size on, (N, m) work is laid out so that the env axis is innermost: numpy
 # runs an inner loop of length m (= 2) several times slower than one of length N.
 _LARGE = 64
-SAFETY = ("", "workspace", "force")  # info["safety"] by code
 
 
 def _weights(cost, full: bool) -> np.ndarray:
@@ -159,6 +173,8 @@ class Simulation:
         # Outputs of the last step (or of the reset) per env, for the infos.
         self.u_mean, self.f_mean = np.zeros(shape), np.zeros(shape)
         self.cost = {a: np.zeros(num_envs) for a in ("robot", "human")}
+        self.penalty = {a: np.zeros(num_envs) for a in self.cost}  # per episode's scenario
+        self.reward = {a: np.zeros(num_envs) for a in self.cost}  # -(cost + penalty if stopped)
         self.terms = {a: np.zeros((len(TERMS), num_envs)) for a in self.cost}  # TERMS order
         self.terminated = np.zeros(num_envs, dtype=bool)
         self.truncated = np.zeros(num_envs, dtype=bool)
@@ -199,8 +215,13 @@ class Simulation:
 
     def _start_episode(self, i: int, scenario: Scenario, reuse_grid: bool) -> None:
         self.scenarios[i] = scenario
-        # The first step with t >= duration truncates.
-        self.horizon[i] = max(1, math.ceil(scenario.duration / self.config.control_dt - 1e-9))
+        # The first step with t >= duration truncates, or the max_cycles-th.
+        horizon = max(1, math.ceil(scenario.duration / self.config.control_dt - 1e-9))
+        if self.config.max_cycles is not None:
+            horizon = min(horizon, self.config.max_cycles)
+        self.horizon[i] = horizon
+        for agent, value in termination_penalties(self.config, scenario).items():
+            self.penalty[agent][i] = value
         self.k[i] = self.steps[i] = 0
         self.low[i], self.high[i] = scenario.workspace_low, scenario.workspace_high
         self.force_limit[i] = scenario.force_limit
@@ -212,7 +233,7 @@ class Simulation:
         for table in (self.u_mean, self.f_mean):
             table[i] = 0.0
         for agent in self.cost:
-            self.cost[agent][i] = 0.0
+            self.cost[agent][i] = self.reward[agent][i] = 0.0
             self.terms[agent][:, i] = 0.0
         self.terminated[i] = self.truncated[i] = self.outside[i] = self.forced[i] = False
         win = self.references.window(self.k, rows=[i], end_only=True)
@@ -236,6 +257,9 @@ class Simulation:
         trace = self.backend.simulate(command, win.x_d[:-1])
         self._reward(trace, win)
         self._safety(trace)
+        for agent, cost in self.cost.items():
+            # A safety stop costs the agent its penalty on top (termination never pays).
+            self.reward[agent] = -(cost + np.where(self.terminated, self.penalty[agent], 0.0))
         measured = trace.sensed_force[-1]
         if self.noise.enabled:
             measured = measured + self.noise.sample(self.rngs, active)
@@ -399,9 +423,9 @@ class Simulation:
                 self.forced = self.forced | (strongest[:, a] > self.force_limit)
         self.terminated = self.outside | self.forced
 
-    def safety_code(self, i: int) -> int:
-        """``SAFETY`` index of env ``i``'s last step (workspace first)."""
-        return 1 if self.outside[i] else (2 if self.forced[i] else 0)
+    def safety_codes(self) -> np.ndarray:
+        """``(N,)`` int64 codes of the last step (:data:`SAFETY`; workspace first)."""
+        return np.where(self.outside, SAFETY_WORKSPACE, np.where(self.forced, SAFETY_FORCE, 0))
 
     def _state_rows(
         self, x, v, win, f_measured, *, forces, impedance, drift, steps, horizon

@@ -10,11 +10,12 @@ Autoreset: next-step (Gymnasium 1.x's default, ``metadata["autoreset_mode"]``). 
 a sub-env's episode returns its last observation with ``terminated`` / ``truncated``; the next
 step ignores that sub-env's action, resets it and returns its first observation with reward 0.
 
-Seeding: ``reset(seed=s)`` spawns ``SeedSequence(s).spawn(N)``, sub-env ``i`` seeded like a single
-view reset with ``seed=children[i]``; ``reset(seed=[s_0, ..., s_N-1])`` seeds sub-env ``i`` like a
-view reset with ``seed=s_i``. ``seed=None`` continues every sub-env's generator. The batched
-partner gets one integer seed per seeded reset (its noise is not per sub-env: with a stochastic
-partner, the sub-envs equal single views only in distribution).
+Seeding follows Gymnasium's vector envs: ``reset(seed=s)`` (an int) seeds sub-env ``i`` like a
+single view reset with ``seed=s + i``, so it reproduces ``SyncVectorEnv`` of views reset with the
+same seed; ``reset(seed=[s_0, ..., s_N-1])`` seeds sub-env ``i`` like a view reset with
+``seed=s_i``; a ``SeedSequence`` spawns one child per sub-env. ``seed=None`` continues every
+sub-env's generator. The batched partner gets one integer seed per seeded reset (its noise is not
+per sub-env: with a stochastic partner, the sub-envs equal single views only in distribution).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.core import SAFETY, TERMS, Simulation
+from hri_games.envs.core import COST_TERM_KEYS, Simulation
 from hri_games.envs.spaces import action_space, observation_space, state_slices
 from hri_games.envs.views import split_seed
 
@@ -108,16 +109,20 @@ class CoAssemblyVectorEnv(VectorEnv):
         N = self.num_envs
         if seed is None:
             return [None] * N, None
-        if isinstance(seed, (list, tuple, np.ndarray)):
+        if isinstance(seed, np.random.SeedSequence):
+            root = seed
+            children = root.spawn(N)
+        else:
+            if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+                seed = [int(seed) + i for i in range(N)]  # Gymnasium's convention
+            if not isinstance(seed, (list, tuple, np.ndarray)):
+                raise TypeError(
+                    f"seed must be an int, a list of {N} ints, a SeedSequence or None, got {seed!r}"
+                )
             if len(seed) != N:
                 raise ValueError(f"seed: a list needs {N} seeds (one per sub-env), got {len(seed)}")
             children = [np.random.SeedSequence(int(s)) for s in seed]
             root = np.random.SeedSequence([int(s) for s in seed])
-        else:
-            root = (
-                seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-            )
-            children = root.spawn(N)
         _, partner_seed = split_seed(root.spawn(1)[0])
         return [split_seed(child)[0] for child in children], partner_seed
 
@@ -138,7 +143,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         for i in np.flatnonzero(resetting):
             self._sim.reset_env(i)
         sim = self._sim
-        rewards = -sim.cost[self.agent]
+        rewards = sim.reward[self.agent].copy()
         terminations, truncations = sim.terminated.copy(), sim.truncated.copy()
         terminations[resetting] = truncations[resetting] = False
         self._episode_start = resetting.copy()
@@ -173,11 +178,10 @@ class CoAssemblyVectorEnv(VectorEnv):
             u=sim.u_mean.copy(),
             f=sim.f_mean.copy(),
             cost=sim.cost[self.agent].copy(),
-            cost_terms=dict(zip(TERMS, sim.terms[self.agent].copy(), strict=True)),
-            safety=np.array(SAFETY, dtype=object)[
-                np.where(sim.outside, 1, np.where(sim.forced, 2, 0))
-            ],
+            safety=sim.safety_codes(),
+            termination_penalty=-sim.reward[self.agent] - sim.cost[self.agent],
         )
+        infos.update(zip(COST_TERM_KEYS, sim.terms[self.agent].copy(), strict=True))
         for key in list(infos):
             infos["_" + key] = np.ones(self.num_envs, dtype=bool)
         return infos

@@ -2,26 +2,28 @@
 
 Importing the package registers the environments (:func:`register_envs`):
 
-- PettingZoo: ``pettingzoo.make("parallel", "hri_games/CoAssembly-v0", **kwargs)`` and
-  ``pettingzoo.make("aec", "hri_games/CoAssembly-v0", **kwargs)`` (PettingZoo >= 1.27 registry);
-  the env modules work without it: ``hri_games.envs.coassembly_v0.parallel_env(**kwargs)``.
-- Gymnasium: ``hri_games/CoAssemblyRobot-v0`` (the robot learns, a named human inside) and
-  ``hri_games/CoAssemblyHuman-v0`` (the human learns, a named robot inside), each with a
+- PettingZoo: ``pettingzoo.make("parallel", "hri_games/CoAssembly-v1", **kwargs)`` and
+  ``pettingzoo.make("aec", "hri_games/CoAssembly-v1", **kwargs)`` (PettingZoo >= 1.27 registry);
+  the env modules work without it: ``hri_games.envs.coassembly_v1.parallel_env(**kwargs)``.
+- Gymnasium: ``hri_games/CoAssemblyRobot-v1`` (the robot learns, a named human inside) and
+  ``hri_games/CoAssemblyHuman-v1`` (the human learns, a named robot inside), each with a
   ``vector_entry_point`` (the native vector env of the point backend).
 
-Entry points are strings, so registering imports neither the envs nor the agents.
+Entry points are strings, so registering imports neither the envs nor the agents. In a process that
+never imported the package (a subprocess vector env's worker, a launcher), prefix the id with the
+module, Gymnasium's convention: ``gymnasium.make("hri_games:hri_games/CoAssemblyRobot-v1")``
+imports ``hri_games`` first, which registers the ids.
 """
 
 __version__ = "0.1.0"
 
-PARALLEL_ID = "hri_games/CoAssembly-v0"
-ROBOT_VIEW_ID = "hri_games/CoAssemblyRobot-v0"
-HUMAN_VIEW_ID = "hri_games/CoAssemblyHuman-v0"
+PARALLEL_ID = "hri_games/CoAssembly-v1"
+ROBOT_VIEW_ID = "hri_games/CoAssemblyRobot-v1"
+HUMAN_VIEW_ID = "hri_games/CoAssemblyHuman-v1"
 
 
 def register_envs() -> None:
-    """Register the Gymnasium and PettingZoo ids; idempotent (the pyproject plugin entry point
-    and ``import hri_games`` may both call it)."""
+    """Register the Gymnasium and PettingZoo ids; idempotent (``import hri_games`` calls it)."""
     import gymnasium
 
     if ROBOT_VIEW_ID not in gymnasium.registry:
@@ -45,7 +47,7 @@ def register_envs() -> None:
             registry = getattr(pettingzoo, f"{env_type}_registry")
             if PARALLEL_ID not in registry:
                 pettingzoo.register(
-                    env_type, PARALLEL_ID, entry_point=f"hri_games.envs.coassembly_v0:{attr}"
+                    env_type, PARALLEL_ID, entry_point=f"hri_games.envs.coassembly_v1:{attr}"
                 )
 
 

@@ -43,6 +43,10 @@ __all__ = [
     "HUMAN_STIFFNESS_RANGE",
     "MAX_HUMAN_FORCE",
     "MAX_ROBOT_FORCE",
+    "SAFETY",
+    "SAFETY_FORCE",
+    "SAFETY_OK",
+    "SAFETY_WORKSPACE",
     "STIFFNESS_RANGE",
     "ObservationLayout",
     "human_impedance_to_action",
@@ -52,9 +56,17 @@ __all__ = [
 MAX_ROBOT_FORCE = 100.0  # N, robot force-mode scale
 STIFFNESS_RANGE = (0.0, 3000.0)  # N/m, robot stiffness-mode range
 MAX_HUMAN_FORCE = 100.0  # N, human force-mode scale
-HUMAN_OFFSET_SCALE = 0.2  # m, human impedance-mode virtual point offset scale
-HUMAN_STIFFNESS_RANGE = (0.0, 1500.0)  # N/m, human arm stiffness range
+# The human's arm reaches 10 cm from the hand with up to 1000 N/m, so its spring pulls with at
+# most 100 N (MAX_HUMAN_FORCE, as in force mode): uniformly random play stays below the 150 N
+# force limit and reaches the task (v0 had 0.2 m and 1500 N/m: random play tripped the limit
+# within two steps).
+HUMAN_OFFSET_SCALE = 0.1  # m, human impedance-mode virtual point offset scale
+HUMAN_STIFFNESS_RANGE = (0.0, 1000.0)  # N/m, human arm stiffness range
 HUMAN_DAMPING_TIME = 0.02  # s, human arm damping D_h = HUMAN_DAMPING_TIME * K_h
+
+# info["safety"] is an integer code, SAFETY[code] its name (workspace wins if both trip).
+SAFETY_OK, SAFETY_WORKSPACE, SAFETY_FORCE = 0, 1, 2
+SAFETY = ("ok", "workspace", "force")
 
 ROBOT_FIELDS = ("x", "x_dot", "x_d", "x_d_dot", "f_measured")
 HUMAN_FIELDS = (*ROBOT_FIELDS, "x_h", "x_h_dot", "engaged")

@@ -30,7 +30,7 @@ from hri_games.agents.adaptive_law import (
     literal_fast_eigenvalue,
 )
 from hri_games.cost import QuadraticCost, reduced_regressor
-from hri_games.envs import coassembly_v0
+from hri_games.envs import SAFETY_OK, coassembly_v1
 from hri_games.interface import (
     HUMAN_DAMPING_TIME,
     HUMAN_OFFSET_SCALE,
@@ -394,7 +394,7 @@ def test_step_time_is_measured():
 
 # -- through the env ------------------------------------------------------------------------------
 def run_env(robot, *, backend="point", noise=0.0, duration=None, seed=3):
-    env = coassembly_v0.parallel_env(backend=backend, scenario="case2", force_noise_std=noise)
+    env = coassembly_v1.parallel_env(backend=backend, scenario="case2", force_noise_std=noise)
     human = make_human("corrective", stiffness=300.0)
     obs, _ = env.reset(seed=seed)
     robot.reset()
@@ -416,7 +416,7 @@ def test_case2_through_the_point_env():
     fixed = run_env(make_robot("fixed_impedance", stiffness=300.0))
     for name, y_band in (("adaptive_optimal", 0.2), ("adaptive_robust", 0.25)):
         out = run_env(make_robot(name), noise=0.3)  # the env's noise is on both axes
-        assert set(out["safety"]) == {""} and out["t"][-1] == pytest.approx(12.0)
+        assert set(out["safety"]) == {SAFETY_OK} and out["t"][-1] == pytest.approx(12.0)
         check_case2_claims(out, fixed, y_band=y_band)
 
 
@@ -425,5 +425,5 @@ def test_kuka_smoke_at_1khz():
     for name in ("adaptive_optimal", "adaptive_robust"):
         out = run_env(make_robot(name), backend="kuka", duration=0.5)
         assert len(out["t"]) == 500 and np.all(np.isfinite(out["stiffness"]))
-        assert np.all(np.isfinite(out["x"])) and set(out["safety"]) == {""}
+        assert np.all(np.isfinite(out["x"])) and set(out["safety"]) == {SAFETY_OK}
     assert out["stiffness"].min() > 250.0 and out["stiffness"].max() <= 300.0 * 1.001

@@ -13,7 +13,7 @@ import pytest
 
 from hri_games.agents import make_robot
 from hri_games.agents.impedance import FixedImpedance, HandGuiding
-from hri_games.envs import coassembly_v0
+from hri_games.envs import coassembly_v1
 from hri_games.interface import MAX_HUMAN_FORCE, MAX_ROBOT_FORCE, STIFFNESS_RANGE
 from hri_games.model import ImpedanceModel, zoh_discretize
 from hri_games.scenarios import Scenario
@@ -280,7 +280,7 @@ def test_env_equilibrium_deflection_is_force_over_stiffness(action_mode):
     rest = Scenario("rest", via_points=(point,), move_durations=(), rest_durations=(3.0,),
                     duration=3.0)  # fmt: skip
     agent = FixedImpedance(stiffness=[300.0, 150.0], action_mode=action_mode, dt=0.01)
-    env = coassembly_v0.parallel_env(
+    env = coassembly_v1.parallel_env(
         scenario=rest, robot_action=action_mode, human_action="force", control_dt=0.01
     )
     f = np.array([3.0, -2.0])

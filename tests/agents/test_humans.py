@@ -157,6 +157,7 @@ def test_impedance_action_round_trips_through_the_interface_scales():
     rng = np.random.default_rng(2)
     o = random_obs(rng, 6)
     o[:, 12:14] = rng.uniform(-0.2, 0.2, (6, 2))  # a moving intent x_h'
+    o[:, 10:12] = o[:, 0:2] + rng.uniform(-0.08, 0.08, (6, 2))  # within the arm's reach
     K_h = np.array([300.0, 500.0])
     offset, stiffness = decode_impedance(CorrectiveHuman(stiffness=K_h).predict(o)[0])
     x, x_dot, x_h, x_h_dot = o[:, 0:2], o[:, 2:4], o[:, 10:12], o[:, 12:14]

@@ -18,7 +18,6 @@ from hri_games.agents.learned import SHIPPED, load
 from hri_games.agents.training import (
     EVAL_SEED_OFFSET,
     HumanPopulationEnv,
-    TerminationPenalty,
     as_sb3_vec_env,
     main,
     make_training_env,
@@ -48,7 +47,7 @@ def _one_thread():
 def _tiny(algo: str, seed: int, **kwargs):
     return train(
         algo, hri_games.ROBOT_VIEW_ID, {}, total_timesteps=256, seed=seed, n_envs=2,
-        population="default", termination_penalty=10.0, hyperparams=TINY[algo], **kwargs,
+        population="default", hyperparams=TINY[algo], **kwargs,
     )  # fmt: skip
 
 
@@ -247,14 +246,13 @@ class RandomPolicy:
 
 
 def _mean_cost(policy, config: dict, episodes: int = 4) -> float:
-    """Mean episode cost on held-out seeds: the coordination cost (the env's reward is its
-    negative), plus a penalty of 10 (the training's) for an episode ended by a safety limit
-    (else ending an episode early, by a force spike, would look cheap)."""
+    """Mean episode cost on held-out seeds: minus the env's return, the coordination cost plus
+    the env's termination penalty for an episode ended by a safety limit."""
     if config["population"]:
         inner = HumanPopulationEnv(config["env_id"], config["env_kwargs"], config["population"])
     else:
         inner = gym.make(config["env_id"], **config["env_kwargs"])
-    env = DummyVecEnv([lambda: Monitor(TerminationPenalty(inner, 10.0))])
+    env = DummyVecEnv([lambda: Monitor(inner)])
     env.seed(HELD_OUT_SEED)
     returns, _ = evaluate_policy(policy, env, n_eval_episodes=episodes, return_episode_rewards=True)
     env.close()

@@ -18,7 +18,7 @@ from scipy.linalg import block_diag, solve_continuous_are, solve_discrete_are
 from hri_games.agents import make_human, make_robot
 from hri_games.agents.lq_nash import LQNashRobot
 from hri_games.cost import QuadraticCost
-from hri_games.envs import coassembly_v0
+from hri_games.envs import coassembly_v1
 from hri_games.games import discrete_lq_nash, discrete_policy_cost, discrete_team_optimum
 from hri_games.interface import MAX_ROBOT_FORCE
 from hri_games.model import ImpedanceModel, zoh_discretize
@@ -225,7 +225,7 @@ def _hold_scenario(duration=1.5):
 
 
 def _env_episode_cost(robot, human, physics_dt):
-    env = coassembly_v0.parallel_env(
+    env = coassembly_v1.parallel_env(
         scenario=_hold_scenario(), robot_action="force", human_action="force",
         physics_dt=physics_dt, control_dt=robot.dt,
     )  # fmt: skip

@@ -3,7 +3,7 @@
 ``evaluate_policy`` runs on a small Gymnasium env written here that exposes the robot's
 observation layout (hri_games/interface.py) over the exact plant (model (1), ZOH at the physics
 rate, stiffness actions rendered inside the physics step), and on the registered robot view
-``hri_games/CoAssemblyRobot-v0`` (case 2, the default human inside).
+``hri_games/CoAssemblyRobot-v1`` (case 2, the default human inside).
 """
 
 from __future__ import annotations
@@ -206,7 +206,7 @@ def test_evaluate_policy_on_the_exact_plant(name):
 
 @pytest.mark.parametrize("name", ROBOT_NAMES)
 def test_evaluate_policy_on_the_registered_robot_view(name):
-    # hri_games/CoAssemblyRobot-v0: the first 6 s of case 2 (the human pushes from t = 2 s) with
+    # hri_games/CoAssemblyRobot-v1: the first 6 s of case 2 (the human pushes from t = 2 s) with
     # the default "corrective" human, 100 Hz control.
     agent = make_robot(name, dt=CONTROL_DT)
     scenario = get_scenario("case2").with_changes(duration=6.0)

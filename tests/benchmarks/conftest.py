@@ -9,9 +9,9 @@ class _Exploding:
     """Delegates to the real CoAssembly ParallelEnv, raises once simulated time passes 0.5 s."""
 
     def __init__(self, **kwargs):
-        from hri_games.envs import coassembly_v0
+        from hri_games.envs import coassembly_v1
 
-        self.env = coassembly_v0.parallel_env(**kwargs)
+        self.env = coassembly_v1.parallel_env(**kwargs)
 
     def __getattr__(self, name):
         return getattr(self.env, name)

@@ -5,7 +5,7 @@ import re
 import numpy as np
 import pytest
 
-from hri_games.envs import coassembly_v0
+from hri_games.envs import coassembly_v1
 from hri_games.envs.config import VALID_KWARGS
 from hri_games.envs.vector import CoAssemblyVectorEnv
 
@@ -16,7 +16,7 @@ def good_actions():
 
 @pytest.fixture
 def env():
-    env = coassembly_v0.parallel_env()
+    env = coassembly_v1.parallel_env()
     env.reset(seed=0)
     return env
 
@@ -66,7 +66,7 @@ def test_out_of_range_actions_are_clipped_not_rejected(env):
 
 
 def test_step_before_reset_and_after_the_end():
-    env = coassembly_v0.parallel_env(scenario="case1", control_dt=0.5)
+    env = coassembly_v1.parallel_env(scenario="case1", control_dt=0.5)
     with pytest.raises(RuntimeError, match="call reset"):
         env.step(good_actions())
     env.reset(seed=0)
@@ -78,7 +78,7 @@ def test_step_before_reset_and_after_the_end():
 
 def test_unknown_kwargs_raise_type_error_listing_the_valid_ones():
     with pytest.raises(TypeError, match=r"unknown keyword argument\(s\) \['noise'\]") as err:
-        coassembly_v0.parallel_env(noise=1.0)
+        coassembly_v1.parallel_env(noise=1.0)
     for name in VALID_KWARGS:
         assert name in str(err.value)
 
@@ -106,7 +106,7 @@ def test_unknown_kwargs_raise_type_error_listing_the_valid_ones():
 )
 def test_bad_kwarg_values_name_the_argument(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        coassembly_v0.parallel_env(**kwargs)
+        coassembly_v1.parallel_env(**kwargs)
 
 
 def test_bad_reset_arguments(env):

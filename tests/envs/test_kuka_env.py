@@ -3,7 +3,7 @@
 import pybullet
 import pytest
 
-from hri_games.envs import coassembly_v0
+from hri_games.envs import coassembly_v1
 
 pytestmark = pytest.mark.kuka
 
@@ -20,7 +20,7 @@ def test_create_close_cycles_leak_no_physics_client():
     before = _free_client_id()
     ids = set()
     for _ in range(30):
-        env = coassembly_v0.parallel_env(backend="kuka")
+        env = coassembly_v1.parallel_env(backend="kuka")
         ids.add(env._sim.backend.backend.sim.client_id)
         env.close()
         env.close()  # twice is harmless

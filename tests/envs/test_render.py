@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 
 import hri_games
-from hri_games.envs import coassembly_v0
+from hri_games.envs import coassembly_v1
 from hri_games.envs.coassembly import RENDER_SIZE
 from hri_games.envs.render import TopView
 from hri_games.scenarios import CASE2
 
 
 def test_rgb_array_is_the_documented_top_view():
-    env = coassembly_v0.parallel_env(render_mode="rgb_array", human_action="force")
+    env = coassembly_v1.parallel_env(render_mode="rgb_array", human_action="force")
     env.reset(seed=0)
     frame = env.render()
     width, height = RENDER_SIZE
@@ -33,7 +33,7 @@ def test_rgb_array_is_the_documented_top_view():
 
 
 def test_render_without_mode_warns_and_returns_none():
-    env = coassembly_v0.parallel_env()
+    env = coassembly_v1.parallel_env()
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="without a render_mode"):
         assert env.render() is None
@@ -45,7 +45,7 @@ def test_human_mode_without_a_display_is_a_clear_error(monkeypatch):
     monkeypatch.setattr("sys.platform", "linux")
     for backend in ("point", "kuka"):  # kuka: before the PyBullet GUI is asked for
         with pytest.raises(RuntimeError, match=r"needs a display.*rgb_array"):
-            coassembly_v0.parallel_env(render_mode="human", backend=backend)
+            coassembly_v1.parallel_env(render_mode="human", backend=backend)
 
 
 def test_view_renders_through_gym_make():
@@ -56,7 +56,7 @@ def test_view_renders_through_gym_make():
 
 @pytest.mark.kuka
 def test_kuka_rgb_array_comes_from_the_backend():
-    env = coassembly_v0.parallel_env(backend="kuka", render_mode="rgb_array", control_dt=0.01)
+    env = coassembly_v1.parallel_env(backend="kuka", render_mode="rgb_array", control_dt=0.01)
     try:
         env.reset(seed=0)
         frame = env.render()

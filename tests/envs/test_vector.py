@@ -88,14 +88,26 @@ def test_human_vector_env_equals_single_views_out_of_lockstep():
     assert episodes >= 4
 
 
-def test_int_seed_spawns_one_seed_sequence_per_sub_env():
-    kw = dict(scenario=SHORT, randomize=True)
-    vec = hri_games.agents.partnered.robot_vector_env(3, **kw)
-    obs, _ = vec.reset(seed=42)
-    children = np.random.SeedSequence(42).spawn(3)
-    for i, child in enumerate(children):
-        np.testing.assert_array_equal(obs[i], robot_view(**kw).reset(seed=child)[0])
-    assert not np.array_equal(obs[0], obs[1])
+def test_int_seed_reproduces_gymnasiums_sync_vector_env():
+    """Gymnasium's convention: an int seed s seeds sub-env i with s + i, so the native vector env
+    and SyncVectorEnv of views (gymnasium.make_vec "sync") give the same episodes."""
+    kw = dict(scenario=SHORT, randomize=True, force_noise_std=0.3)
+    native = gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=3,
+                          vectorization_mode="vector_entry_point", **kw)  # fmt: skip
+    sync = gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=3, vectorization_mode="sync", **kw)
+    assert sync.metadata["autoreset_mode"] is native.metadata["autoreset_mode"]
+    obs_native, _ = native.reset(seed=42)
+    obs_sync, _ = sync.reset(seed=42)
+    np.testing.assert_array_equal(obs_native, obs_sync)
+    assert not np.array_equal(obs_native[0], obs_native[1])
+    rng = np.random.default_rng(0)
+    for _ in range(120):  # through an autoreset (0.75 s episodes at 10 ms)
+        actions = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+        out_native, out_sync = native.step(actions), sync.step(actions)
+        for a, b in zip(out_native[:4], out_sync[:4], strict=True):
+            np.testing.assert_array_equal(a, b)
+    native.close()
+    sync.close()
 
 
 def test_next_step_autoreset():

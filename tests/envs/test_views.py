@@ -12,7 +12,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import hri_games
 from hri_games.agents import make_human
 from hri_games.agents.partnered import robot_view
-from hri_games.envs import coassembly_v0
+from hri_games.envs import coassembly_v1
 from hri_games.envs.views import SingleAgentView
 
 # The checkers advise against unbounded Boxes: position, velocity and force have no bound here.
@@ -42,7 +42,7 @@ def test_view_defaults_and_partner_modes():
 
 def test_pettingzoo_registry():
     env = pettingzoo.make("parallel", hri_games.PARALLEL_ID, scenario="case1")
-    assert isinstance(env, coassembly_v0.raw_env) and env.config.scenario.name == "case1"
+    assert isinstance(env, coassembly_v1.raw_env) and env.config.scenario.name == "case1"
     aec = pettingzoo.make("aec", hri_games.PARALLEL_ID)
     aec.reset(seed=0)
     assert aec.agent_selection == "robot"
@@ -63,7 +63,7 @@ class Duck:
 
 def test_view_with_a_duck_typed_partner():
     partner = Duck()
-    view = SingleAgentView(coassembly_v0.parallel_env(control_dt=0.01), "robot", partner)
+    view = SingleAgentView(coassembly_v1.parallel_env(control_dt=0.01), "robot", partner)
     obs, info = view.reset(seed=0)
     for _ in range(3):
         obs, reward, _, _, info = view.step(np.zeros(2, np.float32))
@@ -71,7 +71,7 @@ def test_view_with_a_duck_typed_partner():
     assert obs.shape == (10,) and info["human_stiffness"].tolist() == [0.0, 0.0]
     assert reward == -info["cost"] and view.state().shape == (29,)
     with pytest.raises(TypeError, match="partner_policy must have a predict"):
-        SingleAgentView(coassembly_v0.parallel_env(), "robot", object())
+        SingleAgentView(coassembly_v1.parallel_env(), "robot", object())
 
 
 def trajectory(env, seed, steps=60):
