@@ -110,16 +110,16 @@ def test_a_dropped_gui_simulator_frees_the_gui(fake_gui):
 
 
 def test_a_second_human_mode_kuka_env_names_the_cause_and_the_fix(fake_gui, monkeypatch):
-    from hri_games.envs import coassembly_v0
+    from hri_games.envs import coassembly_v1
 
     monkeypatch.setenv("DISPLAY", ":0")  # past the display check; the GUI itself is faked
     monkeypatch.setattr("sys.platform", "linux")
-    first = coassembly_v0.parallel_env(backend="kuka", render_mode="human", control_dt=0.01)
+    first = coassembly_v1.parallel_env(backend="kuka", render_mode="human", control_dt=0.01)
     try:
         with pytest.raises(RuntimeError, match=r"render_mode='human'.*only one GUI.*rgb_array"):
-            coassembly_v0.parallel_env(backend="kuka", render_mode="human", control_dt=0.01)
-        coassembly_v0.parallel_env(backend="kuka", render_mode="rgb_array").close()
+            coassembly_v1.parallel_env(backend="kuka", render_mode="human", control_dt=0.01)
+        coassembly_v1.parallel_env(backend="kuka", render_mode="rgb_array").close()
     finally:
         first.close()
-    coassembly_v0.parallel_env(backend="kuka", render_mode="human", control_dt=0.01).close()
+    coassembly_v1.parallel_env(backend="kuka", render_mode="human", control_dt=0.01).close()
     assert fake_gui.count(pybullet.GUI) == 2
