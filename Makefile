@@ -17,11 +17,11 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade pip setuptools wheel
 
 install: $(BIN)/python
-	$(PIP_INSTALL) ".[dev]"
+	$(PIP_INSTALL) ".[dev,clients]"
 	$(PIP_INSTALL) --no-deps --force-reinstall --no-build-isolation .
 
 dev: $(BIN)/python
-	$(PIP_INSTALL) -e ".[dev]"
+	$(PIP_INSTALL) -e ".[dev,clients]"
 
 bench: install
 	OPENBLAS_NUM_THREADS=1 MPLBACKEND=Agg $(BIN)/hri-games bench
