@@ -23,6 +23,7 @@ from pettingzoo.test import (
 )
 from pettingzoo.test.state_test import state_test
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import configure
 from torchrl.envs.utils import check_env_specs
 
 import hri_games
@@ -130,6 +131,7 @@ def test_supersuit_padding_into_sb3(backend, tmp_path):
     # No seed=: SuperSuit's ConcatVecEnv has no seed(), which SB3 calls for a seeded model
     # (a known gap between SuperSuit 3.x and SB3 2.x); the assertions below need none.
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, device="cpu")
+    model.set_logger(configure(str(tmp_path / "sb3"), []))  # not SB3's default temp folder
     model.learn(128)
     venv.reset()
     actions, _ = model.predict(venv.reset(), deterministic=True)
