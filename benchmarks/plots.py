@@ -115,8 +115,12 @@ def _clip_excursions(ax, curves: dict[str, tuple[np.ndarray, np.ndarray]], unit:
         y = np.where(np.isfinite(y), y, np.nan)
         if np.all(np.isnan(y)):
             continue
-        for k, edge, marker in ((np.nanargmax(y), hi, "^"), (np.nanargmin(y), lo, "v")):
-            if (y[k] > hi) if marker == "^" else (y[k] < lo):
+        top, bottom = int(np.nanargmax(y)), int(np.nanargmin(y))
+        for k, off, edge, marker in (
+            (top, y[top] > hi, hi, "^"),
+            (bottom, y[bottom] < lo, lo, "v"),
+        ):
+            if off:
                 notes.append(f"{label}: {y[k]:.4g} {unit} at t = {t[k]:.3g} s")
                 ax.plot([t[k]], [edge], marker, color="k", ms=5, clip_on=False)
     if notes:
@@ -272,8 +276,7 @@ def _bar(ax, i: int, row: dict | None, failure: str | None) -> None:
         lo = row["mean_lo"] if math.isfinite(row["mean_lo"]) else mean
         hi = row["mean_hi"] if math.isfinite(row["mean_hi"]) else mean
         style = FAILED_STYLE if failure else {"color": "C0"}
-        bar = ax.bar([i], [mean], yerr=[[mean - lo], [hi - mean]], capsize=3, **style)
-        bar.patches[0].set_gid(f"failed: {failure}" if failure else "ok")
+        ax.bar([i], [mean], yerr=[[mean - lo], [hi - mean]], capsize=3, **style)
     if failure:
         ax.text(
             i, 0.03, f"{FAILED_MARK} {failure}", transform=ax.get_xaxis_transform(), rotation=90,
