@@ -1,0 +1,108 @@
+"""Train the robot of hri_games/CoAssemblyRobot-v1 with stable-baselines3's PPO, nothing else.
+
+The recipe of the README: the registered robot view (a corrective human inside, a random case-2
+variant per episode), SB3's ``make_vec_env`` and ``VecNormalize`` (positions in m, forces in N and
+rewards of about 1e-3 per step need scaling), PPO with ``gamma=0.95`` (the task's horizon is a
+few seconds at 10 ms control) and SB3's defaults otherwise. It evaluates the policy and the
+paper's fixed 300 N/m impedance on held-out seeds, prints both, and plots the learning curve.
+
+    python examples/sb3_ppo_robot.py --timesteps 100000 --out results/recipe
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import VecNormalize
+
+ENV_ID = "hri_games:hri_games/CoAssemblyRobot-v1"
+HELD_OUT = 10_000  # evaluation seeds start here; training uses seed + i, i < n_envs
+
+
+def held_out_returns(policy, episodes: int, normalizer=None) -> np.ndarray:
+    """Episode returns on held-out seeds, through ``normalizer``'s frozen statistics if given."""
+    env = make_vec_env(ENV_ID, n_envs=1, seed=HELD_OUT)
+    if normalizer is not None:
+        env = VecNormalize(env, training=False, norm_reward=False)
+        env.obs_rms = normalizer.obs_rms
+    returns, _ = evaluate_policy(policy, env, n_eval_episodes=episodes, return_episode_rewards=True)
+    env.close()
+    return np.asarray(returns)
+
+
+class Fixed300:
+    """The paper's fixed 300 N/m impedance in the view's stiffness action."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        from hri_games.interface import stiffness_to_action
+
+        action = stiffness_to_action([300.0, 300.0])
+        return np.tile(action, (len(observation), 1)), state
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--timesteps", type=int, default=100_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=20, help="held-out evaluation episodes")
+    parser.add_argument("--out", type=Path, default=Path("results/recipe"))
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    venv = VecNormalize(make_vec_env(ENV_ID, n_envs=4, seed=args.seed), gamma=0.95)
+    eval_env = VecNormalize(make_vec_env(ENV_ID, n_envs=1, seed=args.seed + 1000),
+                            training=False, norm_reward=False)  # fmt: skip
+    eval_env.obs_rms = venv.obs_rms  # the same statistics object: follows training
+    callback = EvalCallback(eval_env, eval_freq=max(args.timesteps // 40, 1), n_eval_episodes=4,
+                            log_path=str(args.out), verbose=0)  # fmt: skip
+    model = PPO("MlpPolicy", venv, gamma=0.95, seed=args.seed, device="cpu")
+    model.learn(args.timesteps, callback=callback, progress_bar=True)
+
+    learned = held_out_returns(model, args.episodes, venv)
+    fixed = held_out_returns(Fixed300(), args.episodes)
+    summary = {
+        "timesteps": args.timesteps,
+        "learned_mean_return": float(learned.mean()),
+        "learned_sem": float(learned.std(ddof=1) / np.sqrt(len(learned))),
+        "fixed_300_mean_return": float(fixed.mean()),
+        "fixed_300_sem": float(fixed.std(ddof=1) / np.sqrt(len(fixed))),
+        "held_out_episodes": args.episodes,
+    }
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary))
+    plot_learning_curve(args.out / "evaluations.npz", summary, args.out / "learning_curve.png")
+
+
+def plot_learning_curve(npz: Path, summary: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = np.load(npz)
+    steps, returns = data["timesteps"], data["results"]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(steps, returns.mean(axis=1), label="PPO (evaluation, 4 episodes)")
+    ax.fill_between(steps, returns.min(axis=1), returns.max(axis=1), alpha=0.2)
+    ax.axhline(summary["fixed_300_mean_return"], color="k", ls="--",
+               label="fixed 300 N/m (held-out mean)")  # fmt: skip
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episode return (minus the coordination cost)")
+    ax.set_title("PPO on hri_games/CoAssemblyRobot-v1 (corrective human)")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    gym.logger.min_level = 40  # quiet
+    main()
