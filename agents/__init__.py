@@ -1,16 +1,13 @@
 """Agents: robot controllers and human models behind one SB3-style protocol.
 
-Importing this package registers every built-in agent by name, so ``make_robot("adaptive_optimal")``
-and ``make_human("corrective")`` work, as do the names in the benchmark's keyword arguments and
-command line.
+The built-in agents by name (``make_robot("adaptive_optimal")``, ``make_human("corrective")``, the
+names of the benchmark's specs and command line) are the tables of :mod:`.registry`.
 """
 
-from hri_games.agents import adaptive, humans, impedance, learned, lq_nash  # noqa: F401 - registers
-from hri_games.agents.base import (
+from hri_games.agents.base import Agent, Policy
+from hri_games.agents.registry import (
     HUMANS,
     ROBOTS,
-    Agent,
-    Policy,
     make_human,
     make_robot,
     register_human,

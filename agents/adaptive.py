@@ -96,7 +96,7 @@ import numpy as np
 
 from hri_games._validation import check_positive_scalar
 from hri_games.agents.adaptive_law import AdaptiveConfig, AdaptiveLaw
-from hri_games.agents.base import Agent, register_robot
+from hri_games.agents.base import Agent
 from hri_games.cost import QuadraticCost
 from hri_games.interface import MAX_ROBOT_FORCE, STIFFNESS_RANGE
 from hri_games.model import ImpedanceModel
@@ -292,5 +292,5 @@ def _factory(variant: str):
     return make
 
 
-register_robot("adaptive_optimal", _factory("literal"))
-register_robot("adaptive_robust", _factory("robust"))
+adaptive_optimal = _factory("literal")
+adaptive_robust = _factory("robust")

@@ -1,4 +1,4 @@
-"""The agent protocol and the registries of robots and humans by name.
+"""The agent protocol and the base class of the agents (their names: :mod:`.registry`).
 
 Everything the runner runs, classical controller, human model or stable-baselines3 model, speaks
 SB3's policy protocol::
@@ -13,23 +13,13 @@ Public ``predict`` validates and converts; the protected ``_act`` holds the cont
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from hri_games.interface import ObservationLayout
 
-__all__ = [
-    "HUMANS",
-    "ROBOTS",
-    "Agent",
-    "Policy",
-    "make_human",
-    "make_robot",
-    "register_human",
-    "register_robot",
-]
+__all__ = ["Agent", "Policy"]
 
 
 @runtime_checkable
@@ -96,41 +86,3 @@ class Agent:
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError
-
-
-ROBOTS: dict[str, Callable[..., Any]] = {}
-HUMANS: dict[str, Callable[..., Any]] = {}
-
-
-def _register(table: dict, kind: str, name: str, factory: Callable[..., Any]) -> None:
-    if name in table and table[name] is not factory:
-        raise ValueError(f"{kind} {name!r} is already registered")
-    table[name] = factory
-
-
-def register_robot(name: str, factory: Callable[..., Any]) -> None:
-    """Make ``make_robot(name, **kwargs)`` call ``factory(**kwargs)``."""
-    _register(ROBOTS, "robot", name, factory)
-
-
-def register_human(name: str, factory: Callable[..., Any]) -> None:
-    """Make ``make_human(name, **kwargs)`` call ``factory(**kwargs)``."""
-    _register(HUMANS, "human", name, factory)
-
-
-def _make(table: dict, kind: str, name: str, kwargs: dict) -> Any:
-    from hri_games import agents as _agents  # noqa: F401 - importing registers the built-ins
-
-    if name not in table:
-        raise ValueError(f"unknown {kind} {name!r}; valid names: {sorted(table)}")
-    return table[name](**kwargs)
-
-
-def make_robot(name: str, **kwargs) -> Any:
-    """A robot agent by registered name, e.g. ``make_robot("fixed_impedance", stiffness=300)``."""
-    return _make(ROBOTS, "robot", name, kwargs)
-
-
-def make_human(name: str, **kwargs) -> Any:
-    """A human model by registered name, e.g. ``make_human("corrective")``."""
-    return _make(HUMANS, "human", name, kwargs)

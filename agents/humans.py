@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from hri_games._validation import as_vector, check_positive_scalar
-from hri_games.agents.base import Agent, register_human
+from hri_games.agents.base import Agent
 from hri_games.interface import (
     HUMAN_DAMPING_TIME,
     HUMAN_STIFFNESS_RANGE,
@@ -290,12 +290,3 @@ class CorrectiveHuman(HumanModel):
         point = x_h + HUMAN_DAMPING_TIME * x_h_dot + extra / stiffness
         point = np.where(engaged > 0.0, point, x)
         return human_impedance_to_action(point.T, x.T, (engaged * stiffness).T)
-
-
-# The LQ humans build on HumanModel above, hence the late import.
-from hri_games.agents.human_lq import LQOptimalHuman, NoisyRationalHuman  # noqa: E402
-
-register_human("passive", PassiveHuman)
-register_human("corrective", CorrectiveHuman)
-register_human("lq_optimal", LQOptimalHuman)
-register_human("noisy_rational", NoisyRationalHuman)

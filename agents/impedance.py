@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from hri_games._validation import as_vector, check_positive_scalar
-from hri_games.agents.base import Agent, register_robot
+from hri_games.agents.base import Agent
 from hri_games.interface import MAX_ROBOT_FORCE, STIFFNESS_RANGE, stiffness_to_action
 
 __all__ = ["FixedImpedance", "HandGuiding", "impedance_force"]
@@ -230,17 +230,11 @@ class HandGuiding(_ImpedanceRobot):
         return self._action(obs, self._stiffness)
 
 
-def _stiff(*, damping=0.0, action_mode: str = "stiffness", dt: float = 1e-3, m: int = 2):
+def stiff(*, damping=0.0, action_mode: str = "stiffness", dt: float = 1e-3, m: int = 2):
     """Preset: the paper's comparison, fixed 300 N/m (Section IV, "impedance control")."""
     return FixedImpedance(stiffness=300.0, damping=damping, action_mode=action_mode, dt=dt, m=m)
 
 
-def _compliant(*, damping=0.0, action_mode: str = "stiffness", dt: float = 1e-3, m: int = 2):
+def compliant(*, damping=0.0, action_mode: str = "stiffness", dt: float = 1e-3, m: int = 2):
     """Preset: a compliant fixed impedance, 50 N/m (easy to move, slow to track)."""
     return FixedImpedance(stiffness=50.0, damping=damping, action_mode=action_mode, dt=dt, m=m)
-
-
-register_robot("fixed_impedance", FixedImpedance)
-register_robot("stiff", _stiff)
-register_robot("compliant", _compliant)
-register_robot("hand_guiding", HandGuiding)

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hri_games.agents.base import register_human, register_robot
+from hri_games.agents.hyperparams import sb3_algorithm
 from hri_games.interface import STIFFNESS_RANGE, ObservationLayout, stiffness_to_action
 
 __all__ = ["ACTION_TRANSFORMS", "SHIPPED", "LearnedAgent", "apply_action_transform", "load",
@@ -59,15 +59,6 @@ def apply_action_transform(action, transform: dict | None) -> np.ndarray:
     low, high = float(transform["low"]), float(transform["high"])
     stiffness = low * (high / low) ** ((np.clip(a, -1.0, 1.0) + 1.0) / 2.0)
     return stiffness_to_action(stiffness)
-
-
-def _algorithm(name: str):
-    import stable_baselines3 as sb3
-
-    table = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
-    if name not in table:
-        raise ValueError(f"checkpoint algo must be one of {sorted(table)}, got {name!r}")
-    return table[name]
 
 
 def _float64_layers(model, algo: str) -> dict:
@@ -107,7 +98,7 @@ class LearnedAgent:
 
     Args:
         model: a loaded SB3 ``BaseAlgorithm``.
-        config: the checkpoint's JSON config (see :mod:`hri_games.agents.training`).
+        config: the checkpoint's JSON config (see :mod:`hri_games.agents.checkpoint_config`).
         dt: control period in s; default: the period the policy was trained at.
         m: number of axes (the shipped policies are planar, m = 2).
     """
@@ -247,7 +238,7 @@ def load(path: str | Path, *, dt: float | None = None, m: int = 2) -> LearnedAge
         if not p.is_file():
             raise FileNotFoundError(f"checkpoint file {p} not found")
     config = json.loads(config_path.read_text())
-    model = _algorithm(config["algo"]).load(model_path, device="cpu")
+    model = sb3_algorithm(config["algo"]).load(model_path, device="cpu")
     return LearnedAgent(model, config, dt=dt, m=m)
 
 
@@ -264,18 +255,14 @@ def load_shipped(name: str, *, dt: float | None = None, m: int = 2) -> LearnedAg
         if not model_path.is_file():
             raise FileNotFoundError(f"shipped checkpoint {stem}.zip is missing from the package")
         config = json.loads(Path(config_path).read_text())
-        model = _algorithm(config["algo"]).load(model_path, device="cpu")
+        model = sb3_algorithm(config["algo"]).load(model_path, device="cpu")
     return LearnedAgent(model, config, dt=dt, m=m)
 
 
-def _factory(name: str):
+def shipped_factory(name: str):
     def make(*, dt: float | None = None, m: int = 2) -> LearnedAgent:
         return load_shipped(name, dt=dt, m=m)
 
     make.__name__ = make.__qualname__ = f"make_{name}"
     make.__doc__ = f"The shipped {name!r} checkpoint as an agent (see load_shipped)."
     return make
-
-
-for _name, (_role, _stem) in SHIPPED.items():
-    (register_robot if _role == "robot" else register_human)(_name, _factory(_name))

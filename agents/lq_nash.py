@@ -39,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from hri_games._validation import check_positive_scalar
-from hri_games.agents.base import Agent, register_robot
+from hri_games.agents.base import Agent
 from hri_games.cost import QuadraticCost
 from hri_games.games import (
     coassembly_game,
@@ -168,6 +168,3 @@ class LQNashRobot(Agent):
     def _act(self, obs: np.ndarray) -> np.ndarray:
         u = -self.error(obs) @ self._K.T
         return np.clip(u / MAX_ROBOT_FORCE, -1.0, 1.0)  # documented saturation at 100 N
-
-
-register_robot("lq_nash", LQNashRobot)

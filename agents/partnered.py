@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hri_games.agents.base import make_human, make_robot
+from hri_games.agents.registry import make_human, make_robot
 from hri_games.envs.coassembly import CoAssemblyEnv
 from hri_games.envs.vector import CoAssemblyVectorEnv
 from hri_games.envs.views import SingleAgentView

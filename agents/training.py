@@ -10,10 +10,10 @@ Python API (the shipped PPO robot; its exact command is in ``agents/checkpoints/
 
 Command line: ``hri-games train --help`` (:func:`main`).
 
-Every run writes ``<out>.zip`` (the SB3 model) and ``<out>.json``: algorithm, hyperparameters,
-env id and kwargs, partner population, seed, reward shaping and action parametrisation,
-observation-normalisation statistics, evaluations, wall time, library versions, git commit and
-the equivalent command line; :mod:`hri_games.agents.learned` loads the pair.
+Every run writes ``<out>.zip`` (the SB3 model) and ``<out>.json``
+(:mod:`hri_games.agents.checkpoint_config`); :mod:`hri_games.agents.learned` loads the pair.
+Partners and training wrappers: :mod:`hri_games.agents.populations`; the native vector env as an
+SB3 ``VecEnv``: :mod:`hri_games.agents.sb3_vec_env`.
 
 What the learner sees, beyond the paper's task (each a documented choice, saved in the config):
 
@@ -35,10 +35,7 @@ the code here uses only the generators it is given.
 
 from __future__ import annotations
 
-import argparse
 import copy
-import json
-import shlex
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,222 +44,25 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from hri_games.agents.hyperparams import ALGORITHMS, get_hyperparams
-from hri_games.agents.learned import apply_action_transform
+from hri_games.agents.checkpoint_config import (
+    checkpoint_config,
+    learner_of,
+    save_checkpoint,
+    train_command,
+)
+from hri_games.agents.hyperparams import get_hyperparams, sb3_algorithm
+from hri_games.agents.populations import HumanPopulationEnv, population_spec, wrap_for_training
 
 __all__ = [
     "EVAL_SEED_OFFSET",
-    "POPULATIONS",
     "VEC_ENVS",
-    "HumanPopulationEnv",
-    "PolicyAction",
-    "TerminationPenalty",
     "TrainResult",
-    "as_sb3_vec_env",
-    "main",
     "make_training_env",
-    "population_spec",
-    "provenance",
     "train",
-    "wrap_for_training",
 ]
 
 VEC_ENVS = ("dummy", "subproc", "native")
 EVAL_SEED_OFFSET = 1_000_000  # evaluation envs never share a seed stream with training envs
-
-
-# A population: members ``{"weight": w, "env_kwargs": {...}}``, each a view of ``env_id`` built
-# with these kwargs on top of the run's. The robot view draws the corrective human's stiffness
-# K_h per episode itself (``human_stiffness_range``) and, with ``randomize`` (its default), a
-# random scenario variant (via points, durations, the human's target, start and hold times).
-# Passive humans never intervene, so they go with case 1 (their intent x_h equals x_d).
-POPULATIONS: dict[str, list[dict]] = {
-    "default": [
-        {
-            "weight": 0.75,
-            "env_kwargs": {"human": "corrective", "human_stiffness_range": [150.0, 800.0],
-                           "scenario": "case2", "randomize": True},
-        },
-        {
-            "weight": 0.25,
-            "env_kwargs": {"human": "passive", "scenario": "case1", "randomize": True},
-        },
-    ],
-}  # fmt: skip
-
-
-def population_spec(population: str | list) -> list[dict]:
-    """A validated member list (a JSON-clean deep copy) for a population name or list."""
-    if isinstance(population, str):
-        if population not in POPULATIONS:
-            raise ValueError(f"population must be one of {sorted(POPULATIONS)}, got {population!r}")
-        population = POPULATIONS[population]
-    if not isinstance(population, (list, tuple)) or not population:
-        raise TypeError(f"population must be a name or a non-empty list, got {population!r}")
-    spec = json.loads(json.dumps(list(population)))
-    for i, member in enumerate(spec):
-        if not isinstance(member, dict) or set(member) - {"weight", "env_kwargs"}:
-            raise ValueError(f"population[{i}] must be {{'weight': w, 'env_kwargs': {{...}}}}")
-        if not float(member.setdefault("weight", 1.0)) > 0.0:
-            raise ValueError(f"population[{i}].weight must be > 0, got {member['weight']}")
-        member.setdefault("env_kwargs", {})
-    return spec
-
-
-class HumanPopulationEnv(gym.Env):
-    """A mixture of views: each ``reset`` draws a member (with this env's generator) and resets
-    its env. Members are built once; a member's env is seeded from this env's generator the first
-    time it is used after a seeded ``reset`` and continues its own streams afterwards, so the
-    mixture is deterministic under ``reset(seed=...)``. Picklable (SubprocVecEnv).
-
-    ``info`` of ``reset`` gains ``"member"`` (the index of this episode's member).
-    """
-
-    def __init__(self, env_id: str, env_kwargs: dict | None, population: str | list) -> None:
-        self.population = population_spec(population)
-        weights = np.array([m["weight"] for m in self.population], dtype=float)
-        self._p = weights / weights.sum()
-        base = dict(env_kwargs or {})
-        self._envs = [
-            gym.make(env_id, disable_env_checker=True, **{**base, **m["env_kwargs"]})
-            for m in self.population
-        ]
-        first = self._envs[0]
-        for i, env in enumerate(self._envs[1:], 1):
-            if env.observation_space != first.observation_space or (
-                env.action_space != first.action_space
-            ):
-                raise ValueError(f"population[{i}] has other spaces than population[0]")
-        self.observation_space, self.action_space = first.observation_space, first.action_space
-        self.metadata, self.render_mode = first.metadata, first.render_mode
-        self._seeded = [False] * len(self._envs)
-        self._env = first
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        if seed is not None:
-            self._seeded = [False] * len(self._envs)
-        index = int(self.np_random.choice(len(self._envs), p=self._p))
-        inner_seed = None
-        if not self._seeded[index]:
-            inner_seed, self._seeded[index] = int(self.np_random.integers(2**31 - 1)), True
-        self._env = self._envs[index]
-        obs, info = self._env.reset(seed=inner_seed, options=options)
-        return obs, {**info, "member": index}
-
-    def step(self, action):
-        return self._env.step(action)
-
-    def close(self) -> None:
-        for env in self._envs:
-            env.close()
-
-
-class PolicyAction(gym.ActionWrapper):
-    """The policy acts through ``learned.apply_action_transform`` (e.g. log stiffness)."""
-
-    def __init__(self, env: gym.Env, transform: dict) -> None:
-        super().__init__(env)
-        self.transform = transform
-        apply_action_transform(np.zeros(env.action_space.shape), transform)  # validates
-
-    def action(self, action):
-        return apply_action_transform(action, self.transform)
-
-
-def wrap_for_training(
-    env: gym.Env, termination_penalty: float = 0.0, action_transform: dict | None = None
-) -> gym.Env:
-    """``PolicyAction`` if ``action_transform``, then ``TerminationPenalty`` if the penalty > 0."""
-    if action_transform is not None:
-        env = PolicyAction(env, action_transform)
-    if termination_penalty:
-        env = TerminationPenalty(env, termination_penalty)
-    return env
-
-
-class TerminationPenalty(gym.Wrapper):
-    """Training-only reward shaping (not in the paper): ``-penalty`` on a safety termination.
-
-    The rewards are negative costs, so without it ending an episode early (a force spike over
-    the scenario's force limit) is a way to stop paying; a penalty of 10 makes it the worst
-    outcome (on the default population an episode costs about 2 under the 300 N/m impedance,
-    about 9 under uniformly random stiffness).
-    """
-
-    def __init__(self, env: gym.Env, penalty: float) -> None:
-        super().__init__(env)
-        self.penalty = float(penalty)
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return obs, reward - self.penalty * bool(terminated), terminated, truncated, info
-
-
-def as_sb3_vec_env(venv, termination_penalty: float = 0.0, action_transform: dict | None = None):
-    """An SB3 ``VecEnv`` over a ``gymnasium.vector.VectorEnv`` with same-step autoreset (SB3's
-    convention: the step that ends an episode returns the reset observation, the last one in
-    ``info["terminal_observation"]``); ``seed(s)`` then seeds sub-env ``i`` with ``s + i``.
-    ``termination_penalty`` and ``action_transform`` as :func:`wrap_for_training`."""
-    return _vector_env_adapter()(venv, termination_penalty, action_transform)
-
-
-def _vector_env_adapter():
-    from gymnasium.vector import AutoresetMode
-    from stable_baselines3.common.vec_env import VecEnv
-
-    class _Adapter(VecEnv):
-        def __init__(self, venv, termination_penalty: float, action_transform) -> None:
-            mode = venv.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
-            if mode != AutoresetMode.SAME_STEP:
-                raise ValueError(
-                    f"vec_env='native' needs a vector env with same-step autoreset (SB3 stores "
-                    f"the reset observation with the final step), got {mode!r}: next-step "
-                    "autoreset would feed SB3 one bogus transition per episode; use "
-                    "vec_env='dummy' or 'subproc'"
-                )
-            self.venv, self.penalty = venv, float(termination_penalty)
-            self.transform = action_transform
-            self.render_mode = None
-            super().__init__(venv.num_envs, venv.single_observation_space,
-                             venv.single_action_space)  # fmt: skip
-
-        def reset(self):
-            seed = None if self._seeds[0] is None else [int(s) for s in self._seeds]
-            obs, _ = self.venv.reset(seed=seed)
-            self._reset_seeds()
-            self._reset_options()
-            return obs
-
-        def step_async(self, actions) -> None:
-            self._actions = apply_action_transform(actions, self.transform)
-
-        def step_wait(self):
-            obs, reward, terminated, truncated, info = self.venv.step(self._actions)
-            dones = np.asarray(terminated) | np.asarray(truncated)
-            infos = [{"TimeLimit.truncated": bool(tr and not te)}
-                     for te, tr in zip(terminated, truncated, strict=True)]  # fmt: skip
-            for i in np.flatnonzero(dones):
-                infos[i]["terminal_observation"] = info["final_obs"][i]
-            reward = np.asarray(reward, dtype=np.float32) - self.penalty * np.asarray(terminated)
-            return obs, reward.astype(np.float32), dones, infos
-
-        def close(self) -> None:
-            self.venv.close()
-
-        def get_attr(self, attr_name, indices=None):
-            return [getattr(self, attr_name, None)] * len(self._get_indices(indices))
-
-        def set_attr(self, attr_name, value, indices=None) -> None:
-            setattr(self, attr_name, value)
-
-        def env_method(self, method_name, *args, indices=None, **kwargs):
-            raise NotImplementedError(f"env_method({method_name!r}) on a native vector env")
-
-        def env_is_wrapped(self, wrapper_class, indices=None):
-            return [False] * len(self._get_indices(indices))
-
-    return _Adapter
 
 
 @dataclass
@@ -275,14 +75,6 @@ class TrainResult:
     vec_normalize: Any
     model_path: Path | None
     config_path: Path | None
-
-
-def _algorithm(algo: str):
-    import stable_baselines3 as sb3
-
-    if algo not in ALGORITHMS:
-        raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, got {algo!r}")
-    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
 
 
 def make_training_env(
@@ -305,6 +97,8 @@ def make_training_env(
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
+    from hri_games.agents.sb3_vec_env import SB3VectorEnv  # imports SB3 (and torch)
+
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
     if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
@@ -318,7 +112,7 @@ def make_training_env(
             )
         venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                             **env_kwargs)  # fmt: skip
-        adapter = as_sb3_vec_env(venv, termination_penalty, action_transform)
+        adapter = SB3VectorEnv(venv, termination_penalty, action_transform)
         adapter.seed(seed)
         return VecMonitor(adapter)
     factory, kwargs = env_id, env_kwargs
@@ -466,7 +260,7 @@ def train(
     """
     from stable_baselines3.common.vec_env import VecNormalize
 
-    algorithm = _algorithm(algo)
+    algorithm = sb3_algorithm(algo)
     _check_tensorboard(tensorboard_log)
     if (
         isinstance(total_timesteps, bool)
@@ -483,7 +277,7 @@ def train(
         "population": None if population is None else population_spec(population),
         "termination_penalty": float(termination_penalty), "action_transform": action_transform,
     }  # fmt: skip
-    learner = _learner(run)
+    learner = learner_of(run)
     if action_transform is not None and (learner["role"], learner["action_mode"]) != (
         "robot", "stiffness",
     ):  # fmt: skip
@@ -514,172 +308,14 @@ def train(
     start = time.perf_counter()
     model.learn(total_timesteps=total_timesteps, callback=callbacks or None)
     wall_time = time.perf_counter() - start
-    saved = _config(run, learner, config, env, wall_time, history if eval_freq > 0 else None)
-    saved["command"] = _command(run, population, hyperparams, out)
+    saved = checkpoint_config(
+        run, learner, config, env, wall_time, history if eval_freq > 0 else None
+    )
+    saved["command"] = train_command(run, population, hyperparams, out)
     for e in (env, eval_env):
         if e is not None:
             e.close()
     model_path = config_path = None
     if out is not None:
-        model_path, config_path = _save(model, saved, Path(out))
+        model_path, config_path = save_checkpoint(model, saved, Path(out))
     return TrainResult(model, saved, env, model_path, config_path)
-
-
-def provenance() -> dict:
-    """Library versions and the git commit of the source tree (None for an installed copy or
-    outside a checkout)."""
-    import platform
-    import subprocess
-    from importlib import metadata
-
-    versions = {"python": platform.python_version()}
-    for dist in ("hri-games", "numpy", "scipy", "gymnasium", "stable-baselines3", "torch"):
-        try:
-            versions[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            versions[dist] = None
-    root = Path(__file__).resolve().parents[1]  # the source tree, if this is one
-    commit, dirty = None, None
-    if not (root / "pyproject.toml").is_file():  # an installed copy: no commit to report
-        return {"versions": versions, "git_commit": commit, "git_dirty": dirty}
-    try:
-        git = ["git", "-C", str(root)]
-        commit = subprocess.run(
-            [*git, "rev-parse", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-        status = subprocess.run(
-            [*git, "status", "--porcelain"], capture_output=True, text=True, check=True
-        ).stdout
-        dirty = bool(status.strip())
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    return {"versions": versions, "git_commit": commit, "git_dirty": dirty}
-
-
-def _learner(run: dict) -> dict:
-    """Role, action mode and control period of the learner, read from one env of the run."""
-    kwargs = run["env_kwargs"]
-    if run["population"]:
-        kwargs = {**kwargs, **run["population"][0]["env_kwargs"]}
-    env = gym.make(run["env_id"], disable_env_checker=True, **kwargs)
-    try:
-        view = env.unwrapped  # a SingleAgentView: .agent and the ParallelEnv's .config
-        config = view.env.config
-        return {
-            "role": view.agent,
-            "action_mode": getattr(config, f"{view.agent}_action"),
-            "control_dt": float(config.control_dt),
-        }
-    finally:
-        env.close()
-
-
-def _config(
-    run: dict, learner: dict, hyperparams: dict, env, wall_time: float, evaluations
-) -> dict:
-    """The JSON saved next to the model: everything needed to rebuild, run and audit it."""
-    rms = env.obs_rms
-    return {
-        **run,
-        **learner,
-        "hyperparams": hyperparams,
-        "observation_normalization": {
-            "mean": rms.mean.tolist(),
-            "var": rms.var.tolist(),
-            "epsilon": float(env.epsilon),
-            "clip": float(env.clip_obs),
-        },
-        "evaluations": evaluations,
-        "wall_time_s": wall_time,
-        "provenance": provenance(),
-    }
-
-
-def _save(model, config: dict, out: Path) -> tuple[Path, Path]:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    model_path = out.with_suffix(".zip")
-    config_path = out.with_suffix(".json")
-    model.save(model_path)
-    config_path.write_text(json.dumps(config, indent=2, sort_keys=True) + "\n")
-    return model_path, config_path
-
-
-def _command(run: dict, population, hyperparams, out) -> str:
-    """The ``hri-games train`` command line equivalent to this call."""
-    args = ["hri-games", "train", "--algo", run["algo"], "--env", run["env_id"]]
-    if run["env_kwargs"]:
-        args += ["--env-kwargs", json.dumps(run["env_kwargs"], sort_keys=True)]
-    args += ["--timesteps", str(run["total_timesteps"]), "--seed", str(run["seed"])]
-    args += ["--n-envs", str(run["n_envs"]), "--vec-env", run["vec_env"]]
-    args += ["--eval-freq", str(run["eval_freq"]), "--eval-episodes", str(run["n_eval_episodes"])]
-    if population is not None:
-        args += ["--population", population if isinstance(population, str) else
-                 json.dumps(population)]  # fmt: skip
-    if run["termination_penalty"]:
-        args += ["--termination-penalty", repr(run["termination_penalty"])]
-    if run["action_transform"]:
-        args += ["--action-transform", json.dumps(run["action_transform"], sort_keys=True)]
-    if hyperparams:
-        args += ["--hyperparams", json.dumps(hyperparams, sort_keys=True)]
-    if out is not None:
-        args += ["--out", str(out)]
-    return shlex.join(args)
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="hri-games train", description="Train an SB3 baseline on a CoAssembly view."
-    )
-    p.add_argument("--algo", choices=sorted(ALGORITHMS), required=True)
-    p.add_argument("--env", default="hri_games/CoAssemblyRobot-v0", help="Gymnasium env id")
-    p.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of env kwargs")
-    p.add_argument("--timesteps", type=int, default=100_000)
-    p.add_argument("--seed", type=int, help="default: a fresh seed, recorded in the config")
-    p.add_argument("--n-envs", type=int, default=1)
-    p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy")
-    p.add_argument("--eval-freq", type=int, default=0, help="env steps between evaluations")
-    p.add_argument("--eval-episodes", type=int, default=5)
-    p.add_argument(
-        "--population",
-        default=None,
-        help=f"human population: one of {sorted(POPULATIONS)} or a JSON member list",
-    )
-    p.add_argument("--termination-penalty", type=float, default=0.0,
-                   help="training reward -penalty on a safety termination")  # fmt: skip
-    p.add_argument("--action-transform", type=json.loads, default=None,
-                   help='JSON, e.g. {"name": "log_stiffness", "low": 10, "high": 3e3}')  # fmt: skip
-    p.add_argument("--hyperparams", type=json.loads, default=None, help="JSON overrides")
-    p.add_argument("--tensorboard-log", default=None)
-    p.add_argument("--out", default=None, help="path prefix for <out>.zip and <out>.json")
-    p.add_argument("--torch-threads", type=int, default=1)
-    p.add_argument("--no-progress-bar", action="store_true")
-    p.add_argument("--verbose", type=int, default=0)
-    return p
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``hri-games train``: parse ``argv``, train, print where the checkpoint went."""
-    import torch
-
-    args = _parser().parse_args(argv)
-    torch.set_num_threads(args.torch_threads)
-    population = args.population
-    if population is not None and population.lstrip().startswith("["):
-        population = json.loads(population)
-    result = train(
-        args.algo, args.env, args.env_kwargs, args.timesteps, args.seed, args.n_envs,
-        args.vec_env, args.eval_freq, args.tensorboard_log, args.out,
-        population=population, termination_penalty=args.termination_penalty,
-        action_transform=args.action_transform,
-        hyperparams=args.hyperparams,
-        n_eval_episodes=args.eval_episodes, progress_bar=not args.no_progress_bar,
-        verbose=args.verbose,
-    )  # fmt: skip
-    summary = {"wall_time_s": round(result.config["wall_time_s"], 1)}
-    if result.config["evaluations"]:
-        summary["last_eval_mean_return"] = result.config["evaluations"]["mean_return"][-1]
-    if result.model_path is not None:
-        summary["model"] = str(result.model_path)
-        summary["config"] = str(result.config_path)
-    print(json.dumps(summary))
-    return 0

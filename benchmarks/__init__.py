@@ -1,6 +1,6 @@
 """The benchmark: a grid of episodes, tidy records, metrics, comparison tables, report, figures.
 
-``hri-games bench`` (:mod:`hri_games.cli`) is the front door; in Python::
+``hri-games bench`` (:mod:`hri_games.benchmarks.cli`) is the front door; in Python::
 
     from hri_games.benchmarks.spec import load_suite
     from hri_games.benchmarks.runner import run_suite

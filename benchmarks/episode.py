@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from hri_games.agents.base import make_human, make_robot
+from hri_games.agents.registry import make_human, make_robot
 from hri_games.benchmarks.agent_metrics import agent_metrics
 from hri_games.benchmarks.metrics import episode_metrics
 from hri_games.benchmarks.series import TimeSeries

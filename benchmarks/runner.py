@@ -22,6 +22,7 @@ from hri_games.benchmarks import store
 from hri_games.benchmarks.episode import build_agents, run_episode
 from hri_games.benchmarks.executors import Executor, make_executor
 from hri_games.benchmarks.spec import Cell, SpecError, Suite
+from hri_games.provenance import provenance
 
 __all__ = ["RunResult", "cell_columns", "run_cell", "run_suite"]
 
@@ -90,8 +91,7 @@ def run_cell(task: _Task) -> dict[str, Any]:
 def _provenance(cell: Cell) -> dict[str, Any]:
     return {
         "config_hash": cell.cell_id,
-        "git_commit": store.git_commit(),
-        "versions": store.package_versions(),
+        **provenance(),
     }
 
 
@@ -188,8 +188,7 @@ def _manifest(suite: Suite, command: str) -> str:
             "seeds": list(suite.seeds),
             "cells": len(suite.cells),
             "command": command,
-            "git_commit": store.git_commit(),
-            "versions": store.package_versions(),
+            **provenance(),
             "spec": suite.spec,
         },
         indent=2,

@@ -34,17 +34,15 @@ robot share the env's noise (common random numbers), so robots are compared on e
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import importlib.resources
-import json
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from hri_games.scenarios import Intervention, Scenario, get_scenario
+from hri_games.benchmarks.cells import Cell, SpecError, canonical
+from hri_games.benchmarks.spec_blocks import expand_block
+from hri_games.envs.backends import BACKENDS
 
 try:  # Python >= 3.11
     import tomllib
@@ -53,7 +51,6 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli ba
 
 __all__ = ["BACKENDS", "Cell", "SpecError", "Suite", "list_suites", "load_suite", "parse_seeds"]
 
-BACKENDS = ("point", "kuka")
 _TOP_KEYS = {"name", "description", "seeds", "control_dt", "timeseries", "report", "cells"}
 _BLOCK_KEYS = {
     "scenario",
@@ -69,126 +66,6 @@ _BLOCK_KEYS = {
 }
 _REPORTS = ("paper", "robustness")
 _GRID_PREFIXES = ("env", "robot", "human", "scenario")
-
-
-class SpecError(ValueError):
-    """A benchmark spec is malformed; the message says where and lists the valid choices."""
-
-
-def _canonical(value: Any) -> Any:
-    """JSON-ready, order-independent form (tuples -> lists, numpy scalars -> Python)."""
-    if isinstance(value, Mapping):
-        return {str(k): _canonical(v) for k, v in sorted(value.items())}
-    if isinstance(value, list | tuple | np.ndarray):
-        return [_canonical(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def config_hash(config: Mapping) -> str:
-    """First 16 hex digits of the SHA-256 of the canonical JSON of ``config``."""
-    text = json.dumps(_canonical(config), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One episode to run: scenario x backend x robot x human x per-cell kwargs x seed."""
-
-    suite: str
-    scenario: str  # label
-    scenario_base: str
-    scenario_changes: Mapping[str, Any]
-    backend: str
-    robot: str  # label
-    robot_name: str
-    robot_kwargs: Mapping[str, Any]
-    human: str  # label
-    human_name: str
-    human_kwargs: Mapping[str, Any]
-    env_kwargs: Mapping[str, Any]
-    control_dt: float
-    seed: int
-    swept: tuple[str, ...] = ()  # grid keys, e.g. "env.force_noise_std"
-    timeseries: bool = True
-
-    def config(self) -> dict[str, Any]:
-        """Everything that determines the episode (not the suite's name, not the storage)."""
-        return _canonical(
-            {
-                "scenario": self.scenario_base,
-                "scenario_changes": dict(self.scenario_changes),
-                "backend": self.backend,
-                "robot": self.robot_name,
-                "robot_kwargs": dict(self.robot_kwargs),
-                "human": self.human_name,
-                "human_kwargs": dict(self.human_kwargs),
-                "env_kwargs": dict(self.env_kwargs),
-                "control_dt": self.control_dt,
-                "seed": self.seed,
-            }
-        )
-
-    @property
-    def cell_id(self) -> str:
-        """Config hash: equal configs share an id (and a result file) across suites."""
-        return config_hash(self.config())
-
-    def sub_seeds(self) -> dict[str, int]:
-        """``SeedSequence(seed).spawn(3)`` -> integer seeds for env, robot and human."""
-        children = np.random.SeedSequence(self.seed).spawn(3)
-        return {
-            who: int(child.generate_state(1, dtype=np.uint32)[0])
-            for who, child in zip(("env", "robot", "human"), children, strict=True)
-        }
-
-    def build_scenario(self) -> str | Scenario:
-        """The env's ``scenario`` argument: the name, or the changed Scenario."""
-        if not self.scenario_changes:
-            return self.scenario_base
-        return apply_scenario_changes(get_scenario(self.scenario_base), self.scenario_changes)
-
-    def swept_values(self) -> dict[str, Any]:
-        """The grid parameters of this cell, ``{"env.force_noise_std": 0.3, ...}``."""
-        tables = {
-            "env": self.env_kwargs,
-            "robot": self.robot_kwargs,
-            "human": self.human_kwargs,
-            "scenario": self.scenario_changes,
-        }
-        out = {}
-        for key in self.swept:
-            prefix, name = key.split(".", 1)
-            out[key] = tables[prefix][name]
-        return out
-
-
-def apply_scenario_changes(base: Scenario, changes: Mapping[str, Any]) -> Scenario:
-    """``base`` with Scenario fields and ``intervention.<field>`` entries replaced."""
-    scenario_fields = {f.name for f in dataclasses.fields(Scenario)}
-    iv_fields = {f.name for f in dataclasses.fields(Intervention)}
-    top, iv = {}, {}
-    for key, value in changes.items():
-        value = tuple(value) if isinstance(value, list) else value
-        if key.startswith("intervention."):
-            if key[13:] not in iv_fields:
-                raise SpecError(
-                    f"unknown scenario change {key!r}; intervention fields: {sorted(iv_fields)}"
-                )
-            iv[key[13:]] = value
-        elif key in scenario_fields - {"intervention"}:
-            top[key] = tuple(map(tuple, value)) if key == "via_points" else value
-        else:
-            raise SpecError(
-                f"unknown scenario change {key!r}; valid: {sorted(scenario_fields)} or "
-                f"intervention.<{'|'.join(sorted(iv_fields))}>"
-            )
-    if iv:
-        if base.intervention is None:
-            raise SpecError(f"scenario {base.name!r} has no intervention to change ({sorted(iv)})")
-        top["intervention"] = dataclasses.replace(base.intervention, **iv)
-    return base.with_changes(**top)
 
 
 @dataclass(frozen=True)
@@ -308,8 +185,6 @@ def _check_dt(value, where: str) -> float:
 
 def parse_spec(data: Mapping[str, Any], *, source: str = "<spec>") -> Suite:
     """Validate a spec dict (as read from TOML) and expand it into cells."""
-    from hri_games.benchmarks.spec_blocks import expand_block  # small module of its own
-
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise SpecError(f"{source}: unknown key(s) {unknown}; valid keys: {sorted(_TOP_KEYS)}")
@@ -362,5 +237,5 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<spec>") -> Suite:
         report=report,
         timeseries=timeseries,
         source=source,
-        spec=_canonical(dict(data)),
+        spec=canonical(dict(data)),
     )

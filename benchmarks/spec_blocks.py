@@ -6,7 +6,9 @@ import itertools
 from collections.abc import Mapping
 from typing import Any
 
-from hri_games.benchmarks.spec import BACKENDS, SpecError, apply_scenario_changes
+from hri_games.agents.registry import HUMANS, ROBOTS
+from hri_games.benchmarks.cells import SpecError, apply_scenario_changes
+from hri_games.envs.backends import BACKENDS
 from hri_games.scenarios import SCENARIOS
 
 __all__ = ["RUNNER_ENV_KWARGS", "expand_block"]
@@ -30,9 +32,6 @@ def _label(base: str, kwargs: Mapping[str, Any]) -> str:
 
 
 def _registry(kind: str) -> dict:
-    import hri_games.agents  # noqa: F401 - importing registers the built-in agents
-    from hri_games.agents.base import HUMANS, ROBOTS
-
     return ROBOTS if kind == "robot" else HUMANS
 
 

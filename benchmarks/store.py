@@ -8,9 +8,9 @@ Layout of an output folder::
     <out>/records.jsonl           the same rows as JSON lines
     <out>/manifest.json           the suite, the command, provenance
 
-Provenance (in every record): ``git_commit`` (of the package's source tree, else "unknown"),
-``versions`` (python and the packages the results depend on), ``config_hash`` (= ``cell_id``,
-the hash of everything that determines the episode) and the seeds.
+Provenance (in every record): ``git_commit`` and ``versions`` from :mod:`hri_games.provenance`
+(``"unknown"`` where not known), ``config_hash`` (= ``cell_id``, the hash of everything that
+determines the episode) and the seeds.
 """
 
 from __future__ import annotations
@@ -20,35 +20,18 @@ import io
 import json
 import math
 import os
-import platform
-import subprocess
 import tempfile
 from collections.abc import Iterable
-from functools import cache
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
-    "git_commit",
-    "package_versions",
     "read_cell",
     "records_to_csv",
     "write_cell",
 ]
-
-_PACKAGES = (
-    "hri-games",
-    "numpy",
-    "scipy",
-    "gymnasium",
-    "pettingzoo",
-    "pybullet",
-    "stable-baselines3",
-    "torch",
-)
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
@@ -158,39 +141,3 @@ def read_records(path: str | Path) -> list[dict[str, Any]]:
     if path.is_dir():
         path = path / "records.jsonl"
     return [from_json(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
-
-
-@cache
-def git_commit() -> str:
-    """HEAD of the git checkout the package is imported from (``+dirty`` if modified)."""
-    root = Path(__file__).resolve().parent.parent
-    try:
-        head = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return f"{head}+dirty" if dirty else (head or "unknown")
-
-
-@cache
-def package_versions() -> dict[str, str]:
-    """Python and the installed versions of the packages results depend on."""
-    out = {"python": platform.python_version()}
-    for name in _PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out

@@ -15,7 +15,7 @@ import copy
 
 from hri_games.agents.hyperparams import ppo, sac, td3
 
-__all__ = ["ALGORITHMS", "get_hyperparams"]
+__all__ = ["ALGORITHMS", "get_hyperparams", "sb3_algorithm"]
 
 ALGORITHMS: dict[str, dict] = {
     "ppo": ppo.HYPERPARAMS,
@@ -24,8 +24,20 @@ ALGORITHMS: dict[str, dict] = {
 }
 
 
-def get_hyperparams(algo: str) -> dict:
-    """A deep copy of the defaults of ``algo`` ("ppo", "sac" or "td3")."""
+def _check(algo: str) -> None:
     if algo not in ALGORITHMS:
         raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, got {algo!r}")
+
+
+def get_hyperparams(algo: str) -> dict:
+    """A deep copy of the defaults of ``algo`` ("ppo", "sac" or "td3")."""
+    _check(algo)
     return copy.deepcopy(ALGORITHMS[algo])
+
+
+def sb3_algorithm(algo: str) -> type:
+    """The stable-baselines3 class of ``algo``: its name upper-cased (``"ppo"`` -> ``sb3.PPO``)."""
+    import stable_baselines3 as sb3  # torch is imported only when an algorithm is needed
+
+    _check(algo)
+    return getattr(sb3, algo.upper())

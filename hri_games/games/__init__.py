@@ -41,6 +41,7 @@ from hri_games.games.coassembly import coassembly_game, reference_tracking_game
 from hri_games.games.continuous import (
     LQGame,
     best_response,
+    discretize_lq_game,
     exploitability,
     lq_nash,
     policy_cost,
@@ -55,7 +56,6 @@ from hri_games.games.discrete import (
     discrete_policy_cost,
     discrete_policy_value_matrices,
     discrete_team_optimum,
-    discretize_lq_game,
 )
 
 __all__ = [

@@ -1,9 +1,9 @@
-"""Shared pieces of the LQ games: results, errors, helpers and the two-player base class."""
+"""Shared pieces of the LQ games: helpers and the two-player base class (results and errors:
+:mod:`._solutions`)."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import (
@@ -16,56 +16,26 @@ from hri_games._validation import (
     as_vector,
     check_positive_scalar,
 )
+from hri_games.games._newton import _newton_nash
+from hri_games.games._solutions import (
+    BestResponse,
+    NashNotFoundError,
+    NashSolution,
+    NoStabilisingSolutionError,
+    TeamSolution,
+)
+
+__all__ = [
+    "BestResponse",
+    "NashNotFoundError",
+    "NashSolution",
+    "NoStabilisingSolutionError",
+    "TeamSolution",
+    "spectral_abscissa",
+    "spectral_radius",
+]
 
 _RANK_RTOL = 1e-10  # relative singular-value threshold of the PBH stabilisability test
-_COMPLEX_STEP = 1e-30  # complex-step size: no subtractive cancellation, so it can be tiny
-
-
-class NoStabilisingSolutionError(ValueError):
-    """A Riccati equation has no stabilising solution (the data are not stabilisable)."""
-
-
-class NashNotFoundError(NoStabilisingSolutionError):
-    """The coupled Riccati equations gave no stabilising feedback Nash equilibrium."""
-
-
-@dataclass(frozen=True)
-class TeamSolution:
-    """Team (coordination) optimum: common value ``x' P x``, gains ``u_i = -K_i x``."""
-
-    P: np.ndarray
-    K1: np.ndarray
-    K2: np.ndarray
-
-
-@dataclass(frozen=True)
-class BestResponse:
-    """One player's optimal gain ``K`` against a fixed partner, and its value matrix ``P``."""
-
-    K: np.ndarray
-    P: np.ndarray
-
-
-@dataclass(frozen=True)
-class NashSolution:
-    """Feedback Nash equilibrium: values ``x' P_i x``, gains ``u_i = -K_i x``.
-
-    ``residual_norms``: Frobenius norms of the coupled Riccati residuals ``F_1, F_2`` (absolute);
-    ``relative_residuals``: each divided by the sum of the norms of its equation's terms (the
-    convergence test); ``iterations``: Newton steps taken; ``start``: which stabilising start
-    Newton's method converged from (see :func:`lq_nash`).
-    """
-
-    P1: np.ndarray
-    P2: np.ndarray
-    K1: np.ndarray
-    K2: np.ndarray
-    residual_norms: tuple[float, float]
-    relative_residuals: tuple[float, float]
-    iterations: int
-    start: str
-
-
 # --- helpers ---------------------------------------------------------------------------------
 
 
@@ -194,8 +164,6 @@ class _TwoPlayerGame:
         reasons = []
         for name, start in self._starts(initial_gains, best_response_sweeps):
             try:
-                from hri_games.games._newton import _newton_nash
-
                 return _newton_nash(self, start(), name, tolerance, max_iterations)
             except NoStabilisingSolutionError as exc:
                 reasons.append(f"from {name}: {exc}")

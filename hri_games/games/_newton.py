@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hri_games.games._common import _COMPLEX_STEP, NashNotFoundError, NashSolution
+from hri_games.games._solutions import _COMPLEX_STEP, NashNotFoundError, NashSolution
 
 # --- Newton's method on the coupled Riccati equations -----------------------------------------
 

@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import (
     block_diag,
+    expm,
     solve_continuous_lyapunov,
 )
 
 from hri_games._validation import (
     as_matrix,
     check_positive_definite,
+    check_positive_scalar,
     check_positive_semidefinite,
     check_square,
 )
@@ -28,10 +30,7 @@ from hri_games.games._common import (
     _unstable_loop_error,
     spectral_abscissa,
 )
-
-if TYPE_CHECKING:
-    from hri_games.games.discrete import DiscreteLQGame
-
+from hri_games.games.discrete import DiscreteLQGame
 
 # --- continuous time -------------------------------------------------------------------------
 
@@ -112,8 +111,6 @@ class LQGame(_TwoPlayerGame):
 
     def discretize(self, dt: float, method: str = "exact") -> DiscreteLQGame:
         """The sampled-data game at step ``dt``, see :func:`discretize_lq_game`."""
-        from hri_games.games.discrete import discretize_lq_game
-
         return discretize_lq_game(self, dt, method=method)
 
     def _is_stable(self, Acl) -> bool:
@@ -242,3 +239,62 @@ def policy_cost(A, B1, B2, Q1, Q2, R11, R12, R21, R22, K1, K2, x0) -> tuple[floa
 def exploitability(A, B1, B2, Q1, Q2, R11, R12, R21, R22, K1, K2, x0) -> tuple[float, float]:
     """Per player, ``J_i(K_i, K_-i) - min_K J_i(K, K_-i)`` from ``x0``: >= 0, zero at Nash."""
     return LQGame(A, B1, B2, Q1, Q2, R11, R12, R21, R22).exploitability(K1, K2, x0)
+
+
+# --- sampled data: the discrete game of a continuous one -------------------------------------
+
+
+def discretize_lq_game(game: LQGame, dt: float, method: str = "exact") -> DiscreteLQGame:
+    """The sampled-data game of a continuous one: inputs held constant over each step ``dt``.
+
+    Dynamics: exact zero-order hold, ``expm([[A, B1, B2], [0, 0, 0]] dt)``. Cost, ``method``:
+
+    - ``"exact"``: ``S_i = int_0^dt Phi(t)' blkdiag(Q_i, 0, 0) Phi(t) dt + dt blkdiag(0, R_i1,
+      R_i2)`` with ``Phi(t) = expm([[A, B], [0, 0]] t)`` (Van Loan, IEEE TAC 1978), so the
+      sampled cost of a held input sequence equals the continuous integral exactly. Van Loan's
+      exponential is taken over a short step ``dt / 2^k`` (``k`` from ``dt ||F||_1``) and doubled
+      with ``W(2t) = W(t) + Phi(t)' W(t) Phi(t)``, which stays accurate for stiff ``A``.
+    - ``"rectangle"``: ``S_i = dt blkdiag(Q_i, R_i1, R_i2)``, the common first-order
+      approximation (no state-input cross terms).
+    """
+    if not isinstance(game, LQGame):
+        raise TypeError(f"game must be an LQGame, got {type(game).__name__}")
+    dt = check_positive_scalar(dt, "dt")
+    n, (m1, m2) = game.n, game.input_sizes
+    N = n + m1 + m2
+    F = np.zeros((N, N))
+    F[:n] = np.hstack([game.A, game.B1, game.B2])
+    input_costs = [
+        dt * block_diag(np.zeros((n, n)), game.R11, game.R12),
+        dt * block_diag(np.zeros((n, n)), game.R21, game.R22),
+    ]
+    if method == "exact":
+        Phi, W = _van_loan_doubling(
+            F, [block_diag(Q, np.zeros((N - n, N - n))) for Q in (game.Q1, game.Q2)], dt
+        )
+        S = [_sym(Wi) + Ci for Wi, Ci in zip(W, input_costs, strict=True)]
+    elif method == "rectangle":
+        Phi = expm(F * dt)
+        S = [
+            dt * block_diag(Q, np.zeros((N - n, N - n))) + C
+            for Q, C in zip((game.Q1, game.Q2), input_costs, strict=True)
+        ]
+    else:
+        raise ValueError(f"method must be 'exact' or 'rectangle', got {method!r}")
+    return DiscreteLQGame(Phi[:n, :n], Phi[:n, n : n + m1], Phi[:n, n + m1 :], S[0], S[1], dt)
+
+
+def _van_loan_doubling(F, weights, dt):
+    """``Phi(dt)`` and ``int_0^dt Phi' W Phi`` for each weight, by Van Loan then doubling."""
+    N = F.shape[0]
+    k = max(0, math.ceil(math.log2(max(dt * np.linalg.norm(F, 1), 1e-300))))
+    h = dt / 2**k
+    integrals = []
+    for W in weights:
+        G = expm(np.block([[-F.T, W], [np.zeros((N, N)), F]]) * h)
+        Phi = G[N:, N:]
+        integrals.append(Phi.T @ G[:N, N:])
+    for _ in range(k):
+        integrals = [Wi + Phi.T @ Wi @ Phi for Wi in integrals]
+        Phi = Phi @ Phi
+    return Phi, integrals

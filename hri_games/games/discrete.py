@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import (
     block_diag,
-    expm,
     solve_discrete_lyapunov,
 )
 
@@ -30,7 +28,6 @@ from hri_games.games._common import (
     _unstable_loop_error,
     spectral_radius,
 )
-from hri_games.games.continuous import LQGame
 
 # --- discrete time ---------------------------------------------------------------------------
 
@@ -135,62 +132,6 @@ def _as_discrete(game) -> DiscreteLQGame:
     if not isinstance(game, DiscreteLQGame):
         raise TypeError(f"game must be a DiscreteLQGame, got {type(game).__name__}")
     return game
-
-
-def discretize_lq_game(game: LQGame, dt: float, method: str = "exact") -> DiscreteLQGame:
-    """The sampled-data game of a continuous one: inputs held constant over each step ``dt``.
-
-    Dynamics: exact zero-order hold, ``expm([[A, B1, B2], [0, 0, 0]] dt)``. Cost, ``method``:
-
-    - ``"exact"``: ``S_i = int_0^dt Phi(t)' blkdiag(Q_i, 0, 0) Phi(t) dt + dt blkdiag(0, R_i1,
-      R_i2)`` with ``Phi(t) = expm([[A, B], [0, 0]] t)`` (Van Loan, IEEE TAC 1978), so the
-      sampled cost of a held input sequence equals the continuous integral exactly. Van Loan's
-      exponential is taken over a short step ``dt / 2^k`` (``k`` from ``dt ||F||_1``) and doubled
-      with ``W(2t) = W(t) + Phi(t)' W(t) Phi(t)``, which stays accurate for stiff ``A``.
-    - ``"rectangle"``: ``S_i = dt blkdiag(Q_i, R_i1, R_i2)``, the common first-order
-      approximation (no state-input cross terms).
-    """
-    if not isinstance(game, LQGame):
-        raise TypeError(f"game must be an LQGame, got {type(game).__name__}")
-    dt = check_positive_scalar(dt, "dt")
-    n, (m1, m2) = game.n, game.input_sizes
-    N = n + m1 + m2
-    F = np.zeros((N, N))
-    F[:n] = np.hstack([game.A, game.B1, game.B2])
-    input_costs = [
-        dt * block_diag(np.zeros((n, n)), game.R11, game.R12),
-        dt * block_diag(np.zeros((n, n)), game.R21, game.R22),
-    ]
-    if method == "exact":
-        Phi, W = _van_loan_doubling(
-            F, [block_diag(Q, np.zeros((N - n, N - n))) for Q in (game.Q1, game.Q2)], dt
-        )
-        S = [_sym(Wi) + Ci for Wi, Ci in zip(W, input_costs, strict=True)]
-    elif method == "rectangle":
-        Phi = expm(F * dt)
-        S = [
-            dt * block_diag(Q, np.zeros((N - n, N - n))) + C
-            for Q, C in zip((game.Q1, game.Q2), input_costs, strict=True)
-        ]
-    else:
-        raise ValueError(f"method must be 'exact' or 'rectangle', got {method!r}")
-    return DiscreteLQGame(Phi[:n, :n], Phi[:n, n : n + m1], Phi[:n, n + m1 :], S[0], S[1], dt)
-
-
-def _van_loan_doubling(F, weights, dt):
-    """``Phi(dt)`` and ``int_0^dt Phi' W Phi`` for each weight, by Van Loan then doubling."""
-    N = F.shape[0]
-    k = max(0, math.ceil(math.log2(max(dt * np.linalg.norm(F, 1), 1e-300))))
-    h = dt / 2**k
-    integrals = []
-    for W in weights:
-        G = expm(np.block([[-F.T, W], [np.zeros((N, N)), F]]) * h)
-        Phi = G[N:, N:]
-        integrals.append(Phi.T @ G[:N, N:])
-    for _ in range(k):
-        integrals = [Wi + Phi.T @ Wi @ Phi for Wi in integrals]
-        Phi = Phi @ Phi
-    return Phi, integrals
 
 
 def discrete_team_optimum(game: DiscreteLQGame) -> TeamSolution:

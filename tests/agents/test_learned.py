@@ -15,15 +15,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import hri_games
 from hri_games.agents import make_human, make_robot
 from hri_games.agents.learned import SHIPPED, load
-from hri_games.agents.training import (
-    EVAL_SEED_OFFSET,
-    HumanPopulationEnv,
-    TerminationPenalty,
-    as_sb3_vec_env,
-    main,
-    make_training_env,
-    train,
-)
+from hri_games.agents.populations import HumanPopulationEnv, TerminationPenalty
+from hri_games.agents.sb3_vec_env import as_sb3_vec_env
+from hri_games.agents.training import EVAL_SEED_OFFSET, make_training_env, train
+from hri_games.benchmarks.cli import main
 from hri_games.interface import stiffness_to_action
 from hri_games.scenarios import get_scenario
 
@@ -114,7 +109,7 @@ def test_force_action_mode_trains_and_refuses_the_stiffness_transform():
 
 def test_cli_trains_and_writes_the_checkpoint(tmp_path, capsys):
     out = tmp_path / "cli"
-    argv = ["--algo", "ppo", "--timesteps", "64", "--n-envs", "1",
+    argv = ["train", "--algo", "ppo", "--timesteps", "64", "--n-envs", "1",
             "--hyperparams", json.dumps(TINY["ppo"]), "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     captured = capsys.readouterr()

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from hri_games.cli import main
+from hri_games.benchmarks.cli import main
 
 SPEC = """
 name = "clitest"
@@ -83,26 +83,27 @@ def test_bench_help_documents_suites_and_options(capsys):
         assert word in text, word
 
 
-def test_train_hands_off_or_says_it_is_missing(monkeypatch, capsys):
-    import hri_games.agents
-
-    monkeypatch.delattr(hri_games.agents, "training", raising=False)
-    monkeypatch.setitem(sys.modules, "hri_games.agents.training", None)  # import -> ImportError
-    assert main(["train", "--algo", "ppo"]) == 2
-    assert "hri-games train: not available" in capsys.readouterr().err
+def test_train_parses_its_flags_and_calls_train(monkeypatch, capsys):
+    import hri_games.agents.training as training
 
     calls = []
 
-    class FakeTraining:
-        @staticmethod
-        def main(argv):
-            calls.append(argv)
-            return 0
+    def fake_train(*args, **kwargs):
+        calls.append((args, kwargs))
+        config = {"wall_time_s": 1.23, "evaluations": {"mean_return": [-2.0, -1.5]}}
+        return training.TrainResult(None, config, None, None, None)
 
-    monkeypatch.setitem(sys.modules, "hri_games.agents.training", FakeTraining)
-    monkeypatch.setattr(hri_games.agents, "training", FakeTraining, raising=False)
-    assert main(["train", "--algo", "ppo", "--timesteps", "10"]) == 0
-    assert calls == [["--algo", "ppo", "--timesteps", "10"]]
+    monkeypatch.setattr(training, "train", fake_train)
+    argv = ["train", "--algo", "sac", "--timesteps", "10", "--env-kwargs", '{"scenario": "case1"}',
+            "--population", '[{"weight": 1.0}]', "--no-progress-bar"]  # fmt: skip
+    assert main(argv) == 0
+    ((args, kwargs),) = calls
+    assert args[:4] == ("sac", "hri_games/CoAssemblyRobot-v0", {"scenario": "case1"}, 10)
+    assert kwargs["population"] == [{"weight": 1.0}] and kwargs["progress_bar"] is False
+    assert '"last_eval_mean_return": -1.5' in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["train", "--algo", "a2c"])
+    assert "invalid choice: 'a2c'" in capsys.readouterr().err
 
 
 def test_bench_with_worker_processes_from_the_checkout_root(tmp_path):

@@ -2,18 +2,24 @@
 
 ``hri-games bench`` with no arguments runs the ``paper`` suite into ``./results/paper`` and
 prints the comparison tables, the paper-reproduction report's location and the figures'.
-``hri-games train ...`` hands its arguments to ``hri_games.agents.training.main``.
+``hri-games train ...`` parses its flags here and calls :func:`hri_games.agents.training.train`;
+``hri-games perf ...`` hands its arguments to :func:`hri_games.benchmarks.perf.main`.
+
+The command line sits at the top layer (benchmarks), so the core package imports none of it.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import shlex
 import sys
 import textwrap
 from pathlib import Path
+
+from hri_games.envs.backends import BACKENDS
 
 __all__ = ["main"]
 
@@ -60,7 +66,7 @@ def _bench_parser(sub) -> argparse.ArgumentParser:
     which.add_argument("--spec", metavar="FILE", help="a TOML spec file")
     p.add_argument("--robot", nargs="+", metavar="LABEL", help="only these robots")
     p.add_argument("--human", nargs="+", metavar="LABEL", help="only these humans")
-    p.add_argument("--backend", nargs="+", choices=("point", "kuka"), help="only these backends")
+    p.add_argument("--backend", nargs="+", choices=BACKENDS, help="only these backends")
     p.add_argument("--scenario", nargs="+", metavar="LABEL", help="only these scenarios")
     p.add_argument("--seeds", metavar="LIST", help="seeds to run instead of the suite's")
     p.add_argument("--out", metavar="DIR", help="output folder (default ./results/<suite>)")
@@ -218,20 +224,64 @@ def _demo(args) -> int:
     return 0
 
 
-def _train(argv: list[str]) -> int:
-    try:
-        from hri_games.agents import training
-    except ImportError as exc:
-        print(f"hri-games train: not available (hri_games.agents.training: {exc})", file=sys.stderr)
-        return 2
-    entry = getattr(training, "main", None)
-    if entry is None:
-        print(
-            "hri-games train: not available: hri_games.agents.training has no main(argv)",
-            file=sys.stderr,
-        )
-        return 2
-    return int(entry(argv) or 0)
+def _train_arguments(p: argparse.ArgumentParser) -> None:
+    from hri_games.agents.hyperparams import ALGORITHMS
+    from hri_games.agents.populations import POPULATIONS
+    from hri_games.agents.training import VEC_ENVS
+
+    p.add_argument("--algo", choices=sorted(ALGORITHMS), required=True)
+    p.add_argument("--env", default="hri_games/CoAssemblyRobot-v0", help="Gymnasium env id")
+    p.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of env kwargs")
+    p.add_argument("--timesteps", type=int, default=100_000)
+    p.add_argument("--seed", type=int, help="default: a fresh seed, recorded in the config")
+    p.add_argument("--n-envs", type=int, default=1)
+    p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy")
+    p.add_argument("--eval-freq", type=int, default=0, help="env steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument(
+        "--population",
+        default=None,
+        help=f"human population: one of {sorted(POPULATIONS)} or a JSON member list",
+    )
+    p.add_argument("--termination-penalty", type=float, default=0.0,
+                   help="training reward -penalty on a safety termination")  # fmt: skip
+    p.add_argument("--action-transform", type=json.loads, default=None,
+                   help='JSON, e.g. {"name": "log_stiffness", "low": 10, "high": 3e3}')  # fmt: skip
+    p.add_argument("--hyperparams", type=json.loads, default=None, help="JSON overrides")
+    p.add_argument("--tensorboard-log", default=None)
+    p.add_argument("--out", default=None, help="path prefix for <out>.zip and <out>.json")
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument("--verbose", type=int, default=0)
+
+
+def _train(args) -> int:
+    """``hri-games train``: train, print where the checkpoint went (one JSON line)."""
+    import torch
+
+    from hri_games.agents.training import train
+
+    torch.set_num_threads(args.torch_threads)
+    population = args.population
+    if population is not None and population.lstrip().startswith("["):
+        population = json.loads(population)
+    result = train(
+        args.algo, args.env, args.env_kwargs, args.timesteps, args.seed, args.n_envs,
+        args.vec_env, args.eval_freq, args.tensorboard_log, args.out,
+        population=population, termination_penalty=args.termination_penalty,
+        action_transform=args.action_transform,
+        hyperparams=args.hyperparams,
+        n_eval_episodes=args.eval_episodes, progress_bar=not args.no_progress_bar,
+        verbose=args.verbose,
+    )  # fmt: skip
+    summary = {"wall_time_s": round(result.config["wall_time_s"], 1)}
+    if result.config["evaluations"]:
+        summary["last_eval_mean_return"] = result.config["evaluations"]["mean_return"][-1]
+    if result.model_path is not None:
+        summary["model"] = str(result.model_path)
+        summary["config"] = str(result.config_path)
+    print(json.dumps(summary))
+    return 0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -242,13 +292,15 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("folder", help="a folder written by hri-games bench")
     t.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     d = sub.add_parser("demo", help="a short case-2 run printing the stiffness drop")
-    d.add_argument("--backend", choices=("point", "kuka"), default="point")
+    d.add_argument("--backend", choices=BACKENDS, default="point")
     d.add_argument("--robot", default="adaptive_optimal", help="adaptive_optimal|adaptive_robust")
     d.add_argument("--seed", type=int, help="seed (default: fresh entropy, printed)")
-    sub.add_parser(
-        "train",
-        help="train a learned agent (hri_games.agents.training; see hri-games train --help)",
-        add_help=False,
+    _train_arguments(
+        sub.add_parser(
+            "train",
+            help="train an SB3 baseline on a CoAssembly view (see hri-games train --help)",
+            description="Train an SB3 baseline on a CoAssembly view.",
+        )
     )
     sub.add_parser(
         "perf",
@@ -261,8 +313,6 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hri-games`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] == "train":
-        return _train(argv[1:])
     if argv and argv[0] == "perf":
         from hri_games.benchmarks import perf
 
@@ -271,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from hri_games.benchmarks.spec import SpecError
 
-    handlers = {"bench": _bench, "tables": _tables, "demo": _demo}
+    handlers = {"bench": _bench, "tables": _tables, "demo": _demo, "train": _train}
     if args.command not in handlers:
         parser.print_help()
         return 2
