@@ -4,9 +4,14 @@
 # Small dense algebra (2x2 Riccati solves, 4x4 expm) is slower with threaded BLAS on 2 cores,
 # hence OPENBLAS_NUM_THREADS=1.
 # `make dev` gives an editable install for working on the code.
+# `make lint` checks style (ruff), the layer contract (import-linter) and types (mypy); the last two
+# run on the package laid out as installed (build/layout, a `pip install --target` of the
+# checkout), since the folders envs/, agents/, benchmarks/ become hri_games.* only there.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
+ABS_BIN := $(abspath $(BIN))
+LAYOUT := build/layout
 # torch==2.13.0 (CPU build) is pinned here: a looser pin pulls a multi-gigabyte CUDA build.
 PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt
 
@@ -23,12 +28,20 @@ install: $(BIN)/python
 dev: $(BIN)/python
 	$(PIP_INSTALL) -e ".[dev]"
 
+# The dev tools (ruff, import-linter, mypy), installed once if `make install`/`make dev` has not.
+$(BIN)/lint-imports: | $(BIN)/python
+	$(PIP_INSTALL) ".[dev]"
+
 bench: install
 	OPENBLAS_NUM_THREADS=1 MPLBACKEND=Agg $(BIN)/hri-games bench
 
-lint: $(BIN)/python
+lint: $(BIN)/lint-imports
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	rm -rf $(LAYOUT)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
+		--no-build-isolation --target $(LAYOUT) .
+	cd $(LAYOUT) && $(ABS_BIN)/lint-imports $(CURDIR)/pyproject.toml
 
 test: install lint
 	HRI_GAMES_TEST_INSTALLED=1 MPLBACKEND=Agg OPENBLAS_NUM_THREADS=1 $(BIN)/pytest -n 2 --dist loadfile

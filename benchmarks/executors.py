@@ -44,12 +44,10 @@ class ProcessExecutor:
     """A :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes.
 
     Workers start with ``spawn``: no state of this process (threads of torch or PyBullet) leaks
-    into them, and they import the package from this process's ``sys.path``. Not ``forkserver``:
-    before Python 3.12 its server ignores the parent's ``sys.path`` and keeps the current folder
-    first, so from a checkout's root it imports the source folder ``hri_games/`` (which lacks the
-    mapped ``benchmarks/``) instead of the installed package. ``preload`` modules are imported by
-    each worker when it starts (it then serves many cells). At most ``2 * workers`` items are in
-    flight, so stopping the iteration (Ctrl-C) cancels the rest quickly.
+    into them, and they import the package from this process's ``sys.path``. ``preload``
+    modules are imported by each worker when it starts (it then serves many cells). At most
+    ``2 * workers`` items are in flight, so stopping the iteration (Ctrl-C) cancels the rest
+    quickly.
 
     Workers get one BLAS/OpenMP thread each unless the caller's environment says otherwise
     (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` are set if unset): the

@@ -10,9 +10,17 @@ Importing the package registers the environments (:func:`register_envs`):
   ``vector_entry_point`` (the native vector env of the point backend).
 
 Entry points are strings, so registering imports neither the envs nor the agents.
+
+Imported from a checkout (its root on ``sys.path``), ``hri_games.envs``, ``hri_games.agents`` and
+``hri_games.benchmarks`` resolve to the checkout's top-level folders as they do when installed
+(:mod:`hri_games._source_tree`).
 """
 
+from hri_games import _source_tree
+
 __version__ = "0.1.0"
+
+_source_tree.install(__file__)
 
 PARALLEL_ID = "hri_games/CoAssembly-v0"
 ROBOT_VIEW_ID = "hri_games/CoAssemblyRobot-v0"

@@ -108,8 +108,7 @@ def test_train_parses_its_flags_and_calls_train(monkeypatch, capsys):
 
 def test_bench_with_worker_processes_from_the_checkout_root(tmp_path):
     """What `make bench` does: the console script with worker processes, run from the root of
-    the checkout, whose source folder hri_games/ lacks the mapped benchmarks/ (the workers must
-    import the installed package, not that folder)."""
+    the checkout (the workers import the package from there too)."""
     import shutil
     import subprocess
     from pathlib import Path

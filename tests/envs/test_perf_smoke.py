@@ -8,16 +8,13 @@ import pytest
 from hri_games.benchmarks import perf
 
 
-def test_perf_quick_runs_every_case(tmp_path):
-    # run outside the checkout: from its root, `python -m` would put the source folder
-    # hri_games/ (which lacks the mapped envs/, agents/, benchmarks/) first on sys.path
+def test_perf_quick_runs_every_case():
     result = subprocess.run(
         [sys.executable, "-m", "hri_games.benchmarks.perf", "--quick"],
         capture_output=True,
         text=True,
         timeout=300,
         check=False,
-        cwd=tmp_path,
     )
     assert result.returncode == 0, result.stderr
     for name in perf.CASES:
