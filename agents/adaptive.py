@@ -155,10 +155,10 @@ class AdaptiveOptimalController(Agent):
         preset = AdaptiveConfig.literal if variant == "literal" else AdaptiveConfig.robust
         self.config = preset(**options)
         self.action_mode, self.variant = action_mode, variant
-        self.model = ImpedanceModel(mass=3e-3, damping=10.0, m=m) if model is None else model
+        self.model = ImpedanceModel.paper(m) if model is None else model
         cost = initial_cost
         if cost is None:  # Section IV-A's initial estimates, for any m
-            cost = QuadraticCost(Q1=100.0, Q2=1.0, R1=1e-5, R2=3e-4, m=m)
+            cost = QuadraticCost.paper(m)
         if self.model.m != m or cost.m != m:
             raise ValueError(f"model and initial_cost must have m = {m} axes")
         if not self.model.is_diagonal:

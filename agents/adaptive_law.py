@@ -20,6 +20,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from hri_games._validation import check_positive_scalar
+from hri_games.cost import QuadraticCost
+from hri_games.model import ImpedanceModel
+
+# One axis of the paper's Section IV-A model and weights (the defaults of the analyses below).
+_PAPER_MODEL = ImpedanceModel.paper(1)
+_PAPER_COST = QuadraticCost.paper(1)
+_PAPER_MASS = float(_PAPER_MODEL.mass[0, 0])
+_PAPER_DAMPING = float(_PAPER_MODEL.damping[0, 0])
+_PAPER_R1 = float(_PAPER_COST.R1[0, 0])
 
 __all__ = ["AdaptiveConfig", "AdaptiveLaw", "fast_loop_jacobian", "literal_fast_eigenvalue"]
 
@@ -281,7 +290,7 @@ def _ratio(num: float, den: float) -> float:
 
 
 def literal_fast_eigenvalue(
-    *, u, f_tilde, R1, R2, alpha=1e-3, mass=3e-3, damping=10.0, human_damping=0.0
+    *, u, f_tilde, R1, R2, alpha=1e-3, mass=_PAPER_MASS, damping=_PAPER_DAMPING, human_damping=0.0
 ) -> float:
     """NOTES.md's fast eigenvalue of one axis of the literal law (b2_pinv, quasi-static point).
 
@@ -300,9 +309,9 @@ def fast_loop_jacobian(
     error: float,
     human_force: float,
     human_damping: float = 0.0,
-    R1: float = 1e-5,
-    mass: float = 3e-3,
-    damping: float = 10.0,
+    R1: float = _PAPER_R1,
+    mass: float = _PAPER_MASS,
+    damping: float = _PAPER_DAMPING,
     h: float = 1e-7,
 ) -> tuple[np.ndarray, dict]:
     """Jacobian of one axis's fast loop at its quasi-static point, through :class:`AdaptiveLaw`.
@@ -320,14 +329,15 @@ def fast_loop_jacobian(
     Returns:
         ``(J, point)``: the Jacobian and the operating point (u, f_tilde, x', ...).
     """
-    theta0 = [100.0, 1.0, R1, 3e-4]
+    Q1, Q2, _, R2 = _PAPER_COST.to_theta()  # the paper's weights, R1 at the operating point
+    theta0 = [Q1, Q2, R1, R2]
     law = AdaptiveLaw(config, [mass], [damping], theta0, h, ("force", math.inf))
     x, xd = float(error), 0.0
     c = law._c_eta * math.exp(-law._spread * error * error) * sum(law.W)
     u = -c / (R1 * mass) * error
     v_star = (u + human_force) / (damping + human_damping)
     f_star = human_force - human_damping * v_star
-    f_tilde = -c / (3e-4 * mass) * error - f_star
+    f_tilde = -c / (R2 * mass) * error - f_star
     filtered = config.driver == "force_error"
     state0 = np.array([math.log(R1), v_star] + ([f_tilde] if filtered else []))
 

@@ -17,6 +17,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from hri_games.errors import NonFiniteError
 from hri_games.interface import ObservationLayout
 
 __all__ = ["Agent", "Policy"]
@@ -60,13 +61,19 @@ class Agent:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """SB3-style ``(action, state)`` for one ``(n,)`` or a batch ``(N, n)`` of observations."""
+        batch, single = self._check_observation(observation)
+        action = np.asarray(self._act(batch), dtype=np.float32)
+        return (action[0] if single else action), state
+
+    def _check_observation(self, observation) -> tuple[np.ndarray, bool]:
+        """``(batch, single)``: the observation as a float64 ``(N, n)`` batch, validated."""
         if (
             isinstance(observation, tuple)
             and len(observation) == 2
             and isinstance(observation[1], dict)
         ):
             raise ValueError(
-                f"{type(self).__name__}.predict got an (obs, info) tuple: pass only the "
+                f"{self._who()}.predict got an (obs, info) tuple: pass only the "
                 "observation (did you forget to unpack env.reset()?)"
             )
         obs = np.asarray(observation, dtype=float)
@@ -74,15 +81,18 @@ class Agent:
         batch = obs[None] if single else obs
         if batch.ndim != 2 or batch.shape[1] != self.observation_size:
             raise ValueError(
-                f"{type(self).__name__} ({self.role}) expects observations of shape "
+                f"{self._who()} ({self.role}) expects observations of shape "
                 f"({self.observation_size},) or (N, {self.observation_size}), got {obs.shape}"
             )
         if not np.all(np.isfinite(batch)):
-            raise ValueError(f"{type(self).__name__} got a non-finite observation: {obs}")
+            raise NonFiniteError(f"{self._who()} got a non-finite observation: {obs}")
         if not self.batched and batch.shape[0] != 1:
-            raise ValueError(f"{type(self).__name__} keeps per-episode state: one env at a time")
-        action = np.asarray(self._act(batch), dtype=np.float32)
-        return (action[0] if single else action), state
+            raise ValueError(f"{self._who()} keeps per-episode state: one env at a time")
+        return batch, single
+
+    def _who(self) -> str:
+        """How errors name this agent."""
+        return type(self).__name__
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError

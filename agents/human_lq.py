@@ -45,7 +45,7 @@ _SOLUTIONS = ("nash", "best_response")
 def _check_cost(cost, name: str, m: int) -> QuadraticCost:
     """A QuadraticCost for ``m`` axes; ``None`` is the paper's (per axis, Section IV-A)."""
     if cost is None:
-        return QuadraticCost(Q1=100.0, Q2=1.0, R1=1e-5, R2=3e-4, m=m)
+        return QuadraticCost.paper(m)
     if not isinstance(cost, QuadraticCost):
         raise TypeError(f"{name} must be a QuadraticCost, got {type(cost).__name__}")
     if cost.m != m:
@@ -94,7 +94,7 @@ class LQOptimalHuman(HumanModel):
         if solution not in _SOLUTIONS:
             raise ValueError(f"solution must be one of {_SOLUTIONS}, got {solution!r}")
         self.solution = solution
-        self.model = ImpedanceModel(mass=3e-3, damping=10.0, m=self.m) if model is None else model
+        self.model = ImpedanceModel.paper(self.m) if model is None else model
         if not isinstance(self.model, ImpedanceModel) or self.model.m != self.m:
             raise ValueError(f"model must be an ImpedanceModel with m = {self.m}, got {model!r}")
         self.force_noise_std = _axis_values(force_noise_std, "force_noise_std", self.m)

@@ -233,7 +233,7 @@ class CorrectiveHuman(HumanModel):
         self.force_noise_std = _axis_values(force_noise_std, "force_noise_std", self.m)
         self.integral_gain = _axis_values(integral_gain, "integral_gain", self.m)
         self.integral_limit = _axis_values(integral_limit, "integral_limit", self.m)
-        self.model = ImpedanceModel(mass=3e-3, damping=10.0, m=self.m) if model is None else model
+        self.model = ImpedanceModel.paper(self.m) if model is None else model
         if not isinstance(self.model, ImpedanceModel) or self.model.m != self.m:
             raise ValueError(f"model must be an ImpedanceModel with m = {self.m}, got {model!r}")
         if action_mode == "force" and not allow_unstable:

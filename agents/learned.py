@@ -26,8 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hri_games.agents.base import Agent
 from hri_games.agents.hyperparams import sb3_algorithm
-from hri_games.interface import STIFFNESS_RANGE, ObservationLayout, stiffness_to_action
+from hri_games.interface import STIFFNESS_RANGE, stiffness_to_action
 
 __all__ = ["ACTION_TRANSFORMS", "SHIPPED", "LearnedAgent", "apply_action_transform", "load",
            "load_shipped"]  # fmt: skip
@@ -89,7 +90,7 @@ def _float64_layers(model, algo: str) -> dict:
     return layers
 
 
-class LearnedAgent:
+class LearnedAgent(Agent):
     """An SB3 model as a robot or human agent.
 
     After each single-observation ``predict`` of a stiffness-mode robot, :attr:`stiffness` holds
@@ -106,12 +107,12 @@ class LearnedAgent:
     batched = True
 
     def __init__(self, model, config: dict, *, dt: float | None = None, m: int = 2) -> None:
+        super().__init__(m=m)
         self.model = model
         self.config = config
         self.role = config["role"]
         self.action_mode = config["action_mode"]
         self.algo = config["algo"]
-        self.layout = ObservationLayout(m)
         self.m = m
         trained_dt = float(config["control_dt"])
         self.dt = trained_dt if dt is None else float(dt)
@@ -137,10 +138,6 @@ class LearnedAgent:
         self._rng = np.random.default_rng()
 
     @property
-    def observation_size(self) -> int:
-        return self.layout.robot_size if self.role == "robot" else self.layout.human_size
-
-    @property
     def action_space(self):
         """The policy's action space (the env's too: both are Box(-1, 1))."""
         return self.model.action_space
@@ -159,16 +156,15 @@ class LearnedAgent:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """SB3 protocol on one ``(n,)`` or a batch ``(N, n)`` of raw observations."""
-        obs = self._check(observation)
-        mean, log_std = self._distribution(obs)
+        batch, single = self._check_observation(observation)
+        mean, log_std = self._distribution(batch)
         if deterministic or log_std is None:  # TD3's policy is deterministic
             raw = mean
         else:  # sampled from the agent's own generator, not torch's global one
             raw = mean + np.exp(log_std) * self._rng.standard_normal(mean.shape)
         action = self._to_action_space(raw)
-        action = apply_action_transform(action[0] if obs.ndim == 1 else action,
-                                        self.action_transform)  # fmt: skip
-        if self.role == "robot" and self.action_mode == "stiffness" and obs.ndim == 1:
+        action = apply_action_transform(action[0] if single else action, self.action_transform)
+        if self.role == "robot" and self.action_mode == "stiffness" and single:
             low, high = STIFFNESS_RANGE  # the env's linear scale (hri_games.interface)
             self.stiffness = low + (np.clip(action, -1.0, 1.0) + 1.0) / 2.0 * (high - low)
         return action, state
@@ -181,6 +177,7 @@ class LearnedAgent:
         which the agents' protocol requires; the result agrees with SB3's float32 ``predict``.
         """
         import torch
+        from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
 
         net = self._net
         with torch.no_grad():
@@ -189,8 +186,8 @@ class LearnedAgent:
             mean = net["mean"](latent)
             if self.algo == "ppo":
                 log_std = net["log_std"].expand_as(mean)
-            elif self.algo == "sac":  # SB3's LOG_STD_MIN, LOG_STD_MAX
-                log_std = torch.clamp(net["log_std"](latent), -20.0, 2.0)
+            elif self.algo == "sac":
+                log_std = torch.clamp(net["log_std"](latent), LOG_STD_MIN, LOG_STD_MAX)
             else:
                 return mean.numpy(), None
         return mean.numpy(), log_std.numpy()
@@ -204,26 +201,8 @@ class LearnedAgent:
         squashed = np.tanh(raw) if self.algo == "sac" else raw
         return low + 0.5 * (squashed + 1.0) * (high - low)
 
-    def _check(self, observation) -> np.ndarray:
-        if (
-            isinstance(observation, tuple)
-            and len(observation) == 2
-            and isinstance(observation[1], dict)
-        ):
-            raise ValueError(
-                "LearnedAgent.predict got an (obs, info) tuple: pass only the observation "
-                "(did you forget to unpack env.reset()?)"
-            )
-        obs = np.asarray(observation, dtype=np.float64)
-        n = self.observation_size
-        if obs.shape[-1:] != (n,) or obs.ndim not in (1, 2):
-            raise ValueError(
-                f"{self.algo} {self.role} expects observations of shape ({n},) or (N, {n}), "
-                f"got {obs.shape}"
-            )
-        if not np.all(np.isfinite(obs)):
-            raise ValueError(f"{self.algo} {self.role} got a non-finite observation: {obs}")
-        return obs
+    def _who(self) -> str:
+        return f"LearnedAgent({self.algo})"
 
     def __repr__(self) -> str:
         return f"LearnedAgent({self.algo}, role={self.role!r}, action_mode={self.action_mode!r})"

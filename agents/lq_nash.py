@@ -55,16 +55,6 @@ __all__ = ["LQNashRobot"]
 SOLUTIONS = ("nash", "team")
 
 
-def _paper_model(m: int) -> ImpedanceModel:
-    """Section IV-A's ``M_d = 3e-3 I``, ``C_d = 10 I`` in ``m`` axes."""
-    return ImpedanceModel(mass=3e-3, damping=10.0, m=m)
-
-
-def _paper_cost(m: int) -> QuadraticCost:
-    """Section IV-A's weights ``Q1 = 100 I, Q2 = I, R1 = 1e-5 I, R2 = 3e-4 I`` in ``m`` axes."""
-    return QuadraticCost(Q1=100.0, Q2=1.0, R1=1e-5, R2=3e-4, m=m)
-
-
 class LQNashRobot(Agent):
     """Oracle robot ``u = -K [x - x_d; x']`` from the sampled LQ game, force action mode.
 
@@ -114,10 +104,10 @@ class LQNashRobot(Agent):
                 "solution='team' optimises the human's cost (coordination): robot_cost must be "
                 "None; use solution='nash' for a general-sum game"
             )
-        self.model = _paper_model(m) if model is None else model
+        self.model = ImpedanceModel.paper(m) if model is None else model
         if getattr(self.model, "m", None) != m:
             raise ValueError(f"model must have m = {m} axes, got {getattr(self.model, 'm', None)}")
-        self.human_cost = _paper_cost(m) if human_cost is None else human_cost
+        self.human_cost = QuadraticCost.paper(m) if human_cost is None else human_cost
         self.robot_cost = robot_cost
         self.solution_kind = solution
         self.game = discretize_lq_game(

@@ -147,15 +147,9 @@ def _hyperparams(algo: str, overrides: dict | None, n_actions: int) -> tuple[dic
 
 
 def progress_callback():
-    """SB3's rich progress bar if ``rich`` is installed, else a plain tqdm bar."""
-    from stable_baselines3.common.callbacks import BaseCallback, ProgressBarCallback
-
-    try:
-        import rich  # noqa: F401
-
-        return ProgressBarCallback()
-    except ImportError:
-        pass
+    """A tqdm progress bar over the run's timesteps, on stderr (stdout stays machine-readable;
+    SB3's own bar needs ``rich`` and writes to stdout)."""
+    from stable_baselines3.common.callbacks import BaseCallback
     from tqdm.auto import tqdm
 
     class _Tqdm(BaseCallback):

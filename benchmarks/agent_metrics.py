@@ -86,8 +86,8 @@ def exploitability(robot, human, dt: float, m: int) -> tuple[float, float]:
     if K1 is None or K2 is None or np.shape(K2) != (m, 2 * m):
         return nan
     cost = getattr(human, "true_cost", None)
-    cost = cost if isinstance(cost, QuadraticCost) else QuadraticCost(1e2, 1.0, 1e-5, 3e-4, m=m)
-    model = ImpedanceModel(mass=3e-3, damping=10.0, m=m)
+    cost = cost if isinstance(cost, QuadraticCost) else QuadraticCost.paper(m)
+    model = ImpedanceModel.paper(m)
     game = games.discretize_lq_game(games.coassembly_game(model, cost), dt)
     e0 = np.concatenate([np.full(m, EXPLOITABILITY_OFFSET), np.zeros(m)])
     try:

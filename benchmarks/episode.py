@@ -5,16 +5,18 @@ The loop is SB3's evaluation loop for two agents, with nothing but bookkeeping a
 kept by reference and stacked once at the end. It measures the time spent in the agents and in
 the env, so the runner's own overhead is ``wall_time - time_agents - time_env``.
 
-Failures: errors while building the env or the agents propagate (a bad spec must stop the run);
-an exception inside the episode (a diverging law feeding NaN back, say) ends the episode with
-``status = "error"`` and the message, and the metrics are computed on the steps played; an
-error about non-finite values (the agents say "non-finite observation", the env "must be finite")
-also sets ``diverged``.
+Failures: errors while building the env or the agents propagate (a bad spec must stop the run).
+Inside the episode, a :class:`~hri_games.errors.NonFiniteError` (raised by envs and agents on a
+NaN or infinite action, observation or command: a diverging law feeding NaN back) ends the
+episode with ``status = "error"``, its message and ``diverged = 1``; the metrics are computed on
+the steps played. Any other exception is a bug, not a result: the record holds
+``status = "error"``, the message and the ``traceback``, and no metrics.
 """
 
 from __future__ import annotations
 
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -26,6 +28,7 @@ from hri_games.benchmarks.agent_metrics import agent_metrics
 from hri_games.benchmarks.metrics import episode_metrics
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.benchmarks.spec import Cell
+from hri_games.errors import NonFiniteError
 from hri_games.interface import STIFFNESS_RANGE, ObservationLayout
 
 __all__ = ["EpisodeResult", "build_agents", "default_env_factory", "run_episode"]
@@ -36,7 +39,7 @@ class EpisodeResult:
     """What one cell produced: its flat record (metrics and bookkeeping) and time series."""
 
     record: dict[str, Any]
-    series: TimeSeries
+    series: TimeSeries | None  # None for an episode that failed with an unexpected exception
 
 
 def default_env_factory(**kwargs):
@@ -85,7 +88,13 @@ def _play(env, robot, human, seeds: dict[str, int], m: int) -> dict[str, Any]:
     r_state = h_state = None
     clock = time.perf_counter
     t_agents = t_env = 0.0
-    end = {"terminated": False, "truncated": False, "status": "ok", "error": ""}
+    end = {
+        "terminated": False,
+        "truncated": False,
+        "status": "ok",
+        "error": "",
+        "non_finite": False,
+    }
     try:
         while True:
             t0 = clock()
@@ -105,8 +114,9 @@ def _play(env, robot, human, seeds: dict[str, int], m: int) -> dict[str, Any]:
             if terms["robot"] or truncs["robot"]:
                 end["terminated"], end["truncated"] = bool(terms["robot"]), bool(truncs["robot"])
                 break
-    except Exception as exc:
+    except NonFiniteError as exc:
         end["status"], end["error"] = "error", f"{type(exc).__name__}: {exc}"
+        end["non_finite"] = True
     end["safety"] = str(steps[-1].get("safety", "")) if steps else ""
     return {
         "x0": x0,
@@ -147,6 +157,15 @@ def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> Ep
     )
     try:
         played = _play(env, robot, human, seeds, m)
+    except Exception as exc:  # a bug: recorded with its traceback, not scored
+        record = {
+            "status": "error",
+            "error": f"{type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc(),
+            **{f"{who}_seed": s for who, s in seeds.items()},
+            "wall_time": time.perf_counter() - start,
+        }
+        return EpisodeResult(record=record, series=None)
     finally:
         env.close()
     series = TimeSeries.from_steps(
@@ -154,7 +173,7 @@ def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> Ep
     )
     metrics = episode_metrics(series)
     metrics.update(agent_metrics(robot, human, cell.control_dt, m))
-    if played["status"] == "error" and "finite" in played["error"]:
+    if played["non_finite"]:
         metrics["diverged"] = 1.0
     if _out_of_range(played["internal_stiffness"]):  # the env clips what it renders
         metrics["diverged"] = 1.0

@@ -78,7 +78,7 @@ def run_cell(task: _Task) -> dict[str, Any]:
     result = run_episode(task.cell, task.env_factory)
     record = dict(result.record)
     record["timeseries"] = ""
-    if task.cell.timeseries:
+    if task.cell.timeseries and result.series is not None:
         _, npz = store.cell_paths(task.out, task.cell.cell_id)
         npz.parent.mkdir(parents=True, exist_ok=True)
         tmp = npz.with_name(f".{npz.stem}.{time.monotonic_ns()}.tmp.npz")

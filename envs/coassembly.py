@@ -16,6 +16,7 @@ from pettingzoo import ParallelEnv
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.core import SAFETY, TERMS, Simulation
 from hri_games.envs.spaces import action_space, observation_space, state_slices, state_space
+from hri_games.errors import NonFiniteError
 
 __all__ = ["CoAssemblyEnv"]
 
@@ -157,7 +158,7 @@ class CoAssemblyEnv(ParallelEnv):
         if not np.logical_and.reduce(np.isfinite(joint), axis=None):  # ufunc: no method wrapper
             for agent, columns in self._columns.items():
                 if not np.isfinite(joint[0, columns]).all():
-                    raise ValueError(
+                    raise NonFiniteError(
                         f"action of agent {agent!r} must be finite (no NaN or inf), "
                         f"got {joint[0, columns]}"
                     )

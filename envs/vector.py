@@ -29,6 +29,7 @@ from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.core import SAFETY, TERMS, Simulation
 from hri_games.envs.spaces import action_space, observation_space, state_slices
 from hri_games.envs.views import split_seed
+from hri_games.errors import NonFiniteError
 
 __all__ = ["CoAssemblyVectorEnv"]
 
@@ -155,7 +156,9 @@ class CoAssemblyVectorEnv(VectorEnv):
             raise ValueError(f"actions of agent {agent!r} must have shape {want}, got {a.shape}")
         if not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
-            raise ValueError(f"actions of agent {agent!r} must be finite; sub-env(s) {bad[:10]}")
+            raise NonFiniteError(
+                f"actions of agent {agent!r} must be finite; sub-env(s) {bad[:10]}"
+            )
         return a
 
     def _observations(self) -> np.ndarray:

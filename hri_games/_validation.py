@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hri_games.errors import NonFiniteError
+
 __all__ = [
     "as_matrix",
     "as_vector",
@@ -31,7 +33,7 @@ def as_vector(value, name: str, size: int | None = None) -> np.ndarray:
     if size is not None and arr.shape[0] != size:
         raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr}")
+        raise NonFiniteError(f"{name} must be finite, got {arr}")
     return arr
 
 
@@ -50,7 +52,7 @@ def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = No
                     f"{name} must have shape {expected}, got {arr.shape} (axis {axis})"
                 )
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite (no NaN or inf)")
+        raise NonFiniteError(f"{name} must be finite (no NaN or inf)")
     return arr
 
 

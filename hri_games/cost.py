@@ -82,9 +82,11 @@ class QuadraticCost:
         object.__setattr__(self, "m", m)
 
     @classmethod
-    def paper(cls) -> QuadraticCost:
-        """Section IV-A initial estimates: Q1 = 100 I, Q2 = I, R1 = 1e-5 I, R2 = 3e-4 I (m = 2)."""
-        return cls(Q1=100.0 * np.eye(2), Q2=np.eye(2), R1=1e-5 * np.eye(2), R2=3e-4 * np.eye(2))
+    def paper(cls, m: int = 2) -> QuadraticCost:
+        """Section IV-A initial estimates: Q1 = 100 I, Q2 = I, R1 = 1e-5 I, R2 = 3e-4 I (``m`` axes,
+        the paper's 2)."""
+        eye = np.eye(m)
+        return cls(Q1=100.0 * eye, Q2=eye, R1=1e-5 * eye, R2=3e-4 * eye)
 
     @classmethod
     def from_theta(cls, theta) -> QuadraticCost:

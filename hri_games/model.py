@@ -89,9 +89,9 @@ class ImpedanceModel:
         object.__setattr__(self, "m", M.shape[0])
 
     @classmethod
-    def paper(cls) -> ImpedanceModel:
-        """Section IV-A: ``M_d = 3e-3 I_2`` kg, ``C_d = 10 I_2`` N s/m."""
-        return cls(mass=3e-3 * np.eye(2), damping=10.0 * np.eye(2))
+    def paper(cls, m: int = 2) -> ImpedanceModel:
+        """Section IV-A: ``M_d = 3e-3 I`` kg, ``C_d = 10 I`` N s/m (``m`` axes, the paper's 2)."""
+        return cls(mass=3e-3 * np.eye(m), damping=10.0 * np.eye(m))
 
     @property
     def M(self) -> np.ndarray:

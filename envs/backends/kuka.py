@@ -88,6 +88,7 @@ import numpy as np
 from hri_games._validation import as_vector, check_positive_scalar
 from hri_games.envs.backends.base import Backend, PhysicsCommand, StepTrace
 from hri_games.envs.backends.bullet import BulletSim, quaternion_error, task_maps
+from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel
 
 __all__ = ["IIWA14_TORQUE_LIMITS", "KukaBackend", "KukaOptions", "raw_ceiling_step"]
@@ -547,5 +548,5 @@ def _unpack(command: PhysicsCommand, m: int = 2) -> list[list[float]]:
                 f"got {value.shape}"
             )
         if not np.all(np.isfinite(value)):
-            raise ValueError(f"command.{name} must be finite, got {value}")
+            raise NonFiniteError(f"command.{name} must be finite, got {value}")
     return np.array([getattr(command, name) for name in _COMMAND_FIELDS], dtype=float).tolist()

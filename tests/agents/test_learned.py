@@ -14,7 +14,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import hri_games
 from hri_games.agents import make_human, make_robot
-from hri_games.agents.learned import SHIPPED, load
+from hri_games.agents.base import Agent
+from hri_games.agents.learned import SHIPPED, apply_action_transform, load
 from hri_games.agents.populations import HumanPopulationEnv, TerminationPenalty
 from hri_games.agents.sb3_vec_env import as_sb3_vec_env
 from hri_games.agents.training import EVAL_SEED_OFFSET, make_training_env, train
@@ -199,6 +200,28 @@ def _env_of(config: dict, **overrides) -> gym.Env:
     if config["population"]:
         kwargs.update(config["population"][0]["env_kwargs"])
     return gym.make(config["env_id"], **{**kwargs, **overrides})
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
+def test_shipped_checkpoint_forward_pass_is_sb3s(name):
+    """The agent's float64 copy of the actor gives SB3's own ``predict`` on every checkpoint."""
+    agent = _shipped(name)
+    assert isinstance(agent, Agent)
+    env = _env_of(agent.config)
+    obs = [env.reset(seed=HELD_OUT_SEED + i)[0] for i in range(4)]
+    env.action_space.seed(0)
+    for _ in range(40):  # states away from the start too
+        o, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        obs.append(o)
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    obs = np.array(obs)
+    policy_action, _ = agent.model.predict(
+        agent.normalize(obs).astype(np.float32), deterministic=True
+    )
+    expected = apply_action_transform(policy_action, agent.action_transform)
+    np.testing.assert_allclose(agent.predict(obs)[0], expected, atol=1e-5)
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))

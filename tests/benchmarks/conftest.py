@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import pytest
 
+from hri_games.errors import NonFiniteError
+
 
 class _Exploding:
     """Delegates to the real CoAssembly ParallelEnv, raises once simulated time passes 0.5 s."""
+
+    error = NonFiniteError("simulated: human got a non-finite observation")
 
     def __init__(self, **kwargs):
         from hri_games.envs import coassembly_v0
@@ -19,11 +23,23 @@ class _Exploding:
     def step(self, actions):
         out = self.env.step(actions)
         if out[4]["robot"]["t"] > 0.5:
-            raise ValueError("simulated: human got a non-finite observation")
+            raise self.error
         return out
+
+
+class _Buggy(_Exploding):
+    """The same, failing with an error that is not a divergence (a bug)."""
+
+    error = KeyError("simulated bug")
 
 
 @pytest.fixture
 def exploding_env():
     """An env factory for the runner (in-process executors only)."""
     return _Exploding
+
+
+@pytest.fixture
+def buggy_env():
+    """An env factory whose episode fails with an unexpected exception."""
+    return _Buggy

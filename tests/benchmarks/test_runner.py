@@ -10,6 +10,7 @@ import pytest
 
 from hri_games.benchmarks import store
 from hri_games.benchmarks.executors import ProcessExecutor, SerialExecutor
+from hri_games.benchmarks.outputs import write_outputs
 from hri_games.benchmarks.runner import run_suite
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.benchmarks.spec import SpecError, parse_spec
@@ -131,6 +132,25 @@ def test_an_episode_that_fails_is_recorded_as_an_error(tmp_path, exploding_env):
     assert r["status"] == "error" and "non-finite" in r["error"]
     assert r["diverged"] == 1.0 and r["steps"] == 500  # the failing step is not recorded
     assert math.isfinite(r["human_effort"])
+    assert "traceback" not in r
+
+
+def test_an_unexpected_exception_is_an_error_with_its_traceback_not_a_result(tmp_path, buggy_env):
+    result = run_suite(
+        tiny_suite(seeds=(0,), robots=("stiff",)),
+        tmp_path,
+        executor=SerialExecutor(),
+        env_factory=buggy_env,
+        progress=False,
+    )
+    (r,) = result.records
+    assert r["status"] == "error" and r["error"] == "KeyError: 'simulated bug'"
+    assert "Traceback" in r["traceback"] and "raise self.error" in r["traceback"]
+    for metric in ("human_effort", "diverged", "steps", "tracking_rms"):
+        assert metric not in r, metric  # no numbers for a failed run
+    assert r["timeseries"] == ""
+    markdown, _ = write_outputs(tmp_path, result.records, command="", report="paper", figures=False)
+    assert "| point | stiff | corrective | 0 | – |" in markdown  # no seed scored in the tables
 
 
 def test_bad_agent_kwargs_fail_before_any_cell_runs(tmp_path):
