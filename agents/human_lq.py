@@ -33,7 +33,8 @@ import numpy as np
 from scipy.linalg import block_diag
 
 from hri_games import games
-from hri_games.agents.humans import HumanModel, _axis_values
+from hri_games._validation import per_axis
+from hri_games.agents.humans import HumanModel
 from hri_games.cost import QuadraticCost
 from hri_games.model import ImpedanceModel
 
@@ -97,7 +98,7 @@ class LQOptimalHuman(HumanModel):
         self.model = ImpedanceModel.paper(self.m) if model is None else model
         if not isinstance(self.model, ImpedanceModel) or self.model.m != self.m:
             raise ValueError(f"model must be an ImpedanceModel with m = {self.m}, got {model!r}")
-        self.force_noise_std = _axis_values(force_noise_std, "force_noise_std", self.m)
+        self.force_noise_std = per_axis(force_noise_std, "force_noise_std", self.m)
         if solution == "nash":
             self.robot_stiffness = None
             self._design_nash(
@@ -109,7 +110,7 @@ class LQOptimalHuman(HumanModel):
                     "robot_cost is used by solution='nash' only; got one with "
                     "solution='best_response'"
                 )
-            self.robot_stiffness = _axis_values(robot_stiffness, "robot_stiffness", self.m)
+            self.robot_stiffness = per_axis(robot_stiffness, "robot_stiffness", self.m)
             self._design_best_response()
 
     @property

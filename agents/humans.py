@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hri_games._validation import as_vector, check_positive_scalar
+from hri_games._validation import check_positive_scalar, per_axis
 from hri_games.agents.base import Agent
 from hri_games.interface import (
     HUMAN_DAMPING_TIME,
@@ -53,15 +53,6 @@ def sampled_damping_limit(mass, damping, dt: float) -> np.ndarray:
     if np.any(M <= 0) or np.any(C <= 0):
         raise ValueError(f"mass and damping must be > 0, got {mass} and {damping}")
     return C / np.tanh(C * dt / (2.0 * M))
-
-
-def _axis_values(value, name: str, m: int, low: float = 0.0, high: float = np.inf):
-    """A per-axis parameter: scalar (every axis) or ``(m,)``, finite, within ``[low, high]``."""
-    arr = np.asarray(value, dtype=float)
-    arr = np.full(m, float(arr)) if arr.ndim == 0 else as_vector(arr, name, m)
-    if not np.all(np.isfinite(arr)) or np.any(arr < low) or np.any(arr > high):
-        raise ValueError(f"{name} must lie in [{low}, {high}] on every axis, got {value!r}")
-    return arr
 
 
 class HumanModel(Agent):
@@ -217,22 +208,20 @@ class CorrectiveHuman(HumanModel):
     ) -> None:
         super().__init__(action_mode=action_mode, dt=dt, m=m)
         high = HUMAN_STIFFNESS_RANGE[1] if action_mode == "impedance" else np.inf
-        self.stiffness = _axis_values(stiffness, "stiffness", self.m, 0.0, high)
+        self.stiffness = per_axis(stiffness, "stiffness", self.m, high=high)
         if np.any(self.stiffness <= 0.0):
             raise ValueError(f"stiffness must be > 0 on every axis, got {stiffness!r}")
         default_damping = HUMAN_DAMPING_TIME * self.stiffness
-        self.damping = (
-            default_damping if damping is None else _axis_values(damping, "damping", self.m)
-        )
+        self.damping = default_damping if damping is None else per_axis(damping, "damping", self.m)
         if action_mode == "impedance" and not np.allclose(self.damping, default_damping):
             raise ValueError(
                 "damping: impedance mode renders D_h = HUMAN_DAMPING_TIME * K_h = "
                 f"{default_damping} N s/m (hri_games.interface), got {damping!r}; use "
                 "action_mode='force' for another damping"
             )
-        self.force_noise_std = _axis_values(force_noise_std, "force_noise_std", self.m)
-        self.integral_gain = _axis_values(integral_gain, "integral_gain", self.m)
-        self.integral_limit = _axis_values(integral_limit, "integral_limit", self.m)
+        self.force_noise_std = per_axis(force_noise_std, "force_noise_std", self.m)
+        self.integral_gain = per_axis(integral_gain, "integral_gain", self.m)
+        self.integral_limit = per_axis(integral_limit, "integral_limit", self.m)
         self.model = ImpedanceModel.paper(self.m) if model is None else model
         if not isinstance(self.model, ImpedanceModel) or self.model.m != self.m:
             raise ValueError(f"model must be an ImpedanceModel with m = {self.m}, got {model!r}")

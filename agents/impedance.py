@@ -25,22 +25,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from hri_games._validation import as_vector, check_positive_scalar
+from hri_games._validation import check_positive_scalar, per_axis
 from hri_games.agents.base import Agent
 from hri_games.interface import MAX_ROBOT_FORCE, STIFFNESS_RANGE, stiffness_to_action
 
 __all__ = ["FixedImpedance", "HandGuiding", "impedance_force"]
 
 ROBOT_ACTION_MODES = ("stiffness", "force")
-
-
-def _per_axis(value, name: str, m: int, *, low: float = 0.0, high: float = np.inf) -> np.ndarray:
-    """A scalar or ``(m,)`` value as an ``(m,)`` float array within ``[low, high]``."""
-    arr = np.asarray(value, dtype=float)
-    arr = as_vector(np.broadcast_to(arr, (m,)) if arr.ndim == 0 else arr, name, m)
-    if np.any(arr < low) or np.any(arr > high):
-        raise ValueError(f"{name} must lie in [{low}, {high}] per axis, got {arr}")
-    return arr.copy()
 
 
 def _check_mode(action_mode: str) -> str:
@@ -67,7 +58,7 @@ class _ImpedanceRobot(Agent):
         self.m = m
         self.dt = check_positive_scalar(dt, "dt")
         self.action_mode = _check_mode(action_mode)
-        self.damping = _per_axis(damping, "damping", m)
+        self.damping = per_axis(damping, "damping", m)
         if self.action_mode == "stiffness" and np.any(self.damping != 0.0):
             raise ValueError(
                 f"damping must be 0 with action_mode='stiffness' (got {self.damping}): the "
@@ -108,7 +99,7 @@ class FixedImpedance(_ImpedanceRobot):
     ) -> None:
         super().__init__(action_mode=action_mode, damping=damping, dt=dt, m=m)
         high = STIFFNESS_RANGE[1] if self.action_mode == "stiffness" else np.inf
-        self._stiffness = _per_axis(stiffness, "stiffness", m, low=STIFFNESS_RANGE[0], high=high)
+        self._stiffness = per_axis(stiffness, "stiffness", m, low=STIFFNESS_RANGE[0], high=high)
 
     @property
     def stiffness(self) -> np.ndarray:
@@ -170,8 +161,8 @@ class HandGuiding(_ImpedanceRobot):
     ) -> None:
         super().__init__(action_mode=action_mode, damping=damping, dt=dt, m=m)
         high = STIFFNESS_RANGE[1] if self.action_mode == "stiffness" else np.inf
-        self.nominal_stiffness = _per_axis(stiffness, "stiffness", m, high=high)
-        self.compliant_stiffness = _per_axis(
+        self.nominal_stiffness = per_axis(stiffness, "stiffness", m, high=high)
+        self.compliant_stiffness = per_axis(
             compliant_stiffness, "compliant_stiffness", m, high=high
         )
         if np.any(self.compliant_stiffness > self.nominal_stiffness):
@@ -179,15 +170,15 @@ class HandGuiding(_ImpedanceRobot):
                 f"compliant_stiffness {self.compliant_stiffness} must not exceed stiffness "
                 f"{self.nominal_stiffness}"
             )
-        self.engage_force = _per_axis(engage_force, "engage_force", m)
-        self.release_force = _per_axis(release_force, "release_force", m)
+        self.engage_force = per_axis(engage_force, "engage_force", m)
+        self.release_force = per_axis(release_force, "release_force", m)
         if np.any(self.release_force >= self.engage_force):
             raise ValueError(
                 f"release_force {self.release_force} must be below engage_force "
                 f"{self.engage_force} (hysteresis)"
             )
-        self.dwell_time = float(_per_axis(dwell_time, "dwell_time", 1)[0])  # s, >= 0
-        self.recovery_rate = _per_axis(recovery_rate, "recovery_rate", m)
+        self.dwell_time = float(per_axis(dwell_time, "dwell_time", 1)[0])  # s, >= 0
+        self.recovery_rate = per_axis(recovery_rate, "recovery_rate", m)
         if np.any(self.recovery_rate <= 0.0):
             raise ValueError(f"recovery_rate must be > 0 N/m/s, got {self.recovery_rate}")
         self.reset()

@@ -37,6 +37,16 @@ def as_vector(value, name: str, size: int | None = None) -> np.ndarray:
     return arr
 
 
+def per_axis(value, name: str, m: int, *, low: float = 0.0, high: float = np.inf) -> np.ndarray:
+    """A per-axis parameter: a scalar (every axis) or ``(m,)``, as a fresh finite ``(m,)`` float
+    array within ``[low, high]``."""
+    arr = np.asarray(value, dtype=float)
+    arr = as_vector(np.full(m, float(arr)) if arr.ndim == 0 else arr, name, m)
+    if np.any(arr < low) or np.any(arr > high):
+        raise ValueError(f"{name} must lie in [{low}, {high}] on every axis, got {value!r}")
+    return arr.copy()
+
+
 def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
     """Return ``value`` as a finite 2-D float array; ``None`` entries of ``shape`` are free."""
     arr = np.asarray(value, dtype=float)

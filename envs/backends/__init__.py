@@ -9,7 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from hri_games.envs.backends.base import Backend, PhysicsCommand, StepTrace
+from hri_games.envs.backends.base import (
+    COMMAND_FIELDS,
+    TRACE_FIELDS,
+    Backend,
+    PhysicsCommand,
+    StepTrace,
+)
 from hri_games.model import ImpedanceModel
 
 __all__ = ["BACKENDS", "Backend", "BatchOfOne", "PhysicsCommand", "StepTrace", "make_backend"]
@@ -32,9 +38,9 @@ class BatchOfOne:
         self.backend.reset(np.asarray(position)[0].copy(), np.asarray(velocity)[0].copy())
 
     def simulate(self, command: PhysicsCommand, x_d: np.ndarray) -> StepTrace:
-        row = PhysicsCommand(*(np.asarray(getattr(command, f))[0] for f in _FIELDS))
+        row = PhysicsCommand(*(np.asarray(getattr(command, f))[0] for f in COMMAND_FIELDS))
         trace = self.backend.simulate(row, x_d[:, 0, :])
-        return StepTrace(*(getattr(trace, f)[:, None, :] for f in _TRACE_FIELDS))
+        return StepTrace(*(getattr(trace, f)[:, None, :] for f in TRACE_FIELDS))
 
     def position(self) -> np.ndarray:
         return self.backend.position()[None]
@@ -47,17 +53,6 @@ class BatchOfOne:
 
     def close(self) -> None:
         self.backend.close()
-
-
-_FIELDS = (
-    "robot_force",
-    "robot_stiffness",
-    "human_force",
-    "human_point",
-    "human_stiffness",
-    "human_damping",
-)
-_TRACE_FIELDS = ("position", "velocity", "robot_force", "human_force", "sensed_force")
 
 
 def make_backend(

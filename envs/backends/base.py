@@ -15,11 +15,11 @@ Forces inside one physics step (per axis, m axes):
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-__all__ = ["Backend", "PhysicsCommand", "StepTrace"]
+__all__ = ["COMMAND_FIELDS", "TRACE_FIELDS", "Backend", "PhysicsCommand", "StepTrace"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,11 @@ class StepTrace:
     robot_force: np.ndarray
     human_force: np.ndarray
     sensed_force: np.ndarray
+
+
+# The field names in order (positional construction, batch slicing, validation).
+COMMAND_FIELDS = tuple(f.name for f in fields(PhysicsCommand))
+TRACE_FIELDS = tuple(f.name for f in fields(StepTrace))
 
 
 class Backend(ABC):

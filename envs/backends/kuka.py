@@ -86,7 +86,7 @@ from operator import gt, lt, sub
 import numpy as np
 
 from hri_games._validation import as_vector, check_positive_scalar
-from hri_games.envs.backends.base import Backend, PhysicsCommand, StepTrace
+from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.envs.backends.bullet import BulletSim, quaternion_error, task_maps
 from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel
@@ -526,21 +526,17 @@ def _sense(residuals: list[tuple[float, ...]], segments: list[tuple[int, np.ndar
     return out
 
 
-_COMMAND_FIELDS = ("robot_force", "robot_stiffness", "human_force")
-_COMMAND_FIELDS += ("human_point", "human_stiffness", "human_damping")
-
-
 def _unpack(command: PhysicsCommand, m: int = 2) -> list[list[float]]:
     """The command's six ``(m,)`` fields as float lists; batched commands are refused."""
     try:  # fast path, ~1 us: float arrays of shape (m,)
-        values = [getattr(command, name).tolist() for name in _COMMAND_FIELDS]
+        values = [getattr(command, name).tolist() for name in COMMAND_FIELDS]
         if all(len(v) == m and type(v[0]) is float for v in values) and isfinite(
             sum(map(sum, values))
         ):
             return values
     except (AttributeError, TypeError):
         pass
-    for name in _COMMAND_FIELDS:
+    for name in COMMAND_FIELDS:
         value = np.asarray(getattr(command, name), dtype=float)
         if value.shape != (m,):
             raise ValueError(
@@ -549,4 +545,4 @@ def _unpack(command: PhysicsCommand, m: int = 2) -> list[list[float]]:
             )
         if not np.all(np.isfinite(value)):
             raise NonFiniteError(f"command.{name} must be finite, got {value}")
-    return np.array([getattr(command, name) for name in _COMMAND_FIELDS], dtype=float).tolist()
+    return np.array([getattr(command, name) for name in COMMAND_FIELDS], dtype=float).tolist()

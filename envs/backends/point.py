@@ -27,7 +27,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from hri_games._validation import check_positive_scalar
-from hri_games.envs.backends.base import Backend, PhysicsCommand, StepTrace
+from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.model import ImpedanceModel
 
 __all__ = ["PointBackend", "diagonal_zoh"]
@@ -245,7 +245,9 @@ class PointBackend(Backend):
         n = x_d.shape[0]
         if not self.batched:
             x_d = x_d[:, None, :]
-            command = PhysicsCommand(*(np.asarray(a, dtype=float)[None] for a in _fields(command)))
+            command = PhysicsCommand(
+                *(np.asarray(getattr(command, f), dtype=float)[None] for f in COMMAND_FIELDS)
+            )
         K, K_h, D_h = command.robot_stiffness, command.human_stiffness, command.human_damping
         u0 = command.robot_force
         f0 = command.human_force + K_h * command.human_point  # f = f0 - K_h x - D_h x'
@@ -367,14 +369,3 @@ class PointBackend(Backend):
             np.subtract(f0, f, out=f)
         else:
             f[...] = f0
-
-
-def _fields(command: PhysicsCommand) -> tuple[np.ndarray, ...]:
-    return (
-        command.robot_force,
-        command.robot_stiffness,
-        command.human_force,
-        command.human_point,
-        command.human_stiffness,
-        command.human_damping,
-    )
