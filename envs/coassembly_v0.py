@@ -115,6 +115,7 @@ name                        type              default         meaning
 ``robot_cost``              QuadraticCost     paper           the robot's weights (general sum)
 ``impedance``               ImpedanceModel    paper           ``M_d``, ``C_d`` of model (1)
 ``render_mode``             str | None        None            ``"rgb_array"`` or ``"human"``
+``backend_options``         dict | None       None            kuka: ``KukaOptions`` fields
 ==========================  ================  ==============  ====================================
 
 Unknown keywords raise TypeError listing these. ``render_mode="rgb_array"`` returns a

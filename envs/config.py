@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, fields
 
 from hri_games._validation import check_positive_scalar
 from hri_games.cost import QuadraticCost
-from hri_games.envs.backends import BACKENDS
+from hri_games.envs.backends import BACKENDS, check_backend_options
 from hri_games.model import ImpedanceModel
 from hri_games.scenarios import Scenario, get_scenario
 
@@ -68,6 +68,7 @@ class CoAssemblyConfig:
     robot_cost: QuadraticCost | None = None
     impedance: ImpedanceModel | None = None
     render_mode: str | None = None
+    backend_options: dict | None = None  # the backend's own options (kuka: KukaOptions fields)
     substeps: int = field(init=False)  # physics steps per control step
 
     def __post_init__(self) -> None:
@@ -103,6 +104,7 @@ class CoAssemblyConfig:
         if not isinstance(impedance, ImpedanceModel) or impedance.m != 2:
             raise ValueError(f"impedance must be an ImpedanceModel with m = 2, got {impedance!r}")
         set_(self, "impedance", impedance)
+        set_(self, "backend_options", check_backend_options(self.backend, self.backend_options))
 
     @property
     def m(self) -> int:

@@ -116,6 +116,7 @@ class Simulation:
             impedance=c.impedance,
             num_envs=num_envs,
             render_gui=gui,
+            options=c.backend_options,
         )
         self.noise = ForceNoise(
             num_envs,

@@ -7,6 +7,10 @@ as a batch of one. The kuka module needs PyBullet and is imported only when aske
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
 from hri_games.envs.backends.base import (
@@ -18,7 +22,15 @@ from hri_games.envs.backends.base import (
 )
 from hri_games.model import ImpedanceModel
 
-__all__ = ["BACKENDS", "Backend", "BatchOfOne", "PhysicsCommand", "StepTrace", "make_backend"]
+__all__ = [
+    "BACKENDS",
+    "Backend",
+    "BatchOfOne",
+    "PhysicsCommand",
+    "StepTrace",
+    "check_backend_options",
+    "make_backend",
+]
 
 BACKENDS = ("point", "kuka")
 
@@ -55,6 +67,42 @@ class BatchOfOne:
         self.backend.close()
 
 
+def _kuka_module():
+    try:
+        from hri_games.envs.backends import kuka
+    except ImportError as err:  # pybullet is a dependency, but may be missing in a slim env
+        raise ImportError(f"backend='kuka' needs PyBullet (pip install pybullet): {err}") from err
+    return kuka
+
+
+def check_backend_options(name: str, options: Mapping[str, Any] | None) -> dict:
+    """The env kwarg ``backend_options`` as a validated dict (a copy).
+
+    ``"kuka"``: fields of :class:`~hri_games.envs.backends.kuka.KukaOptions` (checked by building
+    one); ``"point"`` has no options, so only an empty mapping (or None) is accepted.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"backend_options must be a dict or None, got {options!r}")
+    options = dict(options)
+    if name == "kuka" and options:
+        kuka = _kuka_module()
+        valid = sorted(f.name for f in dataclasses.fields(kuka.KukaOptions))
+        unknown = sorted(set(options) - set(valid))
+        if unknown:
+            raise ValueError(f"backend_options: unknown kuka option(s) {unknown}; valid: {valid}")
+        try:
+            kuka.KukaOptions(**options)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"backend_options: {err}") from None
+    elif options:
+        raise ValueError(
+            f"backend_options: the {name!r} backend has no options, got {sorted(options)}"
+        )
+    return options
+
+
 def make_backend(
     name: str,
     *,
@@ -62,6 +110,7 @@ def make_backend(
     impedance: ImpedanceModel,
     num_envs: int = 1,
     render_gui: bool = False,
+    options: Mapping[str, Any] | None = None,
 ):
     """A batched backend by name: ``(N, m)`` commands, ``(n, N, m)`` traces.
 
@@ -71,7 +120,9 @@ def make_backend(
         impedance: the impedance model (1).
         num_envs: batch size ``N`` (the kuka backend supports 1).
         render_gui: open the PyBullet GUI (kuka only).
+        options: the backend's options, :func:`check_backend_options` (kuka: ``KukaOptions``).
     """
+    options = check_backend_options(name, options)
     if name == "point":
         from hri_games.envs.backends.point import PointBackend
 
@@ -81,11 +132,6 @@ def make_backend(
     if name == "kuka":
         if num_envs != 1:
             raise ValueError(f"num_envs: the kuka backend steps one env, got {num_envs}")
-        try:
-            from hri_games.envs.backends.kuka import KukaBackend
-        except ImportError as err:  # pybullet is a dependency, but may be missing in a slim env
-            raise ImportError(
-                f"backend='kuka' needs PyBullet (pip install pybullet): {err}"
-            ) from err
-        return BatchOfOne(KukaBackend(physics_dt, impedance, render_gui=render_gui))
+        kuka = _kuka_module()
+        return BatchOfOne(kuka.KukaBackend(physics_dt, impedance, render_gui=render_gui, **options))
     raise ValueError(f"unknown backend {name!r}; valid names: {list(BACKENDS)}")
