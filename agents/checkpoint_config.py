@@ -79,8 +79,8 @@ def train_command(run: dict, population, hyperparams, out) -> str:
     if population is not None:
         args += ["--population", population if isinstance(population, str) else
                  json.dumps(population)]  # fmt: skip
-    if run["termination_penalty"]:
-        args += ["--termination-penalty", repr(run["termination_penalty"])]
+    if run["termination_penalty"] is not None:
+        args += ["--termination-penalty", str(run["termination_penalty"])]
     if run["action_transform"]:
         args += ["--action-transform", json.dumps(run["action_transform"], sort_keys=True)]
     if hyperparams:

@@ -3,8 +3,7 @@
 - :data:`POPULATIONS` and :class:`HumanPopulationEnv`: the partner drawn per episode.
 - :class:`PolicyAction`: the policy acts through an action parametrization
   (:func:`hri_games.agents.learned.apply_action_transform`, e.g. log stiffness).
-- :class:`TerminationPenalty`: reward shaping for an episode cut short by a safety limit.
-- :func:`wrap_for_training`: both, as :func:`hri_games.agents.training.train` applies them.
+- :func:`wrap_for_training`: as :func:`hri_games.agents.training.train` applies it.
 """
 
 from __future__ import annotations
@@ -20,7 +19,6 @@ __all__ = [
     "POPULATIONS",
     "HumanPopulationEnv",
     "PolicyAction",
-    "TerminationPenalty",
     "population_spec",
     "wrap_for_training",
 ]
@@ -125,30 +123,8 @@ class PolicyAction(gym.ActionWrapper):
         return apply_action_transform(action, self.transform)
 
 
-def wrap_for_training(
-    env: gym.Env, termination_penalty: float = 0.0, action_transform: dict | None = None
-) -> gym.Env:
-    """``PolicyAction`` if ``action_transform``, then ``TerminationPenalty`` if the penalty > 0."""
+def wrap_for_training(env: gym.Env, action_transform: dict | None = None) -> gym.Env:
+    """``PolicyAction`` if ``action_transform``."""
     if action_transform is not None:
         env = PolicyAction(env, action_transform)
-    if termination_penalty:
-        env = TerminationPenalty(env, termination_penalty)
     return env
-
-
-class TerminationPenalty(gym.Wrapper):
-    """Training-only reward shaping (not in the paper): ``-penalty`` on a safety termination.
-
-    The rewards are negative costs, so without it ending an episode early (a force spike over
-    the scenario's force limit) is a way to stop paying; a penalty of 10 makes it the worst
-    outcome (on the default population an episode costs about 2 under the 300 N/m impedance,
-    about 9 under uniformly random stiffness).
-    """
-
-    def __init__(self, env: gym.Env, penalty: float) -> None:
-        super().__init__(env)
-        self.penalty = float(penalty)
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return obs, reward - self.penalty * bool(terminated), terminated, truncated, info

@@ -15,12 +15,9 @@ class SB3VectorEnv(VecEnv):
     """An SB3 ``VecEnv`` over a ``gymnasium.vector.VectorEnv`` with same-step autoreset (SB3's
     convention: the step that ends an episode returns the reset observation, the last one in
     ``info["terminal_observation"]``); ``seed(s)`` then seeds sub-env ``i`` with ``s + i``.
-    ``termination_penalty`` and ``action_transform`` as
-    :func:`hri_games.agents.populations.wrap_for_training`."""
+    ``action_transform`` as :func:`hri_games.agents.populations.wrap_for_training`."""
 
-    def __init__(
-        self, venv, termination_penalty: float = 0.0, action_transform: dict | None = None
-    ) -> None:
+    def __init__(self, venv, action_transform: dict | None = None) -> None:
         mode = venv.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         if mode != AutoresetMode.SAME_STEP:
             raise ValueError(
@@ -29,7 +26,7 @@ class SB3VectorEnv(VecEnv):
                 "autoreset would feed SB3 one bogus transition per episode; use "
                 "vec_env='dummy' or 'subproc'"
             )
-        self.venv, self.penalty = venv, float(termination_penalty)
+        self.venv = venv
         self.transform = action_transform
         self.render_mode = None
         super().__init__(venv.num_envs, venv.single_observation_space,
@@ -52,8 +49,7 @@ class SB3VectorEnv(VecEnv):
                  for te, tr in zip(terminated, truncated, strict=True)]  # fmt: skip
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = info["final_obs"][i]
-        reward = np.asarray(reward, dtype=np.float32) - self.penalty * np.asarray(terminated)
-        return obs, reward.astype(np.float32), dones, infos
+        return obs, np.asarray(reward, dtype=np.float32), dones, infos
 
     def close(self) -> None:
         self.venv.close()
@@ -71,8 +67,6 @@ class SB3VectorEnv(VecEnv):
         return [False] * len(self._get_indices(indices))
 
 
-def as_sb3_vec_env(
-    venv, termination_penalty: float = 0.0, action_transform: dict | None = None
-) -> SB3VectorEnv:
+def as_sb3_vec_env(venv, action_transform: dict | None = None) -> SB3VectorEnv:
     """:class:`SB3VectorEnv` over ``venv`` (kept for the old name)."""
-    return SB3VectorEnv(venv, termination_penalty, action_transform)
+    return SB3VectorEnv(venv, action_transform)

@@ -3,8 +3,8 @@
 Python API (the shipped PPO robot; its exact command is in ``agents/checkpoints/README.md``)::
 
     from hri_games.agents.training import train
-    result = train("ppo", "hri_games/CoAssemblyRobot-v0", {}, total_timesteps=400_000, seed=0,
-                   n_envs=4, population="default", termination_penalty=10.0,
+    result = train("ppo", "hri_games/CoAssemblyRobot-v1", {}, total_timesteps=400_000, seed=0,
+                   n_envs=4, population="default",
                    action_transform={"name": "log_stiffness", "low": 10.0, "high": 3000.0},
                    out="agents/checkpoints/ppo_robot")
 
@@ -21,8 +21,8 @@ What the learner sees, beyond the paper's task (each a documented choice, saved 
   orders of magnitude), rewards too (``-cost dt`` is about 1e-3 per step), for training only.
 - ``population``: the partner drawn per episode (:class:`HumanPopulationEnv`): by default
   corrective humans (case 2, randomised target, timing and arm stiffness) and passive ones.
-- ``termination_penalty``: rewards are negative costs, so an episode cut short by a safety limit
-  would otherwise be cheap (:class:`TerminationPenalty`).
+- ``termination_penalty``: the env's own keyword (its spec page, Rewards), passed through;
+  ``None`` keeps the env's default (``"auto"``: a safety stop never pays).
 - ``action_transform``: e.g. a log-stiffness scale for the robot (``learned.
   apply_action_transform``); the loaded agent applies it too and emits the env's actions.
 
@@ -85,14 +85,15 @@ def make_training_env(
     seed: int,
     vec_env: str = "dummy",
     population: str | list | None = None,
-    termination_penalty: float = 0.0,
+    termination_penalty: float | str | None = None,
     action_transform: dict | None = None,
 ):
     """The SB3 ``VecEnv`` of a run (Monitor-wrapped, not normalised); env ``i`` seeded ``seed + i``.
 
     ``population`` draws the partner per episode (:class:`HumanPopulationEnv`); it needs
     ``vec_env`` "dummy" or "subproc" (the native vector env holds one partner for all its envs).
-    ``termination_penalty`` and ``action_transform``: :func:`wrap_for_training`.
+    ``termination_penalty``: the env keyword (None: the env's default); ``action_transform``:
+    :func:`wrap_for_training`.
     """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
@@ -104,6 +105,8 @@ def make_training_env(
     if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
     env_kwargs = dict(env_kwargs or {})
+    if termination_penalty is not None:
+        env_kwargs["termination_penalty"] = termination_penalty
     if vec_env == "native":
         if population is not None:
             raise ValueError(
@@ -112,7 +115,7 @@ def make_training_env(
             )
         venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                             **env_kwargs)  # fmt: skip
-        adapter = SB3VectorEnv(venv, termination_penalty, action_transform)
+        adapter = SB3VectorEnv(venv, action_transform)
         adapter.seed(seed)
         return VecMonitor(adapter)
     factory, kwargs = env_id, env_kwargs
@@ -123,8 +126,7 @@ def make_training_env(
         factory, n_envs=n_envs, seed=seed, env_kwargs=kwargs,
         vec_env_cls=SubprocVecEnv if vec_env == "subproc" else DummyVecEnv,
         wrapper_class=wrap_for_training,
-        wrapper_kwargs={"termination_penalty": termination_penalty,
-                        "action_transform": action_transform},
+        wrapper_kwargs={"action_transform": action_transform},
     )  # fmt: skip
 
 
@@ -220,7 +222,7 @@ def train(
     out: str | Path | None = None,
     *,
     population: str | list | None = None,
-    termination_penalty: float = 0.0,
+    termination_penalty: float | str | None = None,
     action_transform: dict | None = None,
     hyperparams: dict | None = None,
     n_eval_episodes: int = 5,
@@ -231,7 +233,7 @@ def train(
 
     Args:
         algo: SB3 algorithm; defaults from ``hri_games.agents.hyperparams``.
-        env_id: a registered Gymnasium id, e.g. ``hri_games/CoAssemblyRobot-v0``.
+        env_id: a registered Gymnasium id, e.g. ``hri_games/CoAssemblyRobot-v1``.
         env_kwargs: the view's keyword arguments (``robot_action``, ``human``, ...).
         total_timesteps: env steps summed over the ``n_envs`` envs.
         seed: seeds SB3 (torch, numpy), env ``i`` with ``seed + i``, the evaluation env with
@@ -239,12 +241,13 @@ def train(
         n_envs: parallel envs; ``vec_env`` "dummy" | "subproc" (SB3 ``make_vec_env``) or
             "native" (the package's vector env via ``gymnasium.make_vec``).
         eval_freq: env steps between ``EvalCallback`` evaluations (0: none); evaluation runs
-            on the unshaped reward, deterministic actions.
+            on the env's reward (unnormalised), deterministic actions.
         tensorboard_log: a directory for TensorBoard logs (needs the ``tensorboard`` extra).
         out: path prefix: writes ``<out>.zip`` and ``<out>.json`` (None writes nothing).
         population: partners drawn per episode, a name in ``POPULATIONS`` or a member list
             (:class:`HumanPopulationEnv`); member kwargs override ``env_kwargs``.
-        termination_penalty: training reward shaping, :class:`TerminationPenalty`.
+        termination_penalty: the env's ``termination_penalty`` keyword (None: its default,
+            ``"auto"``); evaluation uses the same env, so it sees the same rewards.
         action_transform: the policy's action parametrisation, e.g. ``{"name":
             "log_stiffness", "low": 10.0, "high": 3000.0}`` (``learned.apply_action_transform``);
             saved with the checkpoint, applied by the loaded agent too.
@@ -269,7 +272,7 @@ def train(
         "total_timesteps": total_timesteps, "seed": seed, "n_envs": n_envs, "vec_env": vec_env,
         "eval_freq": eval_freq, "n_eval_episodes": n_eval_episodes,
         "population": None if population is None else population_spec(population),
-        "termination_penalty": float(termination_penalty), "action_transform": action_transform,
+        "termination_penalty": termination_penalty, "action_transform": action_transform,
     }  # fmt: skip
     learner = learner_of(run)
     if action_transform is not None and (learner["role"], learner["action_mode"]) != (
@@ -291,7 +294,8 @@ def train(
     if eval_freq > 0:
         eval_env = make_training_env(
             env_id, run["env_kwargs"], n_envs=1, seed=seed + EVAL_SEED_OFFSET,
-            population=population, action_transform=action_transform,
+            population=population, termination_penalty=termination_penalty,
+            action_transform=action_transform,
         )  # fmt: skip
         eval_env = VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False)
     model = algorithm(

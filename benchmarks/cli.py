@@ -224,13 +224,17 @@ def _demo(args) -> int:
     return 0
 
 
+def _penalty(text: str) -> float | str:
+    return text if text == "auto" else float(text)
+
+
 def _train_arguments(p: argparse.ArgumentParser) -> None:
     from hri_games.agents.hyperparams import ALGORITHMS
     from hri_games.agents.populations import POPULATIONS
     from hri_games.agents.training import VEC_ENVS
 
     p.add_argument("--algo", choices=sorted(ALGORITHMS), required=True)
-    p.add_argument("--env", default="hri_games/CoAssemblyRobot-v0", help="Gymnasium env id")
+    p.add_argument("--env", default="hri_games/CoAssemblyRobot-v1", help="Gymnasium env id")
     p.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of env kwargs")
     p.add_argument("--timesteps", type=int, default=100_000)
     p.add_argument("--seed", type=int, help="default: a fresh seed, recorded in the config")
@@ -243,8 +247,9 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help=f"human population: one of {sorted(POPULATIONS)} or a JSON member list",
     )
-    p.add_argument("--termination-penalty", type=float, default=0.0,
-                   help="training reward -penalty on a safety termination")  # fmt: skip
+    p.add_argument("--termination-penalty", type=_penalty, default=None,
+                   help="the env's termination_penalty: 'auto' (its default) or a number "
+                        ">= 0 (0 disables it)")  # fmt: skip
     p.add_argument("--action-transform", type=json.loads, default=None,
                    help='JSON, e.g. {"name": "log_stiffness", "low": 10, "high": 3e3}')  # fmt: skip
     p.add_argument("--hyperparams", type=json.loads, default=None, help="JSON overrides")

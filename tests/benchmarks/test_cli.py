@@ -98,7 +98,7 @@ def test_train_parses_its_flags_and_calls_train(monkeypatch, capsys):
             "--population", '[{"weight": 1.0}]', "--no-progress-bar"]  # fmt: skip
     assert main(argv) == 0
     ((args, kwargs),) = calls
-    assert args[:4] == ("sac", "hri_games/CoAssemblyRobot-v0", {"scenario": "case1"}, 10)
+    assert args[:4] == ("sac", "hri_games/CoAssemblyRobot-v1", {"scenario": "case1"}, 10)
     assert kwargs["population"] == [{"weight": 1.0}] and kwargs["progress_bar"] is False
     assert '"last_eval_mean_return": -1.5' in capsys.readouterr().out
     with pytest.raises(SystemExit):

@@ -3,7 +3,7 @@
 import pybullet
 import pytest
 
-from hri_games.envs import coassembly_v0
+from hri_games.envs import coassembly_v1
 
 pytestmark = pytest.mark.kuka
 
@@ -20,7 +20,7 @@ def test_create_close_cycles_leak_no_physics_client():
     before = _free_client_id()
     ids = set()
     for _ in range(30):
-        env = coassembly_v0.parallel_env(backend="kuka")
+        env = coassembly_v1.parallel_env(backend="kuka")
         ids.add(env._sim.backend.backend.sim.client_id)
         env.close()
         env.close()  # twice is harmless
@@ -39,7 +39,7 @@ def test_backend_options_reach_the_kuka_backend_from_make_and_specs():
     from hri_games.benchmarks.episode import default_env_factory
     from hri_games.benchmarks.spec import parse_spec
 
-    env = coassembly_v0.parallel_env(backend="kuka", backend_options={"added_damping": 5.0})
+    env = coassembly_v1.parallel_env(backend="kuka", backend_options={"added_damping": 5.0})
     assert _kuka_options(env).added_damping == 5.0
     # the rendered damping is the model's C_d plus the added damping (N s/m)
     assert env._sim.backend.backend._C[0][0] == env._sim.config.impedance.damping[0, 0] + 5.0
@@ -67,5 +67,5 @@ def test_backend_options_reach_the_kuka_backend_from_make_and_specs():
 )
 def test_bad_backend_options_are_refused_naming_the_argument(backend, options, message):
     with pytest.raises(ValueError, match=r"backend_options") as err:
-        coassembly_v0.parallel_env(backend=backend, backend_options=options)
+        coassembly_v1.parallel_env(backend=backend, backend_options=options)
     assert err.match(message)
