@@ -35,7 +35,7 @@ Action modes: ``"stiffness"`` (default) emits ``K`` through
 physics step); ``"force"`` emits ``u / MAX_ROBOT_FORCE``, held over the control step.
 
 NOTES.md options (:class:`~hri_games.agents.adaptive_law.AdaptiveConfig`, literal defaults):
-``theta_update`` (item 4), ``coupling`` (item 5), ``parametrisation`` and ``projection`` (item 6).
+``theta_update`` (item 4), ``coupling`` (item 5), ``parametrization`` and ``projection`` (item 6).
 Pass them as keyword arguments: ``make_robot("adaptive_optimal", coupling="per_axis")``.
 
 Robust variant (``variant="robust"``), a deviation from the paper. Measured with the exact
@@ -95,7 +95,7 @@ import timeit
 import numpy as np
 
 from hri_games._validation import check_positive_scalar
-from hri_games.agents.adaptive_law import AdaptiveConfig, AdaptiveLaw
+from hri_games.agents.adaptive_law import AdaptiveConfig, AdaptiveLaw, renamed_options
 from hri_games.agents.base import Agent
 from hri_games.cost import QuadraticCost
 from hri_games.interface import MAX_ROBOT_FORCE, STIFFNESS_RANGE
@@ -148,6 +148,7 @@ class AdaptiveOptimalController(Agent):
             raise ValueError(f"action_mode must be 'stiffness' or 'force', got {action_mode!r}")
         if variant not in ("literal", "robust"):
             raise ValueError(f"variant must be 'literal' or 'robust', got {variant!r}")
+        options = renamed_options(options)
         fields = {f.name for f in dataclasses.fields(AdaptiveConfig)}
         unknown = sorted(set(options) - fields)
         if unknown:

@@ -15,6 +15,7 @@ axis about a quasi-static operating point, through this very code, and
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,15 +31,22 @@ _PAPER_MASS = float(_PAPER_MODEL.mass[0, 0])
 _PAPER_DAMPING = float(_PAPER_MODEL.damping[0, 0])
 _PAPER_R1 = float(_PAPER_COST.R1[0, 0])
 
-__all__ = ["AdaptiveConfig", "AdaptiveLaw", "fast_loop_jacobian", "literal_fast_eigenvalue"]
+__all__ = [
+    "RENAMED_OPTIONS",
+    "AdaptiveConfig",
+    "AdaptiveLaw",
+    "fast_loop_jacobian",
+    "literal_fast_eigenvalue",
+    "renamed_options",
+]
 
 _CHOICES = {
     "theta_update": ("b2_pinv", "grad_pinv"),
     "coupling": ("summed", "per_axis"),
-    "parametrisation": ("linear", "log"),
+    "parametrization": ("linear", "log"),
     "projection": ("none", "box"),
     "driver": ("acceleration", "force_error"),
-    "critic_normalisation": ("none", "vamvoudakis"),
+    "critic_normalization": ("none", "vamvoudakis"),
 }
 
 
@@ -57,7 +65,7 @@ class AdaptiveConfig:
             or ``"grad_pinv"`` (first form, ``(grad S B2)^+ sigma``).
         coupling: NOTES item 5: ``"summed"`` (literal: one scalar over all axes drives every
             weight) or ``"per_axis"`` (axis j's scalar drives only axis j's weights).
-        parametrisation: NOTES item 6: ``"linear"`` (literal) or ``"log"`` (Euler on
+        parametrization: NOTES item 6: ``"linear"`` (literal) or ``"log"`` (Euler on
             ``ln theta``, keeps every weight positive; the same ODE).
         projection: NOTES item 6: ``"none"`` (literal) or ``"box"``: ``theta`` and ``W`` clipped
             to ``[w0 / box_ratio, w0 * box_ratio]`` of their initial values.
@@ -69,7 +77,7 @@ class AdaptiveConfig:
             :mod:`hri_games.agents.adaptive`).
         error_filter_hz: cut-off of the first-order low-pass on ``f_tilde`` (force_error driver).
         force_error_scale: ``F`` in N, where the force_error driver saturates.
-        critic_normalisation: ``"none"`` (literal (21)) or ``"vamvoudakis"``: (21) divided by
+        critic_normalization: ``"none"`` (literal (21)) or ``"vamvoudakis"``: (21) divided by
             ``(1 + sigma' sigma)^2`` as in the paper's reference [18].
     """
 
@@ -81,13 +89,13 @@ class AdaptiveConfig:
     beta: float = 1e-5
     theta_update: str = "b2_pinv"
     coupling: str = "summed"
-    parametrisation: str = "linear"
+    parametrization: str = "linear"
     projection: str = "none"
     box_ratio: float = 10.0
     driver: str = "acceleration"
     error_filter_hz: float = 2.0
     force_error_scale: float = 0.4
-    critic_normalisation: str = "none"
+    critic_normalization: str = "none"
 
     def __post_init__(self) -> None:
         for name, valid in _CHOICES.items():
@@ -117,18 +125,56 @@ class AdaptiveConfig:
     @classmethod
     def literal(cls, **changes) -> AdaptiveConfig:
         """Exactly Sections III-B and IV (the defaults)."""
-        return cls(**changes)
+        return cls(**renamed_options(changes))
 
     @classmethod
     def robust(cls, **changes) -> AdaptiveConfig:
         """The stabilised variant: force-error driver, log weights in a box, normalised critic."""
         preset = dict(
             driver="force_error",
-            parametrisation="log",
+            parametrization="log",
             projection="box",
-            critic_normalisation="vamvoudakis",
+            critic_normalization="vamvoudakis",
         )
-        return cls(**{**preset, **changes})
+        return cls(**{**preset, **renamed_options(changes)})
+
+    @property
+    def parametrisation(self) -> str:
+        """Deprecated spelling of :attr:`parametrization`."""
+        _warn_renamed("parametrisation")
+        return self.parametrization
+
+    @property
+    def critic_normalisation(self) -> str:
+        """Deprecated spelling of :attr:`critic_normalization`."""
+        _warn_renamed("critic_normalisation")
+        return self.critic_normalization
+
+
+# Old (British) spelling -> the option's name; the old names still work, with a warning.
+RENAMED_OPTIONS = {
+    "parametrisation": "parametrization",
+    "critic_normalisation": "critic_normalization",
+}
+
+
+def _warn_renamed(old: str) -> None:
+    warnings.warn(
+        f"option {old!r} is deprecated: use {RENAMED_OPTIONS[old]!r}",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+
+
+def renamed_options(options: dict) -> dict:
+    """``options`` with deprecated names replaced by the current ones (DeprecationWarning)."""
+    out = {}
+    for name, value in options.items():
+        if name in RENAMED_OPTIONS:
+            _warn_renamed(name)
+            name = RENAMED_OPTIONS[name]
+        out[name] = value
+    return out
 
 
 class AdaptiveLaw:
@@ -152,8 +198,8 @@ class AdaptiveLaw:
         self._theta0 = [float(v) for v in theta0]
         if len(self._theta0) != 4 * m or len(self._damping) != m:
             raise ValueError(f"theta0 must have 4m = {4 * m} and damping m = {m} entries")
-        if config.parametrisation == "log" and min(self._theta0) <= 0.0:
-            raise ValueError(f"parametrisation='log' needs positive cost weights, got {theta0}")
+        if config.parametrization == "log" and min(self._theta0) <= 0.0:
+            raise ValueError(f"parametrization='log' needs positive cost weights, got {theta0}")
         self._W0 = config.critic_init_vector()
         self._dt = float(dt)
         self._spread = (1.0 + config.gain**2) / config.width**2  # |z - mu|^2 = (1 + k^2)|e|^2
@@ -174,9 +220,9 @@ class AdaptiveLaw:
         self._force_error = config.driver == "force_error"
         self._b2_form = config.theta_update == "b2_pinv"
         self._summed = config.coupling == "summed"
-        self._log = config.parametrisation == "log"
+        self._log = config.parametrization == "log"
         self._use_box = config.projection == "box"
-        self._normalise = config.critic_normalisation == "vamvoudakis"
+        self._normalise = config.critic_normalization == "vamvoudakis"
         self.reset()
 
     def reset(self) -> None:

@@ -427,3 +427,20 @@ def test_kuka_smoke_at_1khz():
         assert len(out["t"]) == 500 and np.all(np.isfinite(out["stiffness"]))
         assert np.all(np.isfinite(out["x"])) and set(out["safety"]) == {SAFETY_OK}
     assert out["stiffness"].min() > 250.0 and out["stiffness"].max() <= 300.0 * 1.001
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "value"),
+    [
+        ("parametrisation", "parametrization", "log"),
+        ("critic_normalisation", "critic_normalization", "vamvoudakis"),
+    ],
+)
+def test_british_option_names_are_deprecated_aliases(old, new, value):
+    with pytest.warns(DeprecationWarning, match=f"'{old}' is deprecated: use '{new}'"):
+        robot = make_robot("adaptive_optimal", **{old: value})
+    assert getattr(robot.config, new) == value
+    with pytest.warns(DeprecationWarning, match=f"'{old}' is deprecated"):
+        assert getattr(robot.config, old) == value
+    with pytest.warns(DeprecationWarning):
+        assert getattr(AdaptiveConfig.robust(**{old: value}), new) == value
