@@ -6,14 +6,18 @@ The per-step law lives in :mod:`hri_games.agents.adaptive_law`; line by line
 
 - ``z - mu_i = [e; k e; 0]`` for ``z = [x; x'; x_d]``, ``mu_i = [x_d; x' + k(x_d - x); x_d]``:
   Section IV-A's centres, eta = 100, k = 10;
-- ``s = exp(-(1 + k^2)|e|^2 / eta^2)``, the same for all l = 10 nodes: ``s_i(z)`` (NOTES item 3);
-- ``K = k/eta^2 S'W / (R1_hat M_d)``, ``u = K (x_d - x)``: (42) with its printed sign (NOTES 1);
+- ``s = exp(-(1 + k^2)|e|^2 / eta^2)``, the same for all l = 10 nodes: ``s_i(z)``
+  (docs/paper_notes.md, item 3);
+- ``K = k/eta^2 S'W / (R1_hat M_d)``, ``u = K (x_d - x)``: (42) with its printed sign
+  (docs/paper_notes.md, item 1);
 - ``f_hat = k/eta^2 S'W / (R2_hat M_d) (x_d - x)``: (22), the same sign convention;
 - ``a = u + f - C_d x'`` ``= M_d x'' = B2^+ z'``: (1) and (3), no measured acceleration;
-- ``sigma = s g 1_l``, ``g = -2/eta^2 (z - mu)' z'``: sigma of (21), frozen centres (NOTES 2);
+- ``sigma = s g 1_l``, ``g = -2/eta^2 (z - mu)' z'``: sigma of (21), frozen centres
+  (docs/paper_notes.md, item 2);
 - ``c_hat = sum_i theta_i Y_i``, ``Y = [e^2, x'^2, u^2, f^2]``: (19), (29)-(30), Remark 1;
 - ``W' = -alpha sigma (W' sigma + c_hat)``: (21);
-- ``theta' = -beta theta - 2 alpha Y (R2_hat f_tilde)' a``: (31), second form (NOTES item 4);
+- ``theta' = -beta theta - 2 alpha Y (R2_hat f_tilde)' a``: (31), second form (docs/paper_notes.md,
+  item 4);
 - ``(grad S B2)^+ sigma = (e'w) M_d^-1 e / (k |M_d^-1 e|^2)``, ``w = x' + k x''``: (31), first
   form (the pseudo-inverse of the rank-one ``grad S B2``; zero at ``e = 0``).
 
@@ -34,9 +38,9 @@ Action modes: ``"stiffness"`` (default) emits ``K`` through
 :func:`hri_games.interface.stiffness_to_action` (the env renders ``u = K (x_d - x)`` inside the
 physics step); ``"force"`` emits ``u / MAX_ROBOT_FORCE``, held over the control step.
 
-NOTES.md options (:class:`~hri_games.agents.adaptive_law.AdaptiveConfig`, literal defaults):
-``theta_update`` (item 4), ``coupling`` (item 5), ``parametrization`` and ``projection`` (item 6).
-Pass them as keyword arguments: ``make_robot("adaptive_optimal", coupling="per_axis")``.
+Options of docs/paper_notes.md (:class:`~hri_games.agents.adaptive_law.AdaptiveConfig`, literal
+defaults): ``theta_update`` (item 4), ``coupling`` (item 5), ``parametrization`` and ``projection``
+(item 6). Pass them as keyword arguments: ``make_robot("adaptive_optimal", coupling="per_axis")``.
 
 Robust variant (``variant="robust"``), a deviation from the paper. Measured with the exact
 closed loop of ``tests/agents/test_adaptive.py`` (1 kHz; the env's point backend reproduces it
@@ -45,15 +49,15 @@ exactly), the literal law changes the stiffness only through second-order effect
 which enters ``f_tilde`` with a minus and ``a`` with a plus (mean ``-R2_hat E n^2 < 0``: the
 weights grow, the robot softens; Fig. 3's mechanism) and (ii) the jump of ``a`` at each sample
 when the held ``x_d`` and the human's point step forward (a braking human stiffens the robot).
-Case 2 (K_h = 300 N/m): X falls to 82 N/m with 0.3 N noise on Y (Fig. 3), to 115 N/m without.
-It fails when (a) 3 N noise collapses the stiffness to 1.7 N/m even in case 1 (P2 missed by
-78 mm), (b) a 1500 N/m human without noise drives ``R1_hat`` through zero (-132 N/m), (c) a
-force-mode hand (no arm damping) pushes 16 N: it diverges within 0.6 s, 12 N does not, since
-the fast eigenvalue ``-(C_d + D_h)/M_d + 2 alpha R2 u^3 f_tilde / R1`` of NOTES.md
-(:func:`~hri_games.agents.adaptive_law.literal_fast_eigenvalue`) crosses zero at 15.2 N. On the
-kuka backend it spans -371 to 95,000 N/m in case 2. Over the map below 16 of 40 runs stay in
-[0, 3000] N/m and reach P2. Besides the fast loop, ``R1_hat' ~ -u^2 ~ -1/R1_hat^2`` escapes in
-finite time whenever the drift is positive.
+In case 2 the X stiffness falls (further with small sensor noise on Y, as in Fig. 3). The
+literal law fails when (a) large sensor noise collapses the stiffness even in case 1, (b) a stiff
+human without noise drives ``R1_hat`` through zero (a negative stiffness), (c) a force-mode hand
+(no arm damping) pushes hard enough that the fast eigenvalue ``-(C_d + D_h)/M_d + 2 alpha R2 u^3
+f_tilde / R1`` of docs/paper_notes.md (:func:`~hri_games.agents.adaptive_law.
+literal_fast_eigenvalue`) crosses zero. The measured figures are the README's (case 2) and the
+``robustness`` suite's map (``hri-games bench --suite robustness``); the tests of
+``tests/agents/test_adaptive.py`` pin each failure mode. Besides the fast loop,
+``R1_hat' ~ -u^2 ~ -1/R1_hat^2`` escapes in finite time whenever the drift is positive.
 
 The robust variant keeps (42), (19), (21), (22) and the shape ``theta' = -beta theta - 2 alpha Y p``
 of (31) and changes three things (:meth:`AdaptiveConfig.robust`):
@@ -89,8 +93,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
-import timeit
 
 import numpy as np
 
@@ -101,7 +103,7 @@ from hri_games.cost import QuadraticCost
 from hri_games.interface import MAX_ROBOT_FORCE, STIFFNESS_RANGE
 from hri_games.model import ImpedanceModel
 
-__all__ = ["AdaptiveConfig", "AdaptiveOptimalController", "measure_step_time"]
+__all__ = ["AdaptiveConfig", "AdaptiveOptimalController"]
 
 _HISTORY_KEYS = ("t", "stiffness", "u", "force_hat", "critic_sum", "theta", "cost_hat", "drive")
 
@@ -258,31 +260,6 @@ class AdaptiveOptimalController(Agent):
         return {
             key: np.array(col, dtype=float) for key, col in zip(_HISTORY_KEYS, cols, strict=True)
         }
-
-
-def measure_step_time(
-    *,
-    variant: str = "literal",
-    action_mode: str = "stiffness",
-    number: int = 20000,
-    repeat: int = 5,
-) -> dict[str, float]:
-    """Best-of-``repeat`` CPU time of one control step in microseconds, for the perf suite.
-
-    ``"predict_us"`` times the public ``predict`` on a float32 observation (the env's), and
-    ``"law_us"`` the update law alone, on a case-2-like observation (human pushing along X).
-    CPU time (``time.process_time``) so that other processes on the machine do not count.
-    """
-    agent = AdaptiveOptimalController(variant=variant, action_mode=action_mode)
-    obs = np.array([0.502, 0.0, 0.02, 0.0, 0.5, 0.0, 0.05, 0.0, 0.5, 0.1], dtype=np.float32)
-    row = obs.astype(float).tolist()
-    calls = {"predict_us": lambda: agent.predict(obs), "law_us": lambda: agent._law.step(row)}
-    results = {}
-    for key, call in calls.items():
-        agent.reset()
-        timer = timeit.Timer(call, timer=time.process_time)
-        results[key] = 1e6 * min(timer.repeat(number=number, repeat=repeat)) / number
-    return results
 
 
 def _factory(variant: str):

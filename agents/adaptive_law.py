@@ -2,14 +2,15 @@
 
 :class:`AdaptiveLaw` holds the controller's memory (critic weights ``W`` and cost weights
 ``theta``) and runs one control step in plain Python floats, one axis at a time: with m = 2 and
-l = 10 the arrays are so small that numpy's per-call overhead would dominate (DESIGN.md target:
-<= 20 us per step). :class:`AdaptiveConfig` names every reading of the paper that NOTES.md lists
-as ambiguous; its defaults are the literal reading, :meth:`AdaptiveConfig.robust` the stabilised
-variant. The equations, line by line, are mapped in :mod:`hri_games.agents.adaptive`.
+l = 10 the arrays are so small that numpy's per-call overhead would dominate (the perf suite's
+target: <= 20 us per step, :mod:`hri_games.benchmarks.perf`). :class:`AdaptiveConfig` names every
+reading of the paper that docs/paper_notes.md lists as ambiguous; its defaults are the literal
+reading, :meth:`AdaptiveConfig.robust` the stabilised variant. The equations, line by line, are
+mapped in :mod:`hri_games.agents.adaptive`.
 
 :func:`fast_loop_jacobian` linearises the fast loop (cost weight ``R1_hat`` <-> velocity) of one
 axis about a quasi-static operating point, through this very code, and
-:func:`literal_fast_eigenvalue` is the closed form of NOTES.md ("Known fragility").
+:func:`literal_fast_eigenvalue` is the closed form of docs/paper_notes.md ("Known fragility").
 """
 
 from __future__ import annotations
@@ -52,23 +53,24 @@ _CHOICES = {
 
 @dataclass(frozen=True)
 class AdaptiveConfig:
-    """Parameters (Section IV-A) and the named readings of NOTES.md; defaults are literal.
+    """Parameters (Section IV-A) and the named readings of docs/paper_notes.md; defaults are
+    literal.
 
     Args:
-        nodes: ``l``, number of Gaussian nodes (10). All centres coincide (NOTES item 3), so only
-            ``sum(W)`` acts; l is kept for fidelity.
+        nodes: ``l``, number of Gaussian nodes (10). All centres coincide (docs/paper_notes.md, item
+            3), so only ``sum(W)`` acts; l is kept for fidelity.
         width: ``eta``, Gaussian width (100).
         gain: ``k`` of the centres ``mu_i`` and of (42) (10).
         initial_critic: ``W(0)``, a scalar (times ``1_l``) or ``l`` values (9e-4).
         alpha, beta: learning rate of (21)/(31) and leakage of (31) (1e-3, 1e-5).
-        theta_update: (31) form, NOTES item 4: ``"b2_pinv"`` (second form, ``B2^+ z'``, default)
-            or ``"grad_pinv"`` (first form, ``(grad S B2)^+ sigma``).
-        coupling: NOTES item 5: ``"summed"`` (literal: one scalar over all axes drives every
-            weight) or ``"per_axis"`` (axis j's scalar drives only axis j's weights).
-        parametrization: NOTES item 6: ``"linear"`` (literal) or ``"log"`` (Euler on
+        theta_update: (31) form, docs/paper_notes.md, item 4: ``"b2_pinv"`` (second form, ``B2^+
+            z'``, default) or ``"grad_pinv"`` (first form, ``(grad S B2)^+ sigma``).
+        coupling: docs/paper_notes.md, item 5: ``"summed"`` (literal: one scalar over all axes
+            drives every weight) or ``"per_axis"`` (axis j's scalar drives only axis j's weights).
+        parametrization: docs/paper_notes.md, item 6: ``"linear"`` (literal) or ``"log"`` (Euler on
             ``ln theta``, keeps every weight positive; the same ODE).
-        projection: NOTES item 6: ``"none"`` (literal) or ``"box"``: ``theta`` and ``W`` clipped
-            to ``[w0 / box_ratio, w0 * box_ratio]`` of their initial values.
+        projection: docs/paper_notes.md, item 6: ``"none"`` (literal) or ``"box"``: ``theta`` and
+            ``W`` clipped to ``[w0 / box_ratio, w0 * box_ratio]`` of their initial values.
         box_ratio: half-width of the box, a factor > 1 (10).
         driver: the scalar that multiplies ``Y`` in (31): ``"acceleration"`` (literal,
             ``(R2_hat f_tilde)' B2^+ z'``) or ``"force_error"`` (robust deviation: minus the
@@ -338,7 +340,8 @@ def _ratio(num: float, den: float) -> float:
 def literal_fast_eigenvalue(
     *, u, f_tilde, R1, R2, alpha=1e-3, mass=_PAPER_MASS, damping=_PAPER_DAMPING, human_damping=0.0
 ) -> float:
-    """NOTES.md's fast eigenvalue of one axis of the literal law (b2_pinv, quasi-static point).
+    """The fast eigenvalue (docs/paper_notes.md, "Known fragility") of one axis of the literal law
+    (b2_pinv, quasi-static point).
 
     Linearising ``R1_hat' = -2 alpha u^2 R2_hat f_tilde a`` (31) with ``a = u + f - C_d x'`` and
     ``M_d x'' = a``, ``u = K(R1_hat) (x_d - x)``, ``f = f_0 - D_h x'`` about ``a = 0``, the

@@ -2,8 +2,8 @@
 
 The human plays around its own target ``x_h`` on the error state ``s = [x - x_h; x']`` of
 :func:`hri_games.games.coassembly_game` with its TRUE weights (cost (5) with ``e = x - x_h``).
-Its gain is designed for the SAMPLED system it acts on (DESIGN.md, sampled-data caution): the
-exact discretisation of the game at the agent's ``dt`` (:func:`hri_games.games.
+Its gain is designed for the SAMPLED system it acts on (docs/paper_notes.md, "Sampled-data
+caution"): the exact discretisation of the game at the agent's ``dt`` (:func:`hri_games.games.
 discretize_lq_game`: ZOH dynamics, cost integrated exactly). A continuous-time gain fed back
 every 1 ms is unstable here (the robot-human Nash pair of the paper's weights: spectral radius
 about 30; see the tests).

@@ -170,12 +170,13 @@ class CorrectiveHuman(HumanModel):
 
     ``action_mode="force"`` computes f from the observation and holds it over the control step.
 
-    Warning (sampled-data limit, DESIGN.md): a damping fed back every ``dt`` is unstable above
-    :func:`sampled_damping_limit` ``= C_d coth(C_d dt / (2 M_d))``, 10.74 N s/m for the paper's
-    ``M_d = 3 g``, ``C_d = 10 N s/m`` at 1 ms (10.67 N s/m once the arm's 300 N/m spring is in the
-    loop). Force mode refuses a damping at or above it, and an arm whose sampled spring-damper
-    loop on model (1) alone is unstable, unless ``allow_unstable=True`` (for demonstrations).
-    With the default damping ``0.02 K_h`` this refuses force-mode arms stiffer than about
+    Warning (sampled-data limit, docs/paper_notes.md): a damping fed back every ``dt`` is unstable
+    above :func:`sampled_damping_limit` ``= C_d coth(C_d dt / (2 M_d))``, 10.74 N s/m for the
+    paper's ``M_d = 3 g``, ``C_d = 10 N s/m`` at 1 ms (10.67 N s/m once the arm's 300 N/m spring is
+    in the loop). Force mode refuses a damping at or above it, and an arm whose sampled
+    spring-damper loop on model (1) alone is unstable, unless ``allow_unstable=True`` (for
+    demonstrations). With the default damping ``0.02 K_h`` this refuses force-mode arms stiffer than
+    about
     530 N/m at 1 ms. Impedance mode has no such limit: the env renders the arm continuously.
 
     Args:

@@ -15,8 +15,9 @@ Action modes (hri_games/interface.py):
   so ``damping`` must be 0 in this mode.
 - ``"force"``: the agent computes ``u`` from the observation and emits ``u / MAX_ROBOT_FORCE``,
   clipped to [-1, 1] per axis: ``|u|`` saturates at ``MAX_ROBOT_FORCE`` (100 N). The spring is
-  then fed back at the control rate only (DESIGN.md, sampled-data caution): with the paper's model
-  the sampled loop is ``x[k+1] ~ (1 - K dt / C_d) x[k]``, stable only for ``K dt / C_d < 2``.
+  then fed back at the control rate only (docs/paper_notes.md, "Sampled-data caution"): with the
+  paper's model the sampled loop is ``x[k+1] ~ (1 - K dt / C_d) x[k]``, stable only for ``K dt / C_d
+  < 2``.
 
 Stiffness is exposed as ``stiffness`` (N/m per axis) for plots and the benchmark's metrics.
 """

@@ -6,14 +6,14 @@ equilibrium of the linear-quadratic game of Li et al. (IROS 2015), eqs (9)-(10),
 target, ``F = 0`` in eq (3)): ``u = -K e``. It is the benchmark's oracle, what the adaptive law
 (13)-(21) would converge to if it learnt the exact weights and value function.
 
-Sampled-data design (DESIGN.md, "Sampled-data caution"). The gain is designed for the SAMPLED
-system the agent acts on: the exact zero-order-hold game at the agent's ``dt``
+Sampled-data design (docs/paper_notes.md, "Sampled-data caution"). The gain is designed for the
+SAMPLED system the agent acts on: the exact zero-order-hold game at the agent's ``dt``
 (:func:`hri_games.games.discretize_lq_game`, cost integrated exactly), solved by
 :func:`~hri_games.games.discrete_lq_nash` or :func:`~hri_games.games.discrete_team_optimum`.
 This matters a great deal for the paper's model: the continuous-time team gain (about
-3111 N/m and 302 N s/m per axis with the paper's weights, NOTES item 9) places a closed-loop pole
-near -1.1e5 rad/s, and applied at 1 kHz it is violently unstable (spectral radius about 30).
-The sampled design keeps the slow closed-loop pole (about -10 rad/s) with a much smaller
+3111 N/m and 302 N s/m per axis with the paper's weights, docs/paper_notes.md, item 9) places a
+closed-loop pole near -1.1e5 rad/s, and applied at 1 kHz it is violently unstable (spectral radius
+about 30). The sampled design keeps the slow closed-loop pole (about -10 rad/s) with a much smaller
 position gain: about 116 N/m at 1 kHz and 94 N/m at 100 Hz. Its ``stiffness`` is therefore
 *not* the "far above 300 N/m" of the continuous design; the tests measure both.
 

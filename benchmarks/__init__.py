@@ -18,5 +18,5 @@ Modules:
   resumable; :mod:`.store`: atomic files and provenance.
 - :mod:`.series`, :mod:`.metrics`, :mod:`.agent_metrics`: time series and per-episode metrics.
 - :mod:`.tables`, :mod:`.report`, :mod:`.plots`, :mod:`.outputs`: aggregation and presentation.
-- :mod:`.perf`: the performance suite (DESIGN.md targets).
+- :mod:`.perf`: the performance suite (speed and memory against same-run references).
 """

@@ -1,8 +1,8 @@
 """Run one benchmark cell: build the agents and the env, play one episode, compute its record.
 
 The loop is SB3's evaluation loop for two agents, with nothing but bookkeeping around
-``predict`` and ``env.step``: the robot's ``infos`` dict (already copies, COMMON contract) is
-kept by reference and stacked once at the end. It measures the time spent in the agents and in
+``predict`` and ``env.step``: the robot's ``infos`` dict (already copies, per the env's spec page)
+is kept by reference and stacked once at the end. It measures the time spent in the agents and in
 the env, so the runner's own overhead is ``wall_time - time_agents - time_env``.
 
 Failures: errors while building the env or the agents propagate (a bad spec must stop the run).

@@ -80,7 +80,10 @@ def _robustness_figures(out: Path, records: Sequence[dict]) -> dict[str, Path]:
     from hri_games.benchmarks.plots import robustness_map
 
     swept = [c for c in condition_columns(records) if "." in c]
-    preferred = ("env.force_noise_std", "human.stiffness")  # NOTES.md's axes, then the rest
+    preferred = (
+        "env.force_noise_std",
+        "human.stiffness",
+    )  # the axes of docs/paper_notes.md, then the rest
     swept = [c for c in preferred if c in swept] + [c for c in swept if c not in preferred]
     if len(swept) < 2:
         return {}

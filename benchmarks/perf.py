@@ -1,4 +1,4 @@
-"""The performance suite: named cases measured in one run, reported as ratios to DESIGN.md targets.
+"""The performance suite: named cases measured in one run, each checked against its own target.
 
 Run ``python -m hri_games.benchmarks.perf`` (``--quick``: a smoke run of a few seconds, short
 timings and smaller batches, figures indicative only; ``--only`` selects cases by substring,
@@ -7,16 +7,14 @@ the same run as its reference, so machine load cancels out of the ratio as far a
 
 A case is a :class:`Case`: a callable ``measure(quick) -> float`` in ``unit``, and optionally a
 ``reference`` (another case's name) and a ``target`` (``"<= 6"``, ``">= 100"``) that applies to
-``value / reference`` (or to the value itself without a reference). Other modules add cases with
-:func:`register` (or the :func:`case` decorator); they must be importable from this module's
-registry when it runs, e.g. registered at import of a module listed in ``PLUGINS``.
+``value / reference`` (or to the value itself without a reference). The cases are the functions
+below marked with the :func:`case` decorator, in :data:`CASES`.
 Times are the best of a few repeats (the least disturbed by other processes).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import operator
 import sys
 import time
@@ -26,7 +24,7 @@ from typing import ClassVar
 
 import numpy as np
 
-__all__ = ["CASES", "PLUGINS", "Case", "case", "main", "register", "run"]
+__all__ = ["CASES", "Case", "case", "main", "register", "run"]
 
 
 @dataclass(frozen=True)
@@ -42,7 +40,6 @@ class Case:
 
 
 CASES: dict[str, Case] = {}
-PLUGINS: tuple[str, ...] = ()  # modules that register more cases when imported
 _OPS = {"<=": operator.le, ">=": operator.ge, "<": operator.lt, ">": operator.gt}
 
 
@@ -254,18 +251,26 @@ def _native_1khz(quick: bool) -> float:
 @case("kuka_raw_ceiling", "steps/s")
 def _kuka_ceiling(quick: bool) -> float:
     """stepSimulation + joint states + link state + Jacobian of the same arm (no control)."""
-    from hri_games.envs.backends.kuka import KukaBackend, raw_ceiling_step
+    from hri_games.envs.backends.kuka import EE_LINK, KukaBackend
     from hri_games.model import ImpedanceModel
 
-    backend = KukaBackend(1e-3, ImpedanceModel.paper())
+    backend = KukaBackend(1e-3, ImpedanceModel.paper())  # the same arm, URDF and client setup
     try:
-        counter = {"n": 0}
+        sim = backend.sim
+        client, body = sim.client, sim.body("arm")
+        joints = list(range(client.getNumJoints(body)))
+        com = list(client.getDynamicsInfo(body, EE_LINK)[3])
+        zeros = [0.0] * len(joints)
+        sim.set_gravity(0.0)  # no controller: without gravity the arm stays put
+        # bound calls, as the backend's own loop (BulletClient builds a partial per access)
+        step_sim, joint_states = client.stepSimulation, client.getJointStates
+        link_state, jacobian = client.getLinkState, client.calculateJacobian
 
-        def step():  # short bursts from a reset state: the uncontrolled arm sags
-            counter["n"] += 1
-            if counter["n"] % 200 == 0:
-                backend.reset(np.array([0.5, 0.0]), np.zeros(2))
-            raw_ceiling_step(backend)
+        def step():
+            step_sim()
+            q = [state[0] for state in joint_states(body, joints)]
+            link_state(body, EE_LINK, 1, 1)
+            jacobian(body, EE_LINK, com, q, zeros, zeros)
 
         return 1.0 / seconds_per_call(step, quick)
     finally:
@@ -402,8 +407,6 @@ for _name, _target in [
 # -- runner -----------------------------------------------------------------------------------
 def run(names: list[str], quick: bool) -> list[dict]:
     """Measure ``names`` (and their references), in registration order."""
-    for module in PLUGINS:
-        importlib.import_module(module)
     wanted = set(names)
     for name in names:
         ref = CASES[name].reference
@@ -460,8 +463,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--list", action="store_true", help="list the cases and exit")
     parser.add_argument("--strict", action="store_true", help="exit 1 if a target is missed")
     args = parser.parse_args(argv)
-    for module in PLUGINS:
-        importlib.import_module(module)
     if args.list:
         for c in CASES.values():
             print(f"{c.name:32s} {c.unit:12s} {c.target or '':9s} {c.description.splitlines()[0]}")

@@ -1,4 +1,4 @@
-"""The paper-reproduction report: each claim of Figs. 2-3 (shared/paper/NOTES.md), as measured.
+"""The paper-reproduction report: each claim of Figs. 2-3 (docs/paper_notes.md), as measured.
 
 For every backend and every adaptive variant (the literal law, ``adaptive_optimal``, and the
 stabilised one, ``adaptive_robust``), each claim is checked per seed against an explicit

@@ -1,4 +1,4 @@
-"""One episode's time series, as the runner records it from the env's ``infos`` (COMMON contract).
+"""One episode's time series, as the runner records it from the env's ``infos`` (spec page).
 
 Every array is time-major: sample ``k`` describes control step ``k`` (``t[k]`` is the time at
 its end). Forces (``f``, ``f_measured``, ``u``) are the means over the step's physics substeps,
@@ -113,7 +113,7 @@ class TimeSeries:
     def from_steps(
         cls, dt: float, x0, infos: list[dict], stiffness: list, costs_human: list | None = None
     ) -> TimeSeries:
-        """Stack per-step ``infos`` dicts of the robot (COMMON keys) into a series.
+        """Stack per-step ``infos`` dicts of the robot (the spec page's keys) into a series.
 
         ``stiffness`` holds one ``(m,)`` entry per step; ``costs_human`` the human's per-step
         ``cost`` (the robot's comes from ``infos``).

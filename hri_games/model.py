@@ -123,8 +123,8 @@ class ImpedanceModel:
     def augmented(self, F=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(A, B1, B2)`` of eq (3) for ``z = [x; x'; x_d]`` with ``x_d' = F x_d``.
 
-        The paper writes ``x_d' = F(x_d)`` with ``F in R^{m x m}`` (NOTES item 8); here ``F`` is the
-        linear generator matrix, zero (a constant target) by default.
+        The paper writes ``x_d' = F(x_d)`` with ``F in R^{m x m}`` (docs/paper_notes.md, item 8);
+        here ``F`` is the linear generator matrix, zero (a constant target) by default.
         """
         m = self.m
         F = np.zeros((m, m)) if F is None else np.asarray(F, dtype=float)

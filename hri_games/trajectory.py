@@ -1,7 +1,8 @@
 """Desired trajectories ``x_d(t)``: via points joined by minimum-jerk segments.
 
 The paper writes the reference as an autonomous system ``x_d' = F(x_d)`` (3); a via-point path is
-time-varying, so here ``x_d(t)`` is given explicitly (NOTES item 8). Rests are consecutive equal
+time-varying, so here ``x_d(t)`` is given explicitly (docs/paper_notes.md, item 8). Rests are
+consecutive equal
 via points. Each segment is the minimum-jerk polynomial (Flash and Hogan, 1985)::
 
     x(t) = p0 + (p1 - p0) s(tau),  s = 10 tau^3 - 15 tau^4 + 6 tau^5,  tau = (t - t0) / (t1 - t0)

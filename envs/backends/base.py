@@ -3,8 +3,8 @@
 An env control step is ``n = control_dt / physics_dt`` physics steps with one held
 :class:`PhysicsCommand`. Impedance-type commands (robot stiffness, human arm spring-damper) are
 rendered *inside* every physics step by the backend, because a stiff spring fed back only at the
-control rate is not the physics (DESIGN.md, sampled-data caution). The desired position ``x_d`` is
-sampled once per physics step (zero-order hold at the physics rate).
+control rate is not the physics (docs/paper_notes.md, "Sampled-data caution"). The desired position
+``x_d`` is sampled once per physics step (zero-order hold at the physics rate).
 
 Forces inside one physics step (per axis, m axes):
 

@@ -18,10 +18,10 @@ rows ``[x, y | z, rot]``, the first two force-driven, the other four held)::
 
 then clipped to the LBR iiwa 14 torque limits. So the plane sees model (1)'s force law with its
 damping ``C_d``, but the arm's own inertia (``Lam_xy``, 3 to 9 kg here, not ``M_d = 3 g``): **this
-mismatch is intended** (DESIGN.md "Backends"). With ``C_d = 10 N s/m`` the arm is lightly damped
-(damping ratio ~0.1 at 300 N/m), unlike model (1) (ratio ~5); ``added_damping`` can add more.
-Multi-rate, as on real arms: ``J``, ``M`` and the maps are refreshed every
-``inertia_refresh_steps`` (10 ms), the state and ``g + c`` every step (the refresh changes the
+mismatch is intended** (model (1) is the designer's model, not the plant). With ``C_d = 10 N s/m``
+the arm is lightly damped (damping ratio ~0.1 at 300 N/m), unlike model (1) (ratio ~5);
+``added_damping`` can add more. Multi-rate, as on real arms: ``J``, ``M`` and the maps are refreshed
+every ``inertia_refresh_steps`` (10 ms), the state and ``g + c`` every step (the refresh changes the
 trajectories by < 0.03 mm, see the tests). Not compensated: the ``(dJ/dt) q'`` term (small at hand
 speeds). Near the limits of the arm two guards act, neither part of ``u``: a radial *reach wall*
 (spring-damper) keeps the point inside the comfortably reachable annulus ``reach_limits``
@@ -91,10 +91,20 @@ from hri_games.envs.backends.bullet import BulletSim, quaternion_error, task_map
 from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel
 
-__all__ = ["IIWA14_TORQUE_LIMITS", "KukaBackend", "KukaOptions", "raw_ceiling_step"]
+__all__ = ["EE_LINK", "IIWA14_TORQUE_LIMITS", "KukaBackend", "KukaOptions"]
 
 URDF = "kuka_iiwa/model.urdf"
 EE_LINK = 6  # lbr_iiwa_link_7
+# Rows of the torque map ``Bt`` (``tau = z @ Bt``), z = [F_xy, a_c, q, q', 1, g + c]: the planar
+# force, the hold accelerations (height, orientation), the posture stiffness and damping terms,
+# the posture's rest offset and the gravity/Coriolis feed-forward.
+_BT_FORCE, _BT_HOLD = slice(0, 2), slice(2, 6)
+_BT_POSTURE_Q, _BT_POSTURE_QD, _BT_REST, _BT_GC = slice(6, 13), slice(13, 20), 20, slice(21, 28)
+# Rows of the sensing map ``S``: the residual [q'_{k+1}, q'_k, (g + c)_k, tau_k] per step.
+_S_QD_NEXT, _S_QD, _S_GC, _S_TAU = slice(0, 7), slice(7, 14), slice(14, 21), slice(21, 28)
+_MAP_ROWS = 28
+# Columns of simulate()'s per-step record: position, velocity, robot force, human force.
+_REC_COLUMNS = (slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8))
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
 POINTING_DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about world Y: the tool axis along -Z
 REST_POSTURE = (0.0, 0.28, 0.0, -1.576, 0.0, 1.285, 0.0)  # IK at (0.5, 0, 0.55), elbow up
@@ -233,8 +243,8 @@ class KukaBackend(Backend):
         self._hold_kp = opt.hold_frequency**2
         self._height, self._orientation = opt.plane_height, opt.orientation
         self._hold_kd = 2.0 * opt.hold_damping_ratio * opt.hold_frequency
-        self._Bt = np.zeros((28, 7))  # torque map, rows of [F_xy, a_c, q, q', 1, g + c]
-        self._Bt[21:28] = np.eye(7)
+        self._Bt = np.zeros((_MAP_ROWS, 7))  # torque map (rows: the _BT_* slices)
+        self._Bt[_BT_GC] = np.eye(7)
         # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each).
         self._get_joint_states = client.getJointStates
         self._get_link_state = client.getLinkState
@@ -248,7 +258,7 @@ class KukaBackend(Backend):
         sim.reset_joints("arm", self._joints, opt.rest_posture)
         self._home_state = sim.save_state()
         self._cache: OrderedDict[tuple[float, float], int] = OrderedDict()
-        self._countdown, self._ceiling_mode = 0, False
+        self._countdown = 0
 
     def _reachable_annulus(self) -> tuple[float, float]:
         """Radii ``(r_min, r_max)`` of the plane's comfortably reachable annulus, tool down.
@@ -296,21 +306,22 @@ class KukaBackend(Backend):
     def _refresh(self) -> None:
         """Jacobian, mass matrix and the maps built on them (multi-rate, module docstring)."""
         opt, Bt = self.options, self._Bt
-        self._S = S = np.empty((28, 2))  # new each time: a running simulate() keeps the old one
+        # new each time: a running simulate() keeps the old one
+        self._S = S = np.empty((_MAP_ROWS, 2))
         self._countdown = opt.inertia_refresh_steps
         M = np.array(self._mass_matrix(self._body, self._q))
         maps = task_maps(M, self._jacobian_matrix(), 2, opt.max_task_inertia)
         P, G = maps["P"], maps["G"]
-        Bt[0:2], Bt[2:6] = maps["T_F"].T, maps["T_c"].T
-        np.multiply(P.T, -opt.posture_stiffness, out=Bt[6:13])
-        np.multiply(P.T, -opt.posture_damping, out=Bt[13:20])
-        np.matmul(P, self._Kq_rest, out=Bt[20])
+        Bt[_BT_FORCE], Bt[_BT_HOLD] = maps["T_F"].T, maps["T_c"].T
+        np.multiply(P.T, -opt.posture_stiffness, out=Bt[_BT_POSTURE_Q])
+        np.multiply(P.T, -opt.posture_damping, out=Bt[_BT_POSTURE_QD])
+        np.matmul(P, self._Kq_rest, out=Bt[_BT_REST])
         # sensed = [q'_{k+1}, q'_k, (g + c)_k, tau_k] @ S = G (M q'' + g + c + D_j q' - tau)
-        np.matmul(M, G.T, out=S[0:7])  # M symmetric: (G M)' = M G'
-        S[0:7] /= self.physics_dt
-        np.multiply(G.T, opt.joint_damping, out=S[7:14])
-        S[7:14] -= S[0:7]
-        S[14:21], S[21:28] = G.T, -G.T
+        np.matmul(M, G.T, out=S[_S_QD_NEXT])  # M symmetric: (G M)' = M G'
+        S[_S_QD_NEXT] /= self.physics_dt
+        np.multiply(G.T, opt.joint_damping, out=S[_S_QD])
+        S[_S_QD] -= S[_S_QD_NEXT]
+        S[_S_GC], S[_S_TAU] = G.T, -G.T
         lo, hi = self._limit_lists
         self._limits_armed = min(map(sub, self._q, lo)) < self._arm_band or (
             min(map(sub, hi, self._q)) < self._arm_band
@@ -390,12 +401,10 @@ class KukaBackend(Backend):
         x_d = np.asarray(x_d, dtype=float)
         if x_d.ndim != 2 or x_d.shape[1] != self.m or not isfinite(x_d.sum()):
             raise ValueError(f"x_d must be a finite (n, {self.m}) array, got shape {x_d.shape}")
-        if self._ceiling_mode:
-            raise RuntimeError("call reset() after raw_ceiling_step() before simulate()")
         human = any((hf0, hf1, Kh0, Kh1, Dh0, Dh1))
         body, joints, motors, step = self._body, self._joints, self._motors, self._step
         push, mode, frame = self._external_force, self._torque_mode, self._world_frame
-        rec = np.empty((x_d.shape[0], 8))
+        rec = np.empty((x_d.shape[0], _REC_COLUMNS[-1].stop))
         residuals, segments = [], []  # sensing data, evaluated in one product per segment
         S = None
         f0 = f1 = 0.0
@@ -417,7 +426,7 @@ class KukaBackend(Backend):
             residuals.append((*self._qd, *qd, *cg, *tau))
             x, v = self._x, self._v
             rec[k] = (x[0], x[1], v[0], v[1], u0, u1, f0, f1)
-        fields_ = (rec[:, i : i + 2] for i in range(0, 8, 2))  # disjoint views of a fresh buffer
+        fields_ = (rec[:, cols] for cols in _REC_COLUMNS)  # disjoint views of a fresh buffer
         return StepTrace(*fields_, _sense(residuals, segments))
 
     def reset(self, position: np.ndarray, velocity: np.ndarray) -> None:
@@ -429,9 +438,6 @@ class KukaBackend(Backend):
         """
         position = as_vector(position, "position", self.m)
         velocity = as_vector(velocity, "velocity", self.m)
-        if self._ceiling_mode:
-            self.sim.set_gravity(self.sim.gravity)
-            self._ceiling_mode = False
         key = (float(position[0]), float(position[1]))
         state = self._cache.get(key)
         if state is not None:
@@ -484,26 +490,6 @@ class KukaBackend(Backend):
     def close(self) -> None:
         """Disconnect the PyBullet client; calling it twice is harmless."""
         self.sim.close()
-
-
-def raw_ceiling_step(backend: KukaBackend) -> None:
-    """One raw PyBullet step on ``backend``'s client, the DESIGN.md speed ceiling.
-
-    ``stepSimulation + getJointStates + getLinkState + calculateJacobian``, with the same bound
-    calls and flags as the backend's own loop. So that the arm stays put without a controller,
-    the first call switches gravity off; :meth:`KukaBackend.reset` switches it back on (and
-    :meth:`KukaBackend.simulate` refuses to run before that). A wrapper holding the backend as
-    ``.backend`` (the env's ``BatchOfOne``) is accepted too.
-    """
-    backend = getattr(backend, "backend", backend)
-    if not backend._ceiling_mode:
-        backend.sim.client.setGravity(0.0, 0.0, 0.0)
-        backend._ceiling_mode = True
-    body, joints, zeros = backend._body, backend._joints, backend._zeros
-    backend._step()
-    q = [s[0] for s in backend._get_joint_states(body, joints)]
-    backend._get_link_state(body, EE_LINK, 1, 1)
-    backend._jacobian(body, EE_LINK, backend._com, q, zeros, zeros)
 
 
 def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> float:

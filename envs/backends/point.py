@@ -7,9 +7,9 @@ spring-damper moved to the left-hand side, model (1) becomes, per env and axis::
     M_d x'' + (C_d + D_h) x' + (K + K_h) x = r,    r = u_0 + f_0 + K x_d + K_h p
 
 with ``r`` constant over the step, so the step is the exact zero-order-hold discretisation
-``[x; x'] <- Ad [x; x'] + Bd r`` of a linear system: exact whatever the stiffness (DESIGN.md,
-sampled-data caution). The forces recorded in the :class:`StepTrace` are the force law of
-``base.py`` at the start of each physics step.
+``[x; x'] <- Ad [x; x'] + Bd r`` of a linear system: exact whatever the stiffness
+(docs/paper_notes.md, "Sampled-data caution"). The forces recorded in the :class:`StepTrace` are the
+force law of ``base.py`` at the start of each physics step.
 
 Diagonal ``M_d`` and ``C_d`` (the paper's) decouple the axes into 2x2 systems whose exponential
 has a closed form (:func:`diagonal_zoh`); a full ``M_d`` or ``C_d`` falls back to

@@ -19,10 +19,11 @@ stabilising iterate stabilising. It starts from the value matrices of a stabilis
 its first step is Kleinman's. The equations can have several stabilising solutions; the one
 returned is the one reached from that start (pass ``initial_gains`` to choose another).
 
-Sampled data (DESIGN.md, "Sampled-data caution"): with ``C_d/M_d = 3333 rad/s`` a gain designed in
-continuous time need not be right when held between 1 kHz samples. :func:`discretize_lq_game` gives
-the exact sampled game (ZOH dynamics, cost integrated exactly by Van Loan's method), whose stage
-cost couples state and inputs; :class:`DiscreteLQGame` and the ``discrete_*`` functions solve it.
+Sampled data (docs/paper_notes.md, "Sampled-data caution"): with ``C_d/M_d = 3333 rad/s`` a gain
+designed in continuous time need not be right when held between 1 kHz samples.
+:func:`discretize_lq_game` gives the exact sampled game (ZOH dynamics, cost integrated exactly by
+Van Loan's method), whose stage cost couples state and inputs; :class:`DiscreteLQGame` and the
+``discrete_*`` functions solve it.
 
 Everything here is numpy/scipy; the free functions are the documented entry points and the
 methods of :class:`LQGame` / :class:`DiscreteLQGame` are thin conveniences over the same code.

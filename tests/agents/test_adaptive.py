@@ -7,11 +7,12 @@ Three kinds of checks:
 - closed loop with model (1) stepped exactly (a per-axis closed-form ZOH, itself checked against
   :func:`hri_games.model.zoh_discretize`), the stiffness rendered inside the physics step as the
   point backend does and the human a spring-damper on its minimum-jerk intent (case 2): the
-  claims of Figs. 2 and 3, the fragility of NOTES.md and the robust variant's map;
+  claims of Figs. 2 and 3, the fragility of docs/paper_notes.md and the robust variant's map;
 - the same case-2 claims through the env (point backend, ``make_human("corrective")``) and a
   kuka smoke run.
 
-Open-loop replay is not used: the literal law's fast loop needs the plant's damping (NOTES.md).
+Open-loop replay is not used: the literal law's fast loop needs the plant's damping
+(docs/paper_notes.md).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import numpy as np
 import pytest
 
 from hri_games.agents import make_human, make_robot
-from hri_games.agents.adaptive import AdaptiveOptimalController, measure_step_time
+from hri_games.agents.adaptive import AdaptiveOptimalController
 from hri_games.agents.adaptive_law import (
     AdaptiveConfig,
     fast_loop_jacobian,
@@ -55,7 +56,9 @@ def paper_step(obs, W, theta, *, form="second", coupling="summed", k=10.0, eta=1
     z = np.concatenate([x, v, xd])
     mu = np.concatenate([xd, v + k * (xd - x), xd])  # Section IV-A centres
     S = np.exp(-(z - mu) @ (z - mu) / eta**2) * np.ones(len(W))
-    grad_S = -2.0 / eta**2 * S[:, None] * (z - mu)[None, :]  # frozen centres (NOTES item 2)
+    grad_S = (
+        -2.0 / eta**2 * S[:, None] * (z - mu)[None, :]
+    )  # frozen centres (docs/paper_notes.md, item 2)
     Minv = np.eye(m) / MASS
     B = np.vstack([np.zeros((m, m)), Minv, np.zeros((m, m))])  # B1 = B2 of (3)
     cost = QuadraticCost.from_theta(theta)
@@ -149,7 +152,8 @@ def test_bad_observations_raise_naming_the_expected_shape():
     assert action.shape == (1, 2) and action.dtype == np.float32
 
 
-# -- the fast loop: closed form of NOTES.md versus the linearised code --------------------------
+# -- the fast loop: closed form of docs/paper_notes.md versus the linearised code
+# --------------------------
 @pytest.mark.parametrize("force", [5.0, 10.0, 20.0])
 @pytest.mark.parametrize("human_damping", [0.0, 6.0])
 def test_fast_eigenvalue_of_the_code_matches_the_closed_form(force, human_damping):
@@ -161,7 +165,9 @@ def test_fast_eigenvalue_of_the_code_matches_the_closed_form(force, human_dampin
         u=point["u"], f_tilde=point["f_tilde"], R1=1e-5, R2=3e-4, human_damping=human_damping
     )
     assert fast == pytest.approx(closed, rel=1e-2)
-    assert (closed > 0) == (force == 20.0)  # positive from about 15 N (NOTES: "a dozen newtons")
+    assert (closed > 0) == (
+        force == 20.0
+    )  # positive from about 15 N (docs/paper_notes.md: "a dozen newtons")
 
 
 def test_robust_variant_has_no_positive_eigenvalue():
@@ -328,8 +334,9 @@ def test_literal_fragility_is_reproduced():
     # ... strong noise collapses it (case 1: no human at all) and P2 is missed ...
     noisy = run("adaptive_optimal", offset=None, noise=(3.0, 3.0))
     assert noisy["stiffness"].min() < 10.0 and np.abs(noisy["x_end"] - P2).max() > 0.05
-    # ... and a pure-force hand (D_h = 0) makes the fast eigenvalue of NOTES.md positive between
-    # 12 and 16 N (u = -F against f_tilde = f_hat - F = -F (1 + 10/300) at 300 N/m): it diverges.
+    # ... and a pure-force hand (D_h = 0) makes the fast eigenvalue of docs/paper_notes.md positive
+    # between 12 and 16 N (u = -F against f_tilde = f_hat - F = -F (1 + 10/300) at 300 N/m): it
+    # diverges.
     for force, stable in ((12.0, True), (16.0, False)):
         lam = literal_fast_eigenvalue(u=-force, f_tilde=-force * (1 + 10 / 300), R1=1e-5, R2=3e-4)
         assert (lam < 0.0) == stable
@@ -385,11 +392,6 @@ def test_episode_start_resets_and_estimated_cost():
     robot.predict(np.array(OBS), episode_start=np.array([True]))
     _, theta, _, _ = paper_step(OBS, np.full(10, 9e-4), THETA0)
     np.testing.assert_allclose(robot.estimated_theta, theta, rtol=1e-12)
-
-
-def test_step_time_is_measured():
-    timings = measure_step_time(number=200, repeat=2)
-    assert set(timings) == {"predict_us", "law_us"} and all(v > 0 for v in timings.values())
 
 
 # -- through the env ------------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """Learned baselines: training is deterministic, checkpoints load by name and beat chance."""
 
 import json
+import sys
 from importlib import resources
 
 import gymnasium as gym
@@ -119,13 +120,14 @@ def test_cli_trains_and_writes_the_checkpoint(tmp_path, capsys):
     assert json.loads(out.with_suffix(".json").read_text())["total_timesteps"] == 64
 
 
-def test_bad_arguments_name_the_argument():
+def test_bad_arguments_name_the_argument(monkeypatch):
     with pytest.raises(ValueError, match="algo must be one of"):
         train("dqn", hri_games.ROBOT_VIEW_ID)
     with pytest.raises(ValueError, match="vec_env must be one of"):
         make_training_env(hri_games.ROBOT_VIEW_ID, {}, n_envs=1, seed=0, vec_env="ray")
     with pytest.raises(ValueError, match="population must be one of"):
         HumanPopulationEnv(hri_games.ROBOT_VIEW_ID, {}, "crowd")
+    monkeypatch.setitem(sys.modules, "tensorboard", None)  # as without the tensorboard extra
     with pytest.raises(ImportError, match="tensorboard"):
         train("ppo", hri_games.ROBOT_VIEW_ID, tensorboard_log="tb")
 

@@ -127,7 +127,7 @@ def test_sampled_design_versus_continuous_design():
     K_cont = np.linalg.solve(R, Bs.T @ P)
     r = 1.0 / (1.0 / 1e-5 + 1.0 / 3e-4)
     np.testing.assert_allclose(np.diag(K_cont[:2, :2]), math.sqrt(100.0 * r) / 1e-5, rtol=1e-9)
-    # NOTES item 9: the continuous team stiffness (~3111 N/m) is far above 300 N/m...
+    # docs/paper_notes.md, item 9: the continuous team stiffness (~3111 N/m) is far above 300 N/m...
     assert np.all(np.diag(K_cont[:2, :2]) > 10 * 300.0)
     # ...and the sampled design converges to it as dt -> 0 (the fast pole is ~1.1e5 rad/s).
     np.testing.assert_allclose(

@@ -72,7 +72,15 @@ def test_figures_are_written(tmp_path):
         },
     ]
     paths.append(metric_bars(summary, tmp_path / "bars.png", metrics=["m"], by=["robot"]))
-    for path in paths:
-        image = imread(path)
-        assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
+    images = {path.name: imread(path)[..., :3] for path in paths}
+    for name, image in images.items():
+        assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100, name
+        ink = (image < 0.9).any(axis=-1).mean()  # pixels that are not (near) white
+        assert 0.01 < ink < 0.9, (name, ink)  # something drawn, not a filled canvas
+    # the force panel and the second robot add content: the two case figures differ
+    assert images["f3.png"].shape != images["f2.png"].shape or not np.array_equal(
+        images["f3.png"], images["f2.png"]
+    )
+    # the map is coloured by the metric: many distinct colours, not one flat fill
+    assert len(np.unique(images["map.png"].reshape(-1, 3), axis=0)) > 50
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bars.png", "f2.png", "f3.png", "map.png"]

@@ -335,7 +335,7 @@ def test_discrete_solution_approaches_continuous_as_dt_shrinks():
 
 
 def test_continuous_gain_destabilises_sampled_paper_plant_discrete_gain_does_not():
-    """DESIGN.md "Sampled-data caution", at the 1 kHz loop of the paper's model (eq (2))."""
+    """docs/paper_notes.md, "Sampled-data caution", at the 1 kHz loop of the paper's model (2)."""
     dt = 1e-3
     Ad, Bd = ImpedanceModel.paper().discretize(dt)  # u + f held over each sample
     for name, g in paper_games().items():

@@ -16,7 +16,7 @@ import pytest
 
 from hri_games.envs.backends.base import PhysicsCommand
 from hri_games.envs.backends.bullet import quaternion_error
-from hri_games.envs.backends.kuka import KukaBackend, raw_ceiling_step
+from hri_games.envs.backends.kuka import KukaBackend
 from hri_games.model import ImpedanceModel, zoh_discretize
 from hri_games.trajectory import MinimumJerkTrajectory
 
@@ -209,17 +209,6 @@ def test_reach_wall_stops_the_point_inside_the_annulus_with_the_hold_intact(back
         assert np.all(q > backend.joint_lower) and np.all(q < backend.joint_upper)
         height, tilt = hold_errors(backend)
         assert height < 1e-3 and tilt < 1e-2
-
-
-def test_ceiling_step_runs_and_reset_restores_gravity(backend):
-    backend.reset(P1, ZERO)
-    for _ in range(10):
-        raw_ceiling_step(backend)
-    with pytest.raises(RuntimeError, match="reset"):
-        backend.simulate(command(), np.tile(P1, (1, 1)))
-    backend.reset(P1, ZERO)
-    trace = backend.simulate(command(), np.tile(P1, (200, 1)))
-    assert np.max(np.abs(trace.position - P1)) < 1e-6  # gravity back, and compensated
 
 
 def test_render_returns_an_rgb_image_headless(backend):

@@ -16,7 +16,7 @@ def _free_client_id() -> int:
 
 
 def test_create_close_cycles_leak_no_physics_client():
-    """30 cycles here (cheap); the perf suite runs the 1000 of DESIGN.md."""
+    """30 cycles here (cheap); the perf suite runs 1000."""
     before = _free_client_id()
     ids = set()
     for _ in range(30):
