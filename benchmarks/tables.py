@@ -110,8 +110,17 @@ def bootstrap_rng(records: Iterable[dict]) -> np.random.Generator:
 _RNG_KW = "rng" if "rng" in inspect.signature(stats.bootstrap).parameters else "random_state"
 
 
+IQM_TRIM = 0.25  # the fraction cut from each end: the mean of the middle half
+
+
 def _iqm(*samples, axis=-1):
-    return stats.trim_mean(np.concatenate(samples, axis=axis), 0.25, axis=axis)
+    return stats.trim_mean(np.concatenate(samples, axis=axis), IQM_TRIM, axis=axis)
+
+
+def iqm_trims(n: int) -> bool:
+    """Whether the IQM of ``n`` values drops any (``trim_mean`` cuts ``int(0.25 n)`` per end):
+    below n = 4 it equals the mean, so the tables show it only from there."""
+    return int(IQM_TRIM * n) >= 1
 
 
 def _mean(*samples, axis=-1):
@@ -255,10 +264,10 @@ def render_tables(
         for title, metrics in groups:
             rows = summarize(members, metrics, by, rng=rng)
             summary += rows
-            several = any(r["n"] > 1 for r in rows)  # with one seed the IQM is the value
-            shown = stats_shown if several and any(not m.rate for m in metrics) else ("mean",)
+            trims = any(iqm_trims(r["n"]) for r in rows)  # else the IQM table is the mean's
+            shown = stats_shown if trims and any(not m.rate for m in metrics) else ("mean",)
             for stat in shown:
-                label = "mean" if stat == "mean" else "IQM (trim_mean 0.25)"
+                label = "mean" if stat == "mean" else f"IQM (trim_mean {IQM_TRIM})"
                 parts.append(f"### {section}: {title}, {label} [95% bootstrap CI] over seeds\n")
                 parts.append(markdown_table(rows, rows_by, metrics, stat) + "\n")
                 parts.append(

@@ -96,6 +96,14 @@ def test_stratified_bootstrap_resamples_within_strata():
     assert strat["n"] == 4
 
 
+def test_iqm_table_only_where_it_trims_something():
+    three = [r for r in RECORDS if not (r["robot"] == "adaptive" and r["seed"] == 3)]
+    markdown, summary = render_tables(three, command="c", groups=[("test", METRICS)])
+    assert max(r["n"] for r in summary) == 3 and "IQM" not in markdown  # n = 3: IQM = mean
+    markdown, _ = render_tables(RECORDS, command="c", groups=[("test", METRICS)])
+    assert "IQM (trim_mean 0.25)" in markdown  # the adaptive row has n = 4: one cut per end
+
+
 def test_iqm_is_scipy_trim_mean():
     from scipy.stats import trim_mean
 
