@@ -89,9 +89,9 @@ class ImpedanceModel:
         object.__setattr__(self, "m", M.shape[0])
 
     @classmethod
-    def paper(cls) -> ImpedanceModel:
-        """Section IV-A: ``M_d = 3e-3 I_2`` kg, ``C_d = 10 I_2`` N s/m."""
-        return cls(mass=3e-3 * np.eye(2), damping=10.0 * np.eye(2))
+    def paper(cls, m: int = 2) -> ImpedanceModel:
+        """Section IV-A: ``M_d = 3e-3 I`` kg, ``C_d = 10 I`` N s/m (``m`` axes, the paper's 2)."""
+        return cls(mass=3e-3 * np.eye(m), damping=10.0 * np.eye(m))
 
     @property
     def M(self) -> np.ndarray:
@@ -123,8 +123,8 @@ class ImpedanceModel:
     def augmented(self, F=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(A, B1, B2)`` of eq (3) for ``z = [x; x'; x_d]`` with ``x_d' = F x_d``.
 
-        The paper writes ``x_d' = F(x_d)`` with ``F in R^{m x m}`` (NOTES item 8); here ``F`` is the
-        linear generator matrix, zero (a constant target) by default.
+        The paper writes ``x_d' = F(x_d)`` with ``F in R^{m x m}`` (docs/paper_notes.md, item 8);
+        here ``F`` is the linear generator matrix, zero (a constant target) by default.
         """
         m = self.m
         F = np.zeros((m, m)) if F is None else np.asarray(F, dtype=float)

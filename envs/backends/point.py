@@ -7,9 +7,9 @@ spring-damper moved to the left-hand side, model (1) becomes, per env and axis::
     M_d x'' + (C_d + D_h) x' + (K + K_h) x = r,    r = u_0 + f_0 + K x_d + K_h p
 
 with ``r`` constant over the step, so the step is the exact zero-order-hold discretisation
-``[x; x'] <- Ad [x; x'] + Bd r`` of a linear system: exact whatever the stiffness (DESIGN.md,
-sampled-data caution). The forces recorded in the :class:`StepTrace` are the force law of
-``base.py`` at the start of each physics step.
+``[x; x'] <- Ad [x; x'] + Bd r`` of a linear system: exact whatever the stiffness
+(docs/paper_notes.md, "Sampled-data caution"). The forces recorded in the :class:`StepTrace` are the
+force law of ``base.py`` at the start of each physics step.
 
 Diagonal ``M_d`` and ``C_d`` (the paper's) decouple the axes into 2x2 systems whose exponential
 has a closed form (:func:`diagonal_zoh`); a full ``M_d`` or ``C_d`` falls back to
@@ -27,7 +27,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from hri_games._validation import check_positive_scalar
-from hri_games.envs.backends.base import Backend, PhysicsCommand, StepTrace
+from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.model import ImpedanceModel
 
 __all__ = ["PointBackend", "diagonal_zoh"]
@@ -245,7 +245,9 @@ class PointBackend(Backend):
         n = x_d.shape[0]
         if not self.batched:
             x_d = x_d[:, None, :]
-            command = PhysicsCommand(*(np.asarray(a, dtype=float)[None] for a in _fields(command)))
+            command = PhysicsCommand(
+                *(np.asarray(getattr(command, f), dtype=float)[None] for f in COMMAND_FIELDS)
+            )
         K, K_h, D_h = command.robot_stiffness, command.human_stiffness, command.human_damping
         u0 = command.robot_force
         f0 = command.human_force + K_h * command.human_point  # f = f0 - K_h x - D_h x'
@@ -367,14 +369,3 @@ class PointBackend(Backend):
             np.subtract(f0, f, out=f)
         else:
             f[...] = f0
-
-
-def _fields(command: PhysicsCommand) -> tuple[np.ndarray, ...]:
-    return (
-        command.robot_force,
-        command.robot_stiffness,
-        command.human_force,
-        command.human_point,
-        command.human_stiffness,
-        command.human_damping,
-    )
