@@ -13,9 +13,17 @@ Entry points are strings, so registering imports neither the envs nor the agents
 never imported the package (a subprocess vector env's worker, a launcher), prefix the id with the
 module, Gymnasium's convention: ``gymnasium.make("hri_games:hri_games/CoAssemblyRobot-v1")``
 imports ``hri_games`` first, which registers the ids.
+
+Imported from a checkout (its root on ``sys.path``), ``hri_games.envs``, ``hri_games.agents`` and
+``hri_games.benchmarks`` resolve to the checkout's top-level folders as they do when installed
+(:mod:`hri_games._source_tree`).
 """
 
+from hri_games import _source_tree
+
 __version__ = "0.1.0"
+
+_source_tree.install(__file__)
 
 PARALLEL_ID = "hri_games/CoAssembly-v1"
 ROBOT_VIEW_ID = "hri_games/CoAssemblyRobot-v1"
