@@ -101,7 +101,50 @@ from hri_games.cost import QuadraticCost
 from hri_games.interface import MAX_ROBOT_FORCE, STIFFNESS_RANGE
 from hri_games.model import ImpedanceModel
 
-__all__ = ["AdaptiveConfig", "AdaptiveOptimalController", "measure_step_time"]
+__all__ = [
+    "DIVERGENCE_SLACK",
+    "AdaptiveConfig",
+    "AdaptiveOptimalController",
+    "divergence",
+    "measure_step_time",
+]
+
+DIVERGENCE_SLACK = 1e-6  # N/m, rounding slack on STIFFNESS_RANGE
+
+
+def divergence(stiffness, theta=None) -> str:
+    """Why an adaptive robot counts as diverged, "" if it does not: THE definition, used by
+    :attr:`AdaptiveOptimalController.diverged` and the benchmark's ``diverged`` flag.
+
+    Diverged means any of: a stiffness (N/m, any axis, any sample) that is not finite or lies
+    outside :data:`~hri_games.interface.STIFFNESS_RANGE` (the range the env can render);
+    estimates ``theta = [diag Q1, diag Q2, diag R1, diag R2]`` (Remark 1) that are not finite,
+    or that lost the definiteness the cost (5) needs: ``Q1, Q2 >= 0`` and ``R1, R2 > 0``.
+    ``stiffness`` may be one ``(m,)`` sample or a ``(steps, m)`` history; NaN entries of a
+    history whose every entry is NaN (a robot without a stiffness) are ignored.
+    """
+    lo, hi = STIFFNESS_RANGE
+    k = np.asarray(stiffness, dtype=float)
+    if k.size and not np.all(np.isnan(k)):
+        if not np.all(np.isfinite(k)):
+            return "non-finite stiffness"
+        k_min, k_max = float(k.min()), float(k.max())
+        if k_min < lo - DIVERGENCE_SLACK or k_max > hi + DIVERGENCE_SLACK:
+            return f"stiffness spans {k_min:.4g} to {k_max:.4g} N/m, outside [{lo}, {hi}] N/m"
+    if theta is not None:
+        th = np.asarray(theta, dtype=float).ravel()
+        if not np.all(np.isfinite(th)):
+            return "non-finite cost estimates"
+        half = th.size // 2
+        if np.any(th[:half] < 0.0) or np.any(th[half:] <= 0.0):
+            names = ("Q1", "Q2", "R1", "R2")
+            m = max(1, th.size // 4)
+            bad = [names[i // m] for i in range(th.size) if th[i] < 0 or (i >= half and th[i] <= 0)]
+            return (
+                f"estimated {', '.join(dict.fromkeys(bad))} lost definiteness "
+                f"(theta = {np.array2string(th, precision=4)})"
+            )
+    return ""
 
 _HISTORY_KEYS = ("t", "stiffness", "u", "force_hat", "critic_sum", "theta", "cost_hat", "drive")
 
@@ -172,12 +215,16 @@ class AdaptiveOptimalController(Agent):
         self.record_history = bool(record_history)
         self._rows: list[tuple] = []
         self._steps = 0
+        self._divergence = ""
+        lo, hi = STIFFNESS_RANGE
+        self._k_bounds = (lo - DIVERGENCE_SLACK, hi + DIVERGENCE_SLACK)
 
     def reset(self, *, seed: int | None = None) -> None:
         """Restore Section IV-A's initial weights; clear the history (no randomness)."""
         self._law.reset()
         self._rows = []
         self._steps = 0
+        self._divergence = ""
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """SB3-style ``(action, state)``; ``episode_start`` true resets the weights first.
@@ -201,6 +248,19 @@ class AdaptiveOptimalController(Agent):
         law = self._law
         law.step(row)
         self._steps += 1
+        if not self._divergence:
+            # Cheap pre-test (the same conditions as divergence()) on the law's lists: the
+            # 1 kHz budget; divergence() gives the reason once a condition fails.
+            K, th, (lo, hi), m2 = law.stiffness, law.theta, self._k_bounds, 2 * self.m
+            if not (
+                math.isfinite(sum(K) + sum(th))
+                and lo <= min(K)
+                and max(K) <= hi
+                and min(th[:m2]) >= 0.0
+                and min(th[m2:]) > 0.0
+                and not law.diverged
+            ):
+                self._divergence = divergence(K, th) or "non-finite estimates (held)"
         if self.record_history:
             self._record()
         if self.action_mode == "stiffness":
@@ -247,8 +307,15 @@ class AdaptiveOptimalController(Agent):
 
     @property
     def diverged(self) -> bool:
-        """True once the estimates became non-finite (they are then held at the last finite)."""
-        return self._law.diverged
+        """True once a step of this episode met :func:`divergence` (a stiffness outside
+        ``STIFFNESS_RANGE`` or non-finite, estimates non-finite or no longer definite);
+        non-finite estimates are then held at the last finite ones."""
+        return bool(self._divergence)
+
+    @property
+    def divergence_reason(self) -> str:
+        """Why :attr:`diverged` is True (the first failing step's reason), else ""."""
+        return self._divergence
 
     @property
     def history(self) -> dict[str, np.ndarray]:

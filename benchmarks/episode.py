@@ -5,11 +5,16 @@ The loop is SB3's evaluation loop for two agents, with nothing but bookkeeping a
 kept by reference and stacked once at the end. It measures the time spent in the agents and in
 the env, so the runner's own overhead is ``wall_time - time_agents - time_env``.
 
-Failures: errors while building the env or the agents propagate (a bad spec must stop the run);
-an exception inside the episode (a diverging law feeding NaN back, say) ends the episode with
-``status = "error"`` and the message, and the metrics are computed on the steps played; an
-error about non-finite values (the agents say "non-finite observation", the env "must be finite")
-also sets ``diverged``.
+Failures: errors while building the env or the agents propagate (a bad spec must stop the run;
+the runner's preflight catches them before any cell runs); an exception inside the episode (a
+diverging law feeding NaN back, say) ends the episode with ``status = "error"`` and the message.
+The metrics are then computed on the steps played, and are all NaN when none was (an error at
+reset or at the first step): never a zero that would read as a perfect score. An error about
+non-finite values (the agents say "non-finite observation", the env "must be finite") also sets
+``diverged``, as does :func:`hri_games.agents.adaptive.divergence` on the robot's own stiffness
+(and the robot's own ``diverged`` flag, for the adaptive controller). ``outcome`` sums it up:
+``"error"``, ``"diverged"``, ``"safety_stop"`` (terminated by the env's safety limits) or
+``"ok"``; the tables count the first three and leave them out of every mean.
 """
 
 from __future__ import annotations
@@ -21,14 +26,17 @@ from typing import Any
 
 import numpy as np
 
+from hri_games.agents.adaptive import divergence
 from hri_games.agents.base import make_human, make_robot
 from hri_games.benchmarks.agent_metrics import agent_metrics
 from hri_games.benchmarks.metrics import episode_metrics
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.benchmarks.spec import Cell
-from hri_games.interface import STIFFNESS_RANGE, ObservationLayout
+from hri_games.interface import ObservationLayout
 
-__all__ = ["EpisodeResult", "build_agents", "default_env_factory", "run_episode"]
+__all__ = ["OUTCOMES", "EpisodeResult", "build_agents", "default_env_factory", "run_episode"]
+
+OUTCOMES = ("ok", "safety_stop", "diverged", "error")  # a record's "outcome"
 
 
 @dataclass
@@ -120,15 +128,23 @@ def _play(env, robot, human, seeds: dict[str, int], m: int) -> dict[str, Any]:
     }
 
 
-def _out_of_range(stiffness: list) -> bool:
-    """The robot's own stiffness left ``STIFFNESS_RANGE`` or stopped being finite."""
-    if not stiffness:
-        return False
-    k = np.asarray(stiffness, dtype=float)
-    if np.all(np.isnan(k)):
-        return False
-    lo, hi = STIFFNESS_RANGE
-    return bool(not np.all(np.isfinite(k)) or k.min() < lo - 1e-6 or k.max() > hi + 1e-6)
+def _divergence(played: dict, robot) -> str:
+    """Why the episode counts as diverged ("" if not): the one definition on the robot's own
+    stiffness (the env clips what it renders), its own flag, or a non-finite error."""
+    if played["status"] == "error" and "finite" in played["error"]:
+        return played["error"]
+    if getattr(robot, "diverged", False) is True:
+        return str(getattr(robot, "divergence_reason", "") or "the robot reports diverged")
+    return divergence(played["internal_stiffness"]) if played["internal_stiffness"] else ""
+
+
+def outcome(record: dict) -> str:
+    """``"error"``, ``"diverged"``, ``"safety_stop"`` or ``"ok"`` (module docstring)."""
+    if record.get("status") != "ok":
+        return "error"
+    if record.get("diverged") == 1.0:
+        return "diverged"
+    return "safety_stop" if record.get("terminated") == 1.0 else "ok"
 
 
 def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> EpisodeResult:
@@ -154,12 +170,14 @@ def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> Ep
     )
     metrics = episode_metrics(series)
     metrics.update(agent_metrics(robot, human, cell.control_dt, m))
-    if played["status"] == "error" and "finite" in played["error"]:
-        metrics["diverged"] = 1.0
-    if _out_of_range(played["internal_stiffness"]):  # the env clips what it renders
+    if not played["steps"]:  # nothing was played: no metric has a value (never a 0)
+        metrics = {k: (0.0 if k == "steps" else float("nan")) for k in metrics}
+    why = _divergence(played, robot)
+    if why:
         metrics["diverged"] = 1.0
     record = {
         **{k: played[k] for k in ("status", "error", "safety")},
+        "divergence": why,
         "terminated": float(played["terminated"]),
         "truncated": float(played["truncated"]),
         **metrics,
@@ -168,4 +186,5 @@ def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> Ep
         "time_env": played["time_env"],
         "wall_time": time.perf_counter() - start,
     }
+    record["outcome"] = outcome(record)
     return EpisodeResult(record=record, series=series)

@@ -50,14 +50,13 @@ import warnings
 
 import numpy as np
 
+from hri_games.agents.adaptive import divergence
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.cost import QuadraticCost
-from hri_games.interface import STIFFNESS_RANGE
 
 __all__ = ["DEFAULT_TOLERANCE", "axis_names", "episode_metrics"]
 
 DEFAULT_TOLERANCE = 0.02  # m, "within 2 cm" for the intent and the settling band
-_RANGE_SLACK = 1e-6  # N/m, rounding slack on the stiffness range
 
 
 def axis_names(m: int) -> list[str]:
@@ -168,17 +167,12 @@ def cost_metrics(ts: TimeSeries, human_cost: QuadraticCost | None = None) -> dic
 
 
 def is_diverged(ts: TimeSeries) -> bool:
-    """Non-finite state or forces, or a robot stiffness outside ``STIFFNESS_RANGE``."""
+    """Non-finite state or forces, or a robot stiffness that :func:`divergence` flags (outside
+    ``STIFFNESS_RANGE`` or non-finite; a robot without a stiffness has an all-NaN column)."""
     state = np.concatenate([a.ravel() for a in (ts.x, ts.x_dot, ts.u, ts.f)])
     if not np.all(np.isfinite(state)):
         return True
-    k = ts.stiffness
-    if np.all(np.isnan(k)):  # a robot without a stiffness
-        return False
-    if not np.all(np.isfinite(k)):
-        return True
-    lo, hi = STIFFNESS_RANGE
-    return bool(np.any(k < lo - _RANGE_SLACK) or np.any(k > hi + _RANGE_SLACK))
+    return bool(divergence(ts.stiffness))  # the one definition (hri_games.agents.adaptive)
 
 
 def episode_metrics(

@@ -3,13 +3,21 @@
 ``run_suite(suite, out)`` plays every cell (:func:`~hri_games.benchmarks.episode.run_episode`)
 and writes, under ``out`` (see :mod:`hri_games.benchmarks.store` for the layout), one record per
 cell atomically the moment it arrives, then ``records.csv`` / ``records.jsonl`` for the whole
-grid. ``resume=True`` keeps the cells already finished in ``out`` (same config hash) and runs only
-the others: an interrupted run (Ctrl-C, a crash, a killed machine) loses only the cells in
-flight and repeats none.
+grid. ``resume=True`` keeps the cells already finished in ``out`` and runs only the others: an
+interrupted run (Ctrl-C, a crash, a killed machine) loses only the cells in flight.
+
+A kept record must prove itself (:func:`hri_games.benchmarks.store.check_cell`): a record that is
+unreadable, of another cell, of another schema version, fails its checksum or whose time series
+is missing or changed is re-run, and the run says so. Records made by another git commit or
+other library versions are kept with a warning that lists them (``rerun_stale=True`` re-runs
+them too). Before anything runs the suite is validated (:func:`preflight`: every distinct robot,
+human and env configuration is built once), the output folder is locked against a second run
+and the temporary files of a killed run are swept.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,7 +31,7 @@ from hri_games.benchmarks.episode import build_agents, run_episode
 from hri_games.benchmarks.executors import Executor, make_executor
 from hri_games.benchmarks.spec import Cell, SpecError, Suite
 
-__all__ = ["RunResult", "cell_columns", "run_cell", "run_suite"]
+__all__ = ["RunResult", "cell_columns", "preflight", "run_cell", "run_suite"]
 
 _PRELOAD = ("hri_games.benchmarks.episode", "hri_games.agents", "hri_games.envs")
 
@@ -38,6 +46,8 @@ class RunResult:
     reused: int
     wall_time: float
     files: dict[str, Path] = field(default_factory=dict)
+    rerun: dict[str, str] = field(default_factory=dict)  # cell id -> why its record was not kept
+    stale: dict[str, str] = field(default_factory=dict)  # cell id -> other commit / versions
 
 
 def cell_columns(cell: Cell) -> dict[str, Any]:
@@ -76,14 +86,10 @@ def run_cell(task: _Task) -> dict[str, Any]:
     """Worker side: play one cell, save its time series (atomically), return its record."""
     result = run_episode(task.cell, task.env_factory)
     record = dict(result.record)
-    record["timeseries"] = ""
+    record["timeseries"] = record["timeseries_sha256"] = ""
     if task.cell.timeseries:
-        _, npz = store.cell_paths(task.out, task.cell.cell_id)
-        npz.parent.mkdir(parents=True, exist_ok=True)
-        tmp = npz.with_name(f".{npz.stem}.{time.monotonic_ns()}.tmp.npz")
-        result.series.save(tmp)
-        tmp.replace(npz)  # os.replace: readers see the whole file or none
-        record["timeseries"] = str(npz.relative_to(task.out))
+        rel, digest = store.write_series(task.out, task.cell.cell_id, result.series)
+        record["timeseries"], record["timeseries_sha256"] = rel, digest
     return {"cell_id": task.cell.cell_id, **record}
 
 
@@ -95,28 +101,96 @@ def _provenance(cell: Cell) -> dict[str, Any]:
     }
 
 
-def _preflight(cells: list[Cell]) -> None:
-    """Build each distinct robot and human once here, so a bad kwarg fails before the pool."""
-    seen: set[str] = set()
+def _env_config(cell: Cell, robot, human) -> None:
+    """Validate the env keyword arguments the runner would pass (no physics client made)."""
+    from hri_games.benchmarks.episode import _action_mode
+    from hri_games.envs.config import config_from_kwargs
+
+    config_from_kwargs(
+        dict(
+            backend=cell.backend,
+            scenario=cell.build_scenario(),
+            robot_action=_action_mode(robot, "robot", cell.robot),
+            human_action=_action_mode(human, "human", cell.human),
+            control_dt=cell.control_dt,
+            **cell.env_kwargs,
+        )
+    )
+
+
+def preflight(cells: list[Cell], *, check_env: bool = True) -> None:
+    """Build each distinct robot, human and env configuration once, so that a bad spec fails
+    here with a :class:`SpecError` naming the cell, before any cell runs."""
+    agents_seen: dict[str, tuple] = {}
+    envs_seen: set[str] = set()
     for cell in cells:
         key = repr(
-            (
-                cell.robot_name,
-                cell.robot_kwargs,
-                cell.human_name,
-                cell.human_kwargs,
-                cell.control_dt,
-            )
+            (cell.robot_name, cell.robot_kwargs, cell.human_name, cell.human_kwargs, cell.control_dt)
         )
-        if key not in seen:
-            seen.add(key)
-            try:
-                build_agents(cell)
-            except (TypeError, ValueError) as exc:
-                raise SpecError(
-                    f"cannot build robot {cell.robot!r} or human {cell.human!r} "
-                    f"(control_dt = {cell.control_dt} s): {exc}"
-                ) from exc
+        try:
+            if key not in agents_seen:
+                agents_seen[key] = build_agents(cell)
+            robot, human = agents_seen[key]
+            env_key = repr((key, cell.backend, cell.scenario_base, cell.scenario_changes,
+                            sorted(cell.env_kwargs.items())))  # fmt: skip
+            if check_env and env_key not in envs_seen:
+                envs_seen.add(env_key)
+                _env_config(cell, robot, human)
+        except (TypeError, ValueError, OverflowError, MemoryError) as exc:
+            raise SpecError(
+                f"cannot build robot {cell.robot!r}, human {cell.human!r} or the env (suite "
+                f"{cell.suite!r}, scenario {cell.scenario!r}, backend {cell.backend!r}, env "
+                f"{dict(cell.env_kwargs)}, control_dt = {cell.control_dt} s): {exc}"
+            ) from exc
+
+
+def _say(message: str) -> None:
+    tqdm.write(message, file=sys.stderr)
+
+
+def _stale(record: dict[str, Any]) -> str:
+    """Why a trusted record's provenance differs from this run's ("" if it does not)."""
+    parts = []
+    if record.get("git_commit") != store.git_commit():
+        parts.append(f"commit {record.get('git_commit')}")
+    theirs, ours = record.get("versions"), store.package_versions()
+    if theirs != ours:
+        if isinstance(theirs, dict):
+            changed = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
+            parts.append("versions of " + ", ".join(changed))
+        else:
+            parts.append("unknown versions")
+    return "; ".join(parts)
+
+
+def _kept_records(cells, out: Path, rerun_stale: bool, say) -> tuple[dict, dict, dict]:
+    """Trusted records of a resumed run, the cells to re-run (with why) and the stale ones."""
+    done, rerun, stale = {}, {}, {}
+    for cell in cells:
+        found = store.check_cell(out, cell.cell_id, series=cell.timeseries)
+        if not found.ok:
+            if found.problem != "missing":
+                rerun[cell.cell_id] = found.problem
+            continue
+        why = _stale(found.record)
+        if why:
+            stale[cell.cell_id] = why
+            if rerun_stale:
+                rerun[cell.cell_id] = f"made by another {why}"
+                continue
+        done[cell.cell_id] = found.record
+    if rerun:
+        say(f"--resume: re-running {len(rerun)} cell(s) whose record cannot be kept:")
+        for cell_id, why in rerun.items():
+            say(f"  {cell_id}: {why}")
+    if stale and not rerun_stale:
+        say(
+            f"--resume: warning: {len(stale)} kept record(s) come from another commit or "
+            "library versions (re-run them with --rerun-stale):"
+        )
+        for cell_id, why in stale.items():
+            say(f"  {cell_id}: {why}")
+    return done, rerun, stale
 
 
 def run_suite(
@@ -129,19 +203,37 @@ def run_suite(
     env_factory: Callable[..., Any] | None = None,
     progress: bool = True,
     command: str = "",
+    rerun_stale: bool = False,
+    say: Callable[[str], None] = _say,
 ) -> RunResult:
-    """Run ``suite`` into ``out``; see the module docstring."""
-    start = time.perf_counter()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """Run ``suite`` into ``out``; see the module docstring.
+
+    ``say`` receives the run's notices (re-run records, stale records, swept temporary files);
+    by default they go to stderr.
+    """
     cells = list(suite.cells)
-    _preflight(cells)
+    preflight(cells, check_env=env_factory is None)
+    with store.lock_out_dir(out):
+        return _run_locked(
+            suite, cells, Path(out), executor=executor, workers=workers, resume=resume,
+            env_factory=env_factory, progress=progress, command=command,
+            rerun_stale=rerun_stale, say=say,
+        )  # fmt: skip
+
+
+def _run_locked(
+    suite, cells, out: Path, *, executor, workers, resume, env_factory, progress, command,
+    rerun_stale, say,
+) -> RunResult:  # fmt: skip
+    start = time.perf_counter()
+    swept = store.sweep_temporary(out)
+    if swept:
+        say(f"removed {len(swept)} temporary file(s) left by an interrupted run in {out}")
     done: dict[str, dict[str, Any]] = {}
+    rerun: dict[str, str] = {}
+    stale: dict[str, str] = {}
     if resume:
-        for cell in cells:
-            record = store.read_cell(out, cell.cell_id)
-            if record is not None:
-                done[cell.cell_id] = record
+        done, rerun, stale = _kept_records(cells, out, rerun_stale, say)
     todo = [c for c in cells if c.cell_id not in done]
     todo.sort(key=lambda c: c.backend != "kuka")  # slowest first: better load balance
     store.atomic_write_text(out / "manifest.json", _manifest(suite, command))
@@ -166,7 +258,8 @@ def run_suite(
     finally:
         bar.close()
     records = [{**done[c.cell_id], **cell_columns(c)} for c in cells]
-    csv_path, jsonl_path = store.write_records(out, records)
+    first = list(dict.fromkeys(k for c in cells for k in cell_columns(c)))
+    csv_path, jsonl_path = store.write_records(out, records, first=first)
     return RunResult(
         out=out,
         records=records,
@@ -174,6 +267,8 @@ def run_suite(
         reused=len(cells) - len(todo),
         wall_time=time.perf_counter() - start,
         files={"records.csv": csv_path, "records.jsonl": jsonl_path},
+        rerun=rerun,
+        stale=stale,
     )
 
 

@@ -11,11 +11,22 @@ Layout of an output folder::
 Provenance (in every record): ``git_commit`` (of the package's source tree, else "unknown"),
 ``versions`` (python and the packages the results depend on), ``config_hash`` (= ``cell_id``,
 the hash of everything that determines the episode) and the seeds.
+
+Records prove themselves: each carries ``schema_version`` (:data:`SCHEMA_VERSION`) and
+``checksum``, the SHA-256 of its canonical JSON without that key, and, when it has a time series,
+``timeseries_sha256`` of the ``.npz`` bytes. :func:`check_cell` reads a record back and says why
+it cannot be trusted (missing, unreadable, another cell's, another schema, a failed checksum, a
+bad time series), so a resumed run re-runs exactly those cells. Temporary files start with a dot
+and contain ``.tmp`` (:func:`sweep_temporary`); :func:`lock_out_dir` takes an exclusive lock on an
+output folder for the length of a run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import fcntl
+import hashlib
 import io
 import json
 import math
@@ -23,21 +34,31 @@ import os
 import platform
 import subprocess
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from functools import cache
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "SCHEMA_VERSION",
+    "CellCheck",
+    "OutDirLocked",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_cell",
     "git_commit",
+    "lock_out_dir",
     "package_versions",
     "read_cell",
     "records_to_csv",
+    "sweep_temporary",
     "write_cell",
+    "write_series",
 ]
+
+SCHEMA_VERSION = 2  # 2: config_hash, schema_version, checksum and timeseries_sha256 checked
 
 _PACKAGES = (
     "hri-games",
@@ -100,6 +121,21 @@ def from_json(text: str) -> dict[str, Any]:
     return {k: (float("nan") if v is None else v) for k, v in record.items()}
 
 
+def checksum(record: dict[str, Any]) -> str:
+    """SHA-256 of the record's canonical JSON (:func:`to_json`) without its ``checksum`` key."""
+    body = {k: v for k, v in record.items() if k != "checksum"}
+    return hashlib.sha256(to_json(body).encode("utf-8")).hexdigest()
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def cell_paths(out: str | Path, cell_id: str) -> tuple[Path, Path]:
     """``(record .json, time series .npz)`` of a cell in an output folder."""
     folder = Path(out) / "cells"
@@ -107,19 +143,141 @@ def cell_paths(out: str | Path, cell_id: str) -> tuple[Path, Path]:
 
 
 def write_cell(out: str | Path, record: dict[str, Any]) -> Path:
-    """Write a finished cell's record atomically; returns its path."""
+    """Write a finished cell's record atomically, stamped with the schema and its checksum."""
     path, _ = cell_paths(out, record["cell_id"])
+    record = {**record, "schema_version": SCHEMA_VERSION}
+    record["checksum"] = checksum(record)
     atomic_write_text(path, to_json(record))
     return path
 
 
-def read_cell(out: str | Path, cell_id: str) -> dict[str, Any] | None:
-    """A finished cell's record, or None if it has not finished (or its file is unreadable)."""
-    path, _ = cell_paths(out, cell_id)
+def write_series(out: str | Path, cell_id: str, series) -> tuple[str, str]:
+    """Save a cell's time series atomically; ``(path relative to out, SHA-256 of the file)``.
+
+    The temporary file is removed on every error (a full disk, an interrupt), so no partial
+    ``.npz`` stays behind.
+    """
+    _, npz = cell_paths(out, cell_id)
+    npz.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=npz.parent, prefix=f".{npz.stem}.", suffix=".tmp.npz")
+    os.close(fd)
     try:
-        return from_json(path.read_text(encoding="utf-8"))
-    except (FileNotFoundError, json.JSONDecodeError):
-        return None
+        series.save(tmp)
+        digest = file_sha256(tmp)
+        os.replace(tmp, npz)  # readers see the whole file or none
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return str(npz.relative_to(out)), digest
+
+
+@dataclass(frozen=True)
+class CellCheck:
+    """What :func:`check_cell` found: the record if it can be trusted, else why not."""
+
+    record: dict[str, Any] | None
+    problem: str = ""  # "" when the record is trusted
+
+    @property
+    def ok(self) -> bool:
+        return self.record is not None and not self.problem
+
+
+def check_cell(out: str | Path, cell_id: str, *, series: bool | None = None) -> CellCheck:
+    """Read back a cell's record and verify it (module docstring); never raises on bad files.
+
+    ``series``: also verify the time series (default: if the record names one).
+    """
+    path, _ = cell_paths(out, cell_id)
+    if not path.exists():
+        return CellCheck(None, "missing")
+    try:
+        raw = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return CellCheck(None, f"unreadable ({type(exc).__name__}: {exc})")
+    if not isinstance(raw, dict):
+        return CellCheck(None, f"unreadable (a JSON {type(raw).__name__}, not an object)")
+    version = raw.get("schema_version")
+    if version != SCHEMA_VERSION:
+        return CellCheck(None, f"schema version {version!r}, this version writes {SCHEMA_VERSION}")
+    if raw.get("checksum") != checksum(raw):
+        return CellCheck(None, "checksum mismatch (the record was changed after it was written)")
+    for key in ("cell_id", "config_hash"):
+        if raw.get(key) != cell_id:
+            return CellCheck(None, f"record of another cell ({key} {raw.get(key)!r})")
+    record = {k: (float("nan") if v is None else v) for k, v in raw.items()}
+    rel = record.get("timeseries")
+    if (series is None and rel) or series:
+        problem = _series_problem(Path(out), record)
+        if problem:
+            return CellCheck(record, problem)
+    return CellCheck(record)
+
+
+def _series_problem(out: Path, record: dict[str, Any]) -> str:
+    rel = record.get("timeseries")
+    if not isinstance(rel, str) or not rel:
+        return "no time series"
+    path = out / rel
+    if not path.is_file():
+        return f"time series {rel} missing"
+    if file_sha256(path) != record.get("timeseries_sha256"):
+        return f"time series {rel} fails its checksum"
+    return ""
+
+
+def series_problem(out: str | Path, record: dict[str, Any]) -> str:
+    """Why a record's time series cannot be used ("" if it can): missing, changed, absent."""
+    return _series_problem(Path(out), record)
+
+
+def read_cell(out: str | Path, cell_id: str) -> dict[str, Any] | None:
+    """A finished cell's record if :func:`check_cell` trusts it, else None."""
+    found = check_cell(out, cell_id)
+    return found.record if found.ok else None
+
+
+def sweep_temporary(out: str | Path) -> list[Path]:
+    """Remove the temporary files a killed run left in ``out`` and ``out/cells``; their paths."""
+    removed = []
+    for folder in (Path(out), Path(out) / "cells"):
+        if folder.is_dir():
+            for path in folder.glob(".*.tmp*"):
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+                    removed.append(path)
+    return removed
+
+
+class OutDirLocked(RuntimeError):
+    """Another run holds the output folder's lock."""
+
+
+@contextlib.contextmanager
+def lock_out_dir(out: str | Path) -> Iterator[Path]:
+    """Hold an exclusive lock on ``out`` (``out/.lock``, released when the process ends, even
+    on kill -9); a second run on the same folder raises :class:`OutDirLocked` at once."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / ".lock"
+    fh = open(path, "a+")  # noqa: SIM115 - held open for the lock's lifetime
+    try:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "unknown"
+            raise OutDirLocked(
+                f"output folder {out} is in use by another run (process {holder}); wait for "
+                "it to finish or choose another --out"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        yield path
+    finally:
+        fh.close()
 
 
 def _csv_value(value: Any) -> Any:
@@ -135,6 +293,19 @@ def records_to_csv(records: Iterable[dict[str, Any]], columns: list[str] | None 
     records = list(records)
     if columns is None:
         columns = list(dict.fromkeys(k for r in records for k in r))
+    return _csv(records, columns)
+
+
+def record_columns(records: Iterable[dict[str, Any]], first: Iterable[str] = ()) -> list[str]:
+    """``first`` (those present), then every other key sorted: the same order however the
+    records were made (a fresh run or a resumed one)."""
+    records = list(records)
+    keys = {k for r in records for k in r}
+    head = [k for k in dict.fromkeys(first) if k in keys]
+    return head + sorted(keys - set(head))
+
+
+def _csv(records: list[dict[str, Any]], columns: list[str]) -> str:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=columns, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
@@ -143,11 +314,13 @@ def records_to_csv(records: Iterable[dict[str, Any]], columns: list[str] | None 
     return buf.getvalue()
 
 
-def write_records(out: str | Path, records: list[dict[str, Any]]) -> tuple[Path, Path]:
-    """``records.csv`` and ``records.jsonl`` in ``out``, both atomically."""
+def write_records(
+    out: str | Path, records: list[dict[str, Any]], first: Iterable[str] = ()
+) -> tuple[Path, Path]:
+    """``records.csv`` (columns: ``first``, then the rest sorted) and ``records.jsonl``."""
     out = Path(out)
     csv_path, jsonl_path = out / "records.csv", out / "records.jsonl"
-    atomic_write_text(csv_path, records_to_csv(records))
+    atomic_write_text(csv_path, records_to_csv(records, record_columns(records, first)))
     atomic_write_text(jsonl_path, "".join(to_json(r) + "\n" for r in records))
     return csv_path, jsonl_path
 
