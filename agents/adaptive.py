@@ -146,6 +146,7 @@ def divergence(stiffness, theta=None) -> str:
             )
     return ""
 
+
 _HISTORY_KEYS = ("t", "stiffness", "u", "force_hat", "critic_sum", "theta", "cost_hat", "drive")
 
 

@@ -124,9 +124,8 @@ def preflight(cells: list[Cell], *, check_env: bool = True) -> None:
     agents_seen: dict[str, tuple] = {}
     envs_seen: set[str] = set()
     for cell in cells:
-        key = repr(
-            (cell.robot_name, cell.robot_kwargs, cell.human_name, cell.human_kwargs, cell.control_dt)
-        )
+        agents = (cell.robot_name, cell.robot_kwargs, cell.human_name, cell.human_kwargs)
+        key = repr((*agents, cell.control_dt))
         try:
             if key not in agents_seen:
                 agents_seen[key] = build_agents(cell)

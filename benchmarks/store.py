@@ -44,7 +44,7 @@ from typing import Any
 __all__ = [
     "SCHEMA_VERSION",
     "CellCheck",
-    "OutDirLocked",
+    "OutDirLockedError",
     "atomic_write_bytes",
     "atomic_write_text",
     "check_cell",
@@ -249,14 +249,14 @@ def sweep_temporary(out: str | Path) -> list[Path]:
     return removed
 
 
-class OutDirLocked(RuntimeError):
+class OutDirLockedError(RuntimeError):
     """Another run holds the output folder's lock."""
 
 
 @contextlib.contextmanager
 def lock_out_dir(out: str | Path) -> Iterator[Path]:
     """Hold an exclusive lock on ``out`` (``out/.lock``, released when the process ends, even
-    on kill -9); a second run on the same folder raises :class:`OutDirLocked` at once."""
+    on kill -9); a second run on the same folder raises :class:`OutDirLockedError` at once."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / ".lock"
@@ -267,7 +267,7 @@ def lock_out_dir(out: str | Path) -> Iterator[Path]:
         except BlockingIOError:
             fh.seek(0)
             holder = fh.read().strip() or "unknown"
-            raise OutDirLocked(
+            raise OutDirLockedError(
                 f"output folder {out} is in use by another run (process {holder}); wait for "
                 "it to finish or choose another --out"
             ) from None
