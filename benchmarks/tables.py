@@ -10,7 +10,12 @@ records: scenario, backend, robot, human, swept kwargs) and metric, over the see
 - with one value, the value and ``n=1`` instead of an interval. NaN values (a metric that does
   not apply, e.g. the intent without an intervention) are left out; ``n`` counts the rest.
 
-Rate metrics (``terminated``, ``diverged``) are shown as ``k/n``. The bootstrap generator is
+Failed episodes are never numbers: a record whose ``outcome`` (status, ``diverged``,
+``terminated``) is an error, a divergence or a safety stop gives no value to any metric; it is
+counted instead. Every summary row carries ``n_error``, ``n_diverged`` and ``n_safety_stop`` (and
+``failed``, their sum, for the metrics they are left out of); a table cell with failed seeds is
+marked ``✗k`` after its value, or reads ``✗ k failed`` when no seed is left. Rate metrics
+(``errors``, ``terminated``, ``diverged``) count every seed, as ``k/n``. The bootstrap generator is
 seeded from the records themselves (the sorted cell ids), so the same records always give the
 same table, and no seed is hidden in the code; pass ``rng`` to choose another.
 """
@@ -80,6 +85,7 @@ ROBOT_METRICS = (
     MetricSpec("coordination_cost", "coord. cost", "s"),
 )
 SAFETY_METRICS = (
+    MetricSpec("error", "errors", rate=True),
     MetricSpec("terminated", "terminated", rate=True),
     MetricSpec("diverged", "diverged", rate=True),
     MetricSpec("cost_estimation_error", "theta error", "1"),
@@ -152,7 +158,25 @@ def _aggregate(values: dict[str, list[float]], rng) -> dict[str, float]:
     return out
 
 
+FAILURES = ("error", "diverged", "safety_stop")  # outcomes that give no metric a value
+
+
+def record_outcome(record: dict) -> str:
+    """``"error"``, ``"diverged"``, ``"safety_stop"`` or ``"ok"``: the record's ``outcome``, or
+    (older records) derived the same way from ``status``, ``diverged`` and ``terminated``."""
+    found = record.get("outcome")
+    if found in (*FAILURES, "ok"):
+        return found
+    if record.get("status", "ok") != "ok":
+        return "error"
+    if _number(record, "diverged") == 1.0:
+        return "diverged"
+    return "safety_stop" if _number(record, "terminated") == 1.0 else "ok"
+
+
 def _number(record: dict, name: str) -> float:
+    if name == "error":  # the errors column: 1 for a record that ended in an error
+        return float(record.get("status", "ok") != "ok")
     try:
         value = float(record.get(name, math.nan))
     except (TypeError, ValueError):
@@ -176,9 +200,13 @@ def summarize(
         groups.setdefault(tuple(_key(r.get(c)) for c in by), []).append(r)
     rows = []
     for key, members in groups.items():
+        outcomes = [record_outcome(r) for r in members]
+        counts = {f"n_{o}": outcomes.count(o) for o in FAILURES}
         for metric in metrics:
             strata_values: dict[str, list[float]] = {}
-            for r in members:
+            for r, result in zip(members, outcomes, strict=True):
+                if not metric.rate and result != "ok":
+                    continue  # a failed episode is counted, never averaged
                 stratum = "|".join(_key(r.get(s)) for s in strata)
                 strata_values.setdefault(stratum, []).append(_number(r, metric.name))
             agg = _aggregate(strata_values, rng)
@@ -188,6 +216,9 @@ def summarize(
                     "metric": metric.name,
                     "unit": metric.unit,
                     **agg,
+                    **counts,
+                    "n_ok": outcomes.count("ok"),
+                    "failed": 0 if metric.rate else sum(counts.values()),
                 }
             )
     return rows
@@ -198,13 +229,15 @@ def _fmt(value: float) -> str:
 
 
 def _cell_text(row: dict, stat: str, rate: bool) -> str:
-    if row["n"] == 0:
-        return "–"
+    failed = int(row.get("failed", 0))
+    mark = f" ✗{failed}" if failed else ""
+    if row["n"] == 0:  # every seed failed, or the metric does not apply to the others
+        return f"✗ {failed} failed" if failed and not row.get("n_ok") else "–" + mark
     if rate:
         return f"{int(row['count'])}/{row['n']}"
     if row["n"] == 1:
-        return f"{_fmt(row[stat])} (n=1)"
-    return f"{_fmt(row[stat])} [{_fmt(row[stat + '_lo'])}, {_fmt(row[stat + '_hi'])}]"
+        return f"{_fmt(row[stat])} (n=1){mark}"
+    return f"{_fmt(row[stat])} [{_fmt(row[stat + '_lo'])}, {_fmt(row[stat + '_hi'])}]{mark}"
 
 
 def markdown_table(
@@ -217,7 +250,7 @@ def markdown_table(
     header = [*by, "n", *(m.header for m in metrics)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for key, per_metric in cells.items():
-        n = max((r["n"] for r in per_metric.values()), default=0)
+        n = max((r["n"] + r.get("failed", 0) for r in per_metric.values()), default=0)
         texts = [
             _cell_text(per_metric[m.name], stat, m.rate) if m.name in per_metric else "–"
             for m in metrics
@@ -262,7 +295,9 @@ def render_tables(
                 parts.append(f"### {section}: {title}, {label} [95% bootstrap CI] over seeds\n")
                 parts.append(markdown_table(rows, rows_by, metrics, stat) + "\n")
                 parts.append(
-                    f"n = seeds per row (seeds {_seed_text(seeds)}). Reproduce: `{command}`\n"
+                    f"n = seeds per row (seeds {_seed_text(seeds)}); ✗k: k seeds ended in an "
+                    f"error, a divergence or a safety stop and are left out of the value. "
+                    f"Reproduce: `{command}`\n"
                 )
     return "\n".join(parts), summary
 

@@ -6,6 +6,11 @@ k ~ Binomial(4, 1/4); P(k = 0) = 0.32 puts the 2.5 % quantile at 0 and P(k <= 2)
 P(k <= 3) = 0.996 put the 97.5 % quantile at 3/4. The resampled IQM (mean of the middle two of
 four) is 0 for k <= 1, 1/2 for k = 2, 1 for k >= 3: quantiles 0 and 1. For {0, 1}: means
 0, 1/2, 1 with probabilities 1/4, 1/2, 1/4, so [0, 1].
+
+A's seed 1 ended in a safety stop: it is counted (``terminated`` 1/4, the mark ``✗1``) and left
+out of every value, so A's effort is over {0, 0, 1}: mean 1/3, a resampled mean is k/3 with
+k ~ Binomial(3, 1/3), P(k = 0) = 8/27 = 0.30 and P(k <= 2) = 26/27 = 0.963 < 0.975 put the
+interval at [0, 1]; trim_mean(0.25) of three values trims none, so the IQM is the mean.
 """
 
 from __future__ import annotations
