@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import importlib
 import multiprocessing
+import multiprocessing.connection
 import os
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Protocol, TypeVar, runtime_checkable
@@ -55,6 +57,10 @@ class ProcessExecutor:
     (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` are set if unset): the
     episodes' small matrices gain nothing from threads, and ``workers`` processes each running
     one thread per core oversubscribe the machine (measured: about 1.5x slower per step).
+
+    A worker ends when its parent does, however the parent died (kill -9 included): each worker
+    watches its parent's process sentinel from a daemon thread (:func:`watch_parent`). With the
+    workers gone, multiprocessing's resource tracker ends too (its pipe closes).
     """
 
     def __init__(self, workers: int, preload: Sequence[str] = ()) -> None:
@@ -96,7 +102,26 @@ def make_executor(workers: int, preload: Sequence[str] = ()) -> Executor:
     return SerialExecutor() if workers == 1 else ProcessExecutor(workers, preload)
 
 
+def watch_parent() -> threading.Thread | None:
+    """In a child process: a daemon thread that ends this process (``os._exit``) as soon as the
+    parent process dies. None in a process without a multiprocessing parent."""
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return None
+    sentinel = parent.sentinel
+
+    def _watch() -> None:
+        multiprocessing.connection.wait([sentinel])  # readable once the parent is gone
+        os._exit(1)
+
+    thread = threading.Thread(target=_watch, name="parent-death-watch", daemon=True)
+    thread.start()
+    return thread
+
+
 def _import_all(modules: Sequence[str]) -> None:
-    """Worker initializer: import the ``preload`` modules once per worker."""
+    """Worker initializer: watch the parent (see :func:`watch_parent`), then import the
+    ``preload`` modules once per worker."""
+    watch_parent()
     for name in modules:
         importlib.import_module(name)

@@ -13,6 +13,7 @@ DIR`` on an existing folder). Files, under the run's folder:
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -39,10 +40,23 @@ BAR_METRICS = ("human_effort", "felt_stiffness", "tracking_rms", "stiffness_min_
 
 
 def _series(out: Path, record: dict) -> TimeSeries | None:
+    """The record's time series if its file checks out (SHA-256 in the record), else None with
+    a notice: a bad file never crashes the figures (``hri-games bench --resume`` re-runs it)."""
     rel = record.get("timeseries")
-    if not isinstance(rel, str) or not rel or not (out / rel).is_file():
+    if not isinstance(rel, str) or not rel:
         return None
-    return TimeSeries.load(out / rel)
+    problem = store.series_problem(out, record) if record.get("timeseries_sha256") else ""
+    if not problem:
+        try:
+            return TimeSeries.load(out / rel)
+        except Exception as exc:  # a truncated or foreign file: numpy/zipfile raise many types
+            problem = f"time series {rel} unreadable ({type(exc).__name__}: {exc})"
+    print(
+        f"figures: cell {record.get('cell_id')}: {problem}; left out (re-run it with "
+        "hri-games bench --resume)",
+        file=sys.stderr,
+    )
+    return None
 
 
 def _paper_figures(out: Path, records: Sequence[dict]) -> dict[str, Path]:

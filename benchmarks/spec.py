@@ -37,6 +37,7 @@ import dataclasses
 import hashlib
 import importlib.resources
 import json
+import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,7 +52,20 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli backport
     import tomli as tomllib  # type: ignore[no-redef]
 
-__all__ = ["BACKENDS", "Cell", "SpecError", "Suite", "list_suites", "load_suite", "parse_seeds"]
+__all__ = [
+    "BACKENDS",
+    "MAX_CELLS",
+    "Cell",
+    "SpecError",
+    "Suite",
+    "list_suites",
+    "load_suite",
+    "parse_seeds",
+]
+
+# A spec expands to at most this many cells unless the caller raises the cap (--max-cells):
+# a few lists of a few kB already multiply into 10^6 cells (about 1.6 kB of memory each).
+MAX_CELLS = 50_000
 
 BACKENDS = ("point", "kuka")
 _TOP_KEYS = {"name", "description", "seeds", "control_dt", "timeseries", "report", "cells"}
@@ -286,18 +300,46 @@ def list_suites() -> dict[str, str]:
     return out
 
 
-def load_suite(name_or_path: str | Path) -> Suite:
-    """A built-in suite by name (``paper``, ...) or a TOML spec file by path."""
+def _read_toml(text: str, source: str) -> dict[str, Any]:
+    """Parse TOML; a syntax error becomes ``SpecError("<source>:<line>:<column>: <message>")``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        message = str(exc)
+        found = re.search(r"\(at line (\d+), column (\d+)\)", message)
+        if found is None:  # "(at end of document)"
+            line = text.count("\n") + 1
+            where = f"{source}:{line}"
+        else:
+            where = f"{source}:{found.group(1)}:{found.group(2)}"
+        message = re.sub(r"\s*\(at [^)]*\)\s*$", "", message)
+        raise SpecError(f"{where}: TOML syntax error: {message}") from None
+
+
+def load_suite(name_or_path: str | Path, *, max_cells: int = MAX_CELLS) -> Suite:
+    """A built-in suite by name (``paper``, ...) or a TOML spec file by path.
+
+    ``max_cells`` caps the number of cells the spec may expand to (:data:`MAX_CELLS`).
+    """
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
+        if path.is_dir():
+            specs = sorted(p.name for p in path.glob("*.toml"))
+            hint = f"; the TOML files in it: {specs}" if specs else ""
+            raise SpecError(f"spec {str(path)!r} is a directory, not a TOML file{hint}")
         if not path.is_file():
             raise SpecError(f"spec file {str(path)!r} does not exist")
-        return parse_spec(tomllib.loads(path.read_text(encoding="utf-8")), source=str(path))
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise SpecError(f"cannot read spec file {str(path)!r}: {exc}") from None
+        return parse_spec(_read_toml(text, str(path)), source=str(path), max_cells=max_cells)
     suites = list_suites()
     if str(name_or_path) not in suites:
         raise SpecError(f"unknown suite {str(name_or_path)!r}; valid names: {sorted(suites)}")
     text = _suites_dir().joinpath(f"{name_or_path}.toml").read_text(encoding="utf-8")
-    return parse_spec(tomllib.loads(text), source=f"suite:{name_or_path}")
+    source = f"suite:{name_or_path}"
+    return parse_spec(_read_toml(text, source), source=source, max_cells=max_cells)
 
 
 def _check_dt(value, where: str) -> float:
@@ -306,10 +348,18 @@ def _check_dt(value, where: str) -> float:
     return float(value)
 
 
-def parse_spec(data: Mapping[str, Any], *, source: str = "<spec>") -> Suite:
-    """Validate a spec dict (as read from TOML) and expand it into cells."""
-    from hri_games.benchmarks.spec_blocks import expand_block  # small module of its own
+def parse_spec(
+    data: Mapping[str, Any], *, source: str = "<spec>", max_cells: int = MAX_CELLS
+) -> Suite:
+    """Validate a spec dict (as read from TOML) and expand it into cells.
 
+    The number of cells is computed from the lists' lengths before anything is expanded, and a
+    spec with more than ``max_cells`` raises :class:`SpecError` (say how to raise the cap).
+    """
+    from hri_games.benchmarks.spec_blocks import count_block, expand_block
+
+    if isinstance(max_cells, bool) or not isinstance(max_cells, int) or max_cells < 1:
+        raise SpecError(f"max_cells must be a positive integer, got {max_cells!r}")
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise SpecError(f"{source}: unknown key(s) {unknown}; valid keys: {sorted(_TOP_KEYS)}")
@@ -329,6 +379,7 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<spec>") -> Suite:
     if not isinstance(timeseries, bool):
         raise SpecError(f"{where}: timeseries must be true or false, got {timeseries!r}")
     cells: list[Cell] = []
+    total = 0
     for i, block in enumerate(blocks):
         if not isinstance(block, Mapping):
             raise SpecError(f"{where}: [[cells]] block {i} must be a table")
@@ -337,6 +388,14 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<spec>") -> Suite:
             raise SpecError(
                 f"{where}, block {i}: unknown key(s) {bad}; valid: {sorted(_BLOCK_KEYS)}"
             )
+        block_seeds = _check_seeds(block.get("seeds", seeds), f"{where}, block {i}")
+        total += count_block(block, f"{where}, block {i}") * len(block_seeds)
+        if total > max_cells:
+            raise SpecError(
+                f"{where}: expands to more than {max_cells} cells (at least {total} by block "
+                f"{i}); split the spec or raise the cap (--max-cells N)"
+            )
+    for i, block in enumerate(blocks):
         block_dt = _check_dt(block.get("control_dt", control_dt), f"{where}, block {i}")
         block_seeds = _check_seeds(block.get("seeds", seeds), f"{where}, block {i}")
         block = {k: v for k, v in block.items() if k not in ("control_dt", "seeds")}

@@ -9,7 +9,7 @@ from typing import Any
 from hri_games.benchmarks.spec import BACKENDS, SpecError, apply_scenario_changes
 from hri_games.scenarios import SCENARIOS
 
-__all__ = ["RUNNER_ENV_KWARGS", "expand_block"]
+__all__ = ["RUNNER_ENV_KWARGS", "count_block", "expand_block"]
 
 # The runner sets these env kwargs itself (from the cell and the agents' action modes).
 RUNNER_ENV_KWARGS = ("backend", "scenario", "robot_action", "human_action", "control_dt")
@@ -104,6 +104,22 @@ def _grid(block: Mapping, where: str) -> list[dict[str, Any]]:
             raise SpecError(f"{where}: grid {key!r} must be a non-empty list of values")
     keys = list(grid)
     return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*grid.values())]
+
+
+def count_block(block: Mapping, where: str) -> int:
+    """How many cell templates :func:`expand_block` would make (the lists' lengths multiplied),
+    without making them: the spec's cell cap is checked before any expansion."""
+    count = 1
+    for key in ("scenario", "backend", "robot", "human"):
+        count *= max(1, len(_as_list(block.get(key, []))))
+    grid = block.get("grid", {})
+    if not isinstance(grid, Mapping):
+        raise SpecError(f"{where}: grid must be a table of lists")
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise SpecError(f"{where}: grid {key!r} must be a non-empty list of values")
+        count *= len(values)
+    return count
 
 
 def expand_block(block: Mapping, where: str) -> list[dict[str, Any]]:

@@ -71,7 +71,21 @@ def _bench_parser(sub) -> argparse.ArgumentParser:
         help="worker processes (default: all cores)",
     )
     p.add_argument(
-        "--resume", action="store_true", help="keep finished cells of --out, run the rest"
+        "--resume",
+        action="store_true",
+        help="keep the finished cells of --out whose records check out, run the rest",
+    )
+    p.add_argument(
+        "--rerun-stale",
+        action="store_true",
+        help="with --resume: also re-run records made by another commit or library versions",
+    )
+    p.add_argument(
+        "--max-cells",
+        type=int,
+        default=None,
+        metavar="N",
+        help="refuse specs that expand to more than N cells (default: 50000)",
     )
     p.add_argument("--no-timeseries", action="store_true", help="do not keep per-cell .npz series")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -94,9 +108,14 @@ def _reproduce_command(args, suite_name: str, out: Path) -> str:
 def _bench(args) -> int:
     from hri_games.benchmarks.outputs import write_outputs
     from hri_games.benchmarks.runner import run_suite
-    from hri_games.benchmarks.spec import SpecError, load_suite, parse_seeds
+    from hri_games.benchmarks.spec import MAX_CELLS, SpecError, load_suite, parse_seeds
 
-    suite = load_suite(args.spec or args.suite or "paper")
+    if isinstance(args.workers, int) and args.workers < 1:
+        raise SpecError(f"--workers must be a positive integer, got {args.workers}")
+    max_cells = MAX_CELLS if args.max_cells is None else args.max_cells
+    if max_cells < 1:
+        raise SpecError(f"--max-cells must be a positive integer, got {max_cells}")
+    suite = load_suite(args.spec or args.suite or "paper", max_cells=max_cells)
     if args.seeds:
         suite = suite.with_seeds(parse_seeds(args.seeds))
     suite = suite.filter(
@@ -120,6 +139,7 @@ def _bench(args) -> int:
             out,
             workers=workers,
             resume=args.resume,
+            rerun_stale=args.rerun_stale,
             progress=not args.quiet,
             command=command,
         )
@@ -270,6 +290,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     from hri_games.benchmarks.spec import SpecError
+    from hri_games.benchmarks.store import OutDirLockedError
 
     handlers = {"bench": _bench, "tables": _tables, "demo": _demo}
     if args.command not in handlers:
@@ -277,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return handlers[args.command](args)
-    except (SpecError, FileNotFoundError) as exc:
+    except (SpecError, FileNotFoundError, OutDirLockedError) as exc:
         print(f"hri-games {args.command}: error: {exc}", file=sys.stderr)
         return 2
 
