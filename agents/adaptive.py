@@ -219,6 +219,7 @@ class AdaptiveOptimalController(Agent):
         self._divergence = ""
         lo, hi = STIFFNESS_RANGE
         self._k_bounds = (lo - DIVERGENCE_SLACK, hi + DIVERGENCE_SLACK)
+        self._weights_split = 2 * m  # theta[:2m] = diag Q1, Q2 (>= 0); theta[2m:] = R1, R2 (> 0)
 
     def reset(self, *, seed: int | None = None) -> None:
         """Restore Section IV-A's initial weights; clear the history (no randomness)."""
@@ -252,7 +253,7 @@ class AdaptiveOptimalController(Agent):
         if not self._divergence:
             # Cheap pre-test (the same conditions as divergence()) on the law's lists: the
             # 1 kHz budget; divergence() gives the reason once a condition fails.
-            K, th, (lo, hi), m2 = law.stiffness, law.theta, self._k_bounds, 2 * self.m
+            K, th, (lo, hi), m2 = law.stiffness, law.theta, self._k_bounds, self._weights_split
             if not (
                 math.isfinite(sum(K) + sum(th))
                 and lo <= min(K)

@@ -13,6 +13,7 @@ from typing import ClassVar
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.core import SAFETY, TERMS, Simulation
 from hri_games.envs.spaces import action_space, observation_space, state_slices, state_space
@@ -90,13 +91,10 @@ class CoAssemblyEnv(ParallelEnv):
         """Start an episode. ``seed``: int, ``numpy.random.SeedSequence`` or None (continue the
         env's generator; fresh entropy on a new env). ``options``: ``scenario``, ``randomize``,
         ``initial_offset`` (see the spec page)."""
-        if seed is not None and (
-            isinstance(seed, bool)
-            or not isinstance(seed, (int, np.integer, np.random.SeedSequence))
-        ):
-            raise TypeError(f"seed must be an int, a SeedSequence or None, got {seed!r}")
+        check_seed(seed, "seed")  # None, an int >= 0 (not a bool) or a SeedSequence
         if options is not None and not isinstance(options, dict):
             raise TypeError(f"options must be a dict or None, got {options!r}")
+        self.agents = []  # a reset that fails leaves no episode: step() refuses until one works
         self._sim.reset_env(0, seed, options)
         self._view = None
         self.agents = list(AGENTS)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
-from hri_games._validation import check_positive_scalar
+from hri_games._validation import check_number, check_positive_scalar
 from hri_games.cost import QuadraticCost
 from hri_games.envs.backends import BACKENDS
 from hri_games.model import ImpedanceModel
@@ -18,11 +18,24 @@ from hri_games.scenarios import Scenario, get_scenario
 __all__ = [
     "GAMES",
     "HUMAN_ACTIONS",
+    "MAX_FORCE_NOISE_STD",
+    "MAX_PHYSICS_STEPS_PER_EPISODE",
+    "MAX_SUBSTEPS",
     "RENDER_MODES",
     "ROBOT_ACTIONS",
     "CoAssemblyConfig",
+    "check_episode_length",
     "config_from_kwargs",
 ]
+
+# Limits at the edge (every one named in its error). Episodes are precomputed at reset, about
+# 180 B per physics step: 2e6 steps is 360 MB. A control step of more than 1e4 physics steps is
+# a configuration mistake (1 kHz physics, 10 s per action). Sensor noise above 1e4 N (a hundred
+# times the largest force the agents command) is no measurement, and keeps float32
+# observations far from overflow (3.4e38) whatever the draw.
+MAX_PHYSICS_STEPS_PER_EPISODE = 2_000_000
+MAX_SUBSTEPS = 10_000
+MAX_FORCE_NOISE_STD = 1e4  # N
 
 GAMES = ("coordination", "general_sum")
 ROBOT_ACTIONS = ("stiffness", "force")
@@ -35,14 +48,19 @@ def _choice(value, name: str, valid: tuple[str, ...]) -> None:
         raise ValueError(f"{name} must be one of {list(valid)}, got {value!r}")
 
 
-def _non_negative(value, name: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number >= 0, got {value!r}") from None
-    if not out >= 0.0 or out == float("inf"):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return out
+def _non_negative(value, name: str, high: float | None = None, unit: str = "") -> float:
+    return check_number(value, name, low=0.0, high=high, unit=unit)
+
+
+def check_episode_length(duration: float, physics_dt: float, where: str = "") -> None:
+    """Refuse an episode of more than :data:`MAX_PHYSICS_STEPS_PER_EPISODE` physics steps."""
+    steps = duration / physics_dt
+    if not steps <= MAX_PHYSICS_STEPS_PER_EPISODE:
+        raise ValueError(
+            f"{where}an episode of {duration} s at physics_dt = {physics_dt} s is {steps:.3g} "
+            f"physics steps, more than MAX_PHYSICS_STEPS_PER_EPISODE = "
+            f"{MAX_PHYSICS_STEPS_PER_EPISODE} (each is precomputed at reset): raise physics_dt"
+        )
 
 
 @dataclass(frozen=True)
@@ -84,7 +102,14 @@ class CoAssemblyConfig:
         physics_dt = check_positive_scalar(self.physics_dt, "physics_dt")
         control_dt = physics_dt if self.control_dt is None else self.control_dt
         control_dt = check_positive_scalar(control_dt, "control_dt")
-        substeps = round(control_dt / physics_dt)
+        ratio = control_dt / physics_dt
+        if not ratio <= MAX_SUBSTEPS:
+            raise ValueError(
+                f"control_dt / physics_dt = {ratio:.3g} physics steps per control step, more "
+                f"than MAX_SUBSTEPS = {MAX_SUBSTEPS} (control_dt = {control_dt} s, physics_dt "
+                f"= {physics_dt} s)"
+            )
+        substeps = round(ratio)
         if substeps < 1 or abs(substeps * physics_dt - control_dt) > 1e-9 * control_dt:
             raise ValueError(
                 f"control_dt must be a positive integer multiple of physics_dt = {physics_dt} s, "
@@ -93,8 +118,10 @@ class CoAssemblyConfig:
         set_(self, "physics_dt", physics_dt)
         set_(self, "control_dt", substeps * physics_dt)
         set_(self, "substeps", substeps)
+        check_episode_length(self.scenario.duration, physics_dt, f"scenario {self.scenario.name}: ")
         for name in ("force_noise_std", "force_noise_lowpass_std"):
-            set_(self, name, _non_negative(getattr(self, name), name))
+            value = _non_negative(getattr(self, name), name, MAX_FORCE_NOISE_STD, "N")
+            set_(self, name, value)
         bandwidth = check_positive_scalar(self.force_noise_bandwidth_hz, "force_noise_bandwidth_hz")
         set_(self, "force_noise_bandwidth_hz", bandwidth)
         for name in ("human_cost", "robot_cost"):

@@ -23,8 +23,9 @@ import math
 
 import numpy as np
 
+from hri_games._validation import check_number
 from hri_games.envs.backends import PhysicsCommand, make_backend
-from hri_games.envs.config import CoAssemblyConfig, resolve_scenario
+from hri_games.envs.config import CoAssemblyConfig, check_episode_length, resolve_scenario
 from hri_games.envs.noise import ForceNoise
 from hri_games.envs.reference import References, Window
 from hri_games.envs.spaces import state_slices
@@ -185,9 +186,14 @@ class Simulation:
         if not isinstance(random_variant, bool):
             raise ValueError(f"options['randomize'] must be a bool, got {random_variant!r}")
         scenario = randomize(base, rng) if random_variant else base
-        offset = float(options.get("initial_offset", 0.0))
-        if not offset >= 0.0 or not math.isfinite(offset):
+        offset = options.get("initial_offset", 0.0)
+        span = float(np.max(np.subtract(scenario.workspace_high, scenario.workspace_low)))
+        number = isinstance(offset, int | float) and not isinstance(offset, bool)
+        if number and not (offset >= 0.0 and math.isfinite(offset)):
             raise ValueError(f"options['initial_offset'] must be finite and >= 0 m, got {offset}")
+        # at most the workspace's span: a larger offset starts outside it (and may overflow)
+        offset = check_number(offset, "options['initial_offset']", low=0.0, high=span, unit="m")
+        check_episode_length(scenario.duration, self.config.physics_dt, "options: ")
         self._start_episode(i, scenario, reuse_grid=not random_variant)
         x0 = scenario.reference(0.0)[0]
         if offset > 0.0:

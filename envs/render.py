@@ -62,9 +62,24 @@ class TopView:
         if not engaged:
             self._disk(img, self.pixel(x_h), 4, (255, 255, 255))
         tip = np.asarray(x, dtype=float) + FORCE_SCALE * np.asarray(f_measured, dtype=float)
-        self._arrow(img, self.pixel(x), self.pixel(tip), _GREEN)
+        tail, head = self._clipped(self.pixel(x), self.pixel(tip))
+        if tail is not None:
+            self._arrow(img, tail, head, _GREEN)
         self._disk(img, self.pixel(x), 4, _BLACK)
         return img
+
+    def _clipped(self, tail, tip):
+        """The arrow clipped to what can be seen: None if its tail is off the image (or not
+        finite), else its tip pulled in to at most twice the image size from the tail (huge
+        forces would otherwise draw, and allocate, an arrow millions of pixels long)."""
+        size = float(max(self.width, self.height))
+        if not (np.all(np.isfinite(tail)) and np.all(np.abs(tail) <= 2.0 * size)):
+            return None, None
+        d = np.where(np.isfinite(tip), tip, tail) - tail
+        length = float(np.hypot(*d))
+        if length > 2.0 * size:
+            d = d * (2.0 * size / length)
+        return tail, tail + d
 
     # -- primitives ----------------------------------------------------------------------------
     def _polyline(self, img, points, color, width: int = 1) -> None:

@@ -25,6 +25,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.core import SAFETY, TERMS, Simulation
 from hri_games.envs.spaces import action_space, observation_space, state_slices
@@ -111,9 +112,11 @@ class CoAssemblyVectorEnv(VectorEnv):
         if isinstance(seed, (list, tuple, np.ndarray)):
             if len(seed) != N:
                 raise ValueError(f"seed: a list needs {N} seeds (one per sub-env), got {len(seed)}")
+            seed = [check_seed(s, f"seed[{i}]", sequence=False) for i, s in enumerate(seed)]
             children = [np.random.SeedSequence(int(s)) for s in seed]
             root = np.random.SeedSequence([int(s) for s in seed])
         else:
+            seed = check_seed(seed, "seed")
             root = (
                 seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
             )

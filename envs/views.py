@@ -7,6 +7,11 @@ state=None, episode_start=None, deterministic=True) -> (action, state)`` and, op
 The factories that pick a partner by name live in :mod:`hri_games.agents.partnered`, so envs never
 import agents.
 
+The learner's action is validated (numeric, the action space's shape, finite) before the partner
+acts, so a bad action that the caller catches leaves the episode and a stateful partner exactly
+as they were. Seeds follow the ParallelEnv's rules (None, an int >= 0 that is not a bool, or a
+``SeedSequence``; anything else raises naming ``seed``).
+
 Seeding: ``reset(seed=s)`` splits ``numpy.random.SeedSequence(s)`` into the env's generator and an
 integer seed for the partner's ``reset``; ``reset(seed=None)`` continues both (the partner is
 reset with ``seed=None``: new episode, same stream). A ``SeedSequence`` is accepted as a seed too,
@@ -19,6 +24,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
+from hri_games._validation import check_bool, check_seed
 
 __all__ = ["SingleAgentView", "split_seed"]
 
@@ -63,7 +70,7 @@ class SingleAgentView(gym.Env):
         self.agent = agent
         self.partner = next(a for a in agents if a != agent)
         self.partner_policy = partner_policy
-        self.deterministic_partner = bool(deterministic_partner)
+        self.deterministic_partner = check_bool(deterministic_partner, "deterministic_partner")
         self.observation_space = parallel_env.observation_space(agent)
         self.action_space = parallel_env.action_space(agent)
         self.metadata = dict(parallel_env.metadata)
@@ -75,6 +82,7 @@ class SingleAgentView(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         """Start an episode (seeding: module docstring); ``options`` go to the ParallelEnv."""
+        seed = check_seed(seed, "seed")  # the ParallelEnv's rules, before anything changes
         env_seed, partner_seed = (None, None) if seed is None else split_seed(seed)
         super().reset(seed=int(seed) if isinstance(seed, (int, np.integer)) else None)
         observations, infos = self.env.reset(seed=env_seed, options=options)
@@ -90,6 +98,7 @@ class SingleAgentView(gym.Env):
         """One control step: the learner's ``action`` and the partner's ``predict``."""
         if self._partner_obs is None:
             raise RuntimeError("step() called before reset()")
+        self._check_action(action)  # before the partner acts: a refused action changes nothing
         partner_action, self._partner_state = self.partner_policy.predict(
             self._partner_obs,
             state=self._partner_state,
@@ -109,6 +118,24 @@ class SingleAgentView(gym.Env):
             truncations[agent],
             infos[agent],
         )
+
+    def _check_action(self, action) -> None:
+        """The ParallelEnv's checks of the learner's action (its messages name the agent)."""
+        shape = self.action_space.shape
+        a = np.asarray(action)
+        if a.dtype.kind not in "biuf":
+            raise ValueError(
+                f"action of agent {self.agent!r} must be a numeric array of shape {shape}, "
+                f"got {action!r}"
+            )
+        if a.shape != shape:
+            raise ValueError(
+                f"action of agent {self.agent!r} must have shape {shape}, got {a.shape}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ValueError(
+                f"action of agent {self.agent!r} must be finite (no NaN or inf), got {a}"
+            )
 
     def state(self) -> np.ndarray:
         """The ParallelEnv's global state (for critics that see everything)."""

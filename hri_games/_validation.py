@@ -9,11 +9,15 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "WrongTypeError",
     "as_matrix",
     "as_vector",
+    "check_bool",
+    "check_number",
     "check_positive_definite",
     "check_positive_scalar",
     "check_positive_semidefinite",
+    "check_seed",
     "check_square",
     "check_symmetric",
 ]
@@ -21,9 +25,73 @@ __all__ = [
 SYMMETRY_RTOL = 1e-9
 
 
+class WrongTypeError(TypeError, ValueError):
+    """A bool, a string or another non-number where a number is meant. A TypeError, and a
+    ValueError too, so that callers that catch either for bad arguments still catch it."""
+
+
+def _numeric_array(value, name: str) -> np.ndarray:
+    """``value`` as a float array; booleans and strings are refused (strict types: ``"300"``
+    or ``True`` where a number is meant is a mistake, not a number)."""
+    if isinstance(value, str | bytes | bool | np.bool_):
+        raise WrongTypeError(f"{name} must be a number or an array of numbers, got {value!r}")
+    raw = value if isinstance(value, np.ndarray) else np.asarray(value)
+    if raw.dtype.kind not in "iuf":
+        raise WrongTypeError(
+            f"{name} must be a number or an array of numbers, got {value!r} (dtype {raw.dtype})"
+        )
+    return np.asarray(raw, dtype=float)
+
+
+def check_number(
+    value,
+    name: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    unit: str = "",
+) -> float:
+    """A finite real number (not a bool, not a string) in ``[low, high]`` (``(low, high]`` if
+    ``low_open``), as a float; errors name ``name``, the bounds and the value found."""
+    if isinstance(value, bool | np.bool_) or not isinstance(
+        value, int | float | np.integer | np.floating
+    ):
+        raise WrongTypeError(f"{name} must be a number, got {value!r} ({type(value).__name__})")
+    out = float(value)
+    unit = f" {unit}" if unit else ""
+    if not np.isfinite(out):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if low is not None and (out < low or (low_open and out == low)):
+        relation = ">" if low_open else ">="
+        raise ValueError(f"{name} must be a finite number {relation} {low}{unit}, got {value!r}")
+    if high is not None and out > high:
+        raise ValueError(f"{name} must be a finite number <= {high}{unit}, got {value!r}")
+    return out
+
+
+def check_bool(value, name: str) -> bool:
+    """``value`` if it is a bool (``"no"`` is not False: it is refused)."""
+    if not isinstance(value, bool | np.bool_):
+        raise WrongTypeError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_seed(seed, name: str = "seed", *, sequence: bool = True):
+    """A seed: None, a non-negative int (not a bool) or, if ``sequence``, a ``SeedSequence``."""
+    if seed is None or (sequence and isinstance(seed, np.random.SeedSequence)):
+        return seed
+    if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer):
+        kinds = "an int, a SeedSequence or None" if sequence else "an int or None"
+        raise WrongTypeError(f"{name} must be {kinds}, got {seed!r}")
+    if seed < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {seed!r}")
+    return int(seed)
+
+
 def as_vector(value, name: str, size: int | None = None) -> np.ndarray:
     """Return ``value`` as a finite 1-D float array, optionally of length ``size``."""
-    arr = np.asarray(value, dtype=float)
+    arr = _numeric_array(value, name)
     if arr.ndim == 0:
         arr = arr.reshape(1)
     if arr.ndim != 1:
@@ -37,7 +105,7 @@ def as_vector(value, name: str, size: int | None = None) -> np.ndarray:
 
 def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
     """Return ``value`` as a finite 2-D float array; ``None`` entries of ``shape`` are free."""
-    arr = np.asarray(value, dtype=float)
+    arr = _numeric_array(value, name)
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     if arr.ndim != 2:
@@ -93,7 +161,9 @@ def check_positive_definite(value, name: str, size: int | None = None) -> np.nda
 
 
 def check_positive_scalar(value, name: str) -> float:
-    """A finite number > 0 (time steps, learning rates, widths)."""
+    """A finite number > 0 (time steps, learning rates, widths); bools and strings refused."""
+    if isinstance(value, str | bytes | bool | np.bool_):
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
     try:
         out = float(value)
     except (TypeError, ValueError):

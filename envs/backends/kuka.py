@@ -426,6 +426,10 @@ class KukaBackend(Backend):
         earlier reset to the same position; joint rates are the least-norm ones for the planar
         velocity with the height and orientation at rest.
         """
+        if not self.sim.connected:
+            raise RuntimeError(
+                "reset() on a closed kuka backend (env.close() was called): make a new env"
+            )
         position = as_vector(position, "position", self.m)
         velocity = as_vector(velocity, "velocity", self.m)
         if self._ceiling_mode:
