@@ -33,11 +33,17 @@ import numpy as np
 from scipy.linalg import block_diag
 
 from hri_games import games
+from hri_games._validation import check_number
 from hri_games.agents.humans import HumanModel, _axis_values
 from hri_games.cost import QuadraticCost
 from hri_games.model import ImpedanceModel
 
-__all__ = ["LQOptimalHuman", "NoisyRationalHuman"]
+__all__ = ["MAX_DELAY_STEPS", "MAX_REACTION_DELAY", "LQOptimalHuman", "NoisyRationalHuman"]
+
+# Human reaction delays are 0.1-0.3 s; 5 s is a generous ceiling. The delay line keeps
+# delay_steps x rows x m floats, so the steps are capped too (1e5: 1.6 MB per planar row).
+MAX_REACTION_DELAY = 5.0  # s
+MAX_DELAY_STEPS = 100_000
 
 _SOLUTIONS = ("nash", "best_response")
 
@@ -170,14 +176,22 @@ class NoisyRationalHuman(LQOptimalHuman):
 
     Args:
         force_noise_std: motor noise std in N (default 1.0).
-        reaction_delay: in s, a whole number of control steps (default 0.1 s).
+        reaction_delay: in s, a whole number of control steps (default 0.1 s), at most
+            :data:`MAX_REACTION_DELAY` and :data:`MAX_DELAY_STEPS` steps.
         Others: as :class:`LQOptimalHuman`.
     """
 
     def __init__(self, *, force_noise_std=1.0, reaction_delay: float = 0.1, dt=1e-3, **kwargs):
         super().__init__(force_noise_std=force_noise_std, dt=dt, **kwargs)
-        delay = float(reaction_delay)
-        steps = round(delay / self.dt) if np.isfinite(delay) else -1
+        delay = check_number(
+            reaction_delay, "reaction_delay", low=0.0, high=MAX_REACTION_DELAY, unit="s"
+        )
+        steps = round(delay / self.dt)
+        if steps > MAX_DELAY_STEPS:
+            raise ValueError(
+                f"reaction_delay = {delay} s is {steps} control steps of dt = {self.dt} s, more "
+                f"than MAX_DELAY_STEPS = {MAX_DELAY_STEPS} (the delay line's memory): raise dt"
+            )
         if delay < 0 or steps < 0 or not np.isclose(steps * self.dt, delay, rtol=1e-9, atol=0):
             raise ValueError(
                 f"reaction_delay must be >= 0 and a whole number of control steps dt = {self.dt}"

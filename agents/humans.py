@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hri_games._validation import as_vector, check_positive_scalar
+from hri_games._validation import as_numbers, as_vector, check_positive_scalar
 from hri_games.agents.base import Agent, register_human
 from hri_games.interface import (
     HUMAN_DAMPING_TIME,
@@ -57,7 +57,7 @@ def sampled_damping_limit(mass, damping, dt: float) -> np.ndarray:
 
 def _axis_values(value, name: str, m: int, low: float = 0.0, high: float = np.inf):
     """A per-axis parameter: scalar (every axis) or ``(m,)``, finite, within ``[low, high]``."""
-    arr = np.asarray(value, dtype=float)
+    arr = as_numbers(value, name)  # strict: "300" or True is refused, not converted
     arr = np.full(m, float(arr)) if arr.ndim == 0 else as_vector(arr, name, m)
     if not np.all(np.isfinite(arr)) or np.any(arr < low) or np.any(arr > high):
         raise ValueError(f"{name} must lie in [{low}, {high}] on every axis, got {value!r}")

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hri_games._validation import as_vector, check_positive_scalar
+from hri_games._validation import as_numbers, as_vector, check_positive_scalar
 from hri_games.agents.base import Agent, register_robot
 from hri_games.interface import MAX_ROBOT_FORCE, STIFFNESS_RANGE, stiffness_to_action
 
@@ -36,7 +36,7 @@ ROBOT_ACTION_MODES = ("stiffness", "force")
 
 def _per_axis(value, name: str, m: int, *, low: float = 0.0, high: float = np.inf) -> np.ndarray:
     """A scalar or ``(m,)`` value as an ``(m,)`` float array within ``[low, high]``."""
-    arr = np.asarray(value, dtype=float)
+    arr = as_numbers(value, name)  # strict: "300" or True is refused, not converted
     arr = as_vector(np.broadcast_to(arr, (m,)) if arr.ndim == 0 else arr, name, m)
     if np.any(arr < low) or np.any(arr > high):
         raise ValueError(f"{name} must lie in [{low}, {high}] per axis, got {arr}")

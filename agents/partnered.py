@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hri_games._validation import as_vector
 from hri_games.agents.base import make_human, make_robot
 from hri_games.envs.coassembly import CoAssemblyEnv
 from hri_games.envs.vector import CoAssemblyVectorEnv
@@ -57,7 +58,8 @@ class _StiffnessRandomizedHuman:
     """A named human re-made every episode with ``stiffness ~ U(low, high)`` N/m (both axes)."""
 
     def __init__(self, name: str, kwargs: dict, stiffness_range) -> None:
-        low, high = (float(v) for v in stiffness_range)
+        values = as_vector(stiffness_range, "human_stiffness_range", 2)  # finite, strict types
+        low, high = float(values[0]), float(values[1])
         if not 0.0 < low <= high:
             raise ValueError(
                 f"human_stiffness_range must satisfy 0 < low <= high, got {stiffness_range!r}"

@@ -11,6 +11,7 @@ import numpy as np
 __all__ = [
     "WrongTypeError",
     "as_matrix",
+    "as_numbers",
     "as_vector",
     "check_bool",
     "check_number",
@@ -30,9 +31,9 @@ class WrongTypeError(TypeError, ValueError):
     ValueError too, so that callers that catch either for bad arguments still catch it."""
 
 
-def _numeric_array(value, name: str) -> np.ndarray:
-    """``value`` as a float array; booleans and strings are refused (strict types: ``"300"``
-    or ``True`` where a number is meant is a mistake, not a number)."""
+def as_numbers(value, name: str) -> np.ndarray:
+    """``value`` (a number or an array of any shape) as a float array; booleans and strings
+    are refused (strict types: ``"300"`` or ``True`` where a number is meant is a mistake)."""
     if isinstance(value, str | bytes | bool | np.bool_):
         raise WrongTypeError(f"{name} must be a number or an array of numbers, got {value!r}")
     raw = value if isinstance(value, np.ndarray) else np.asarray(value)
@@ -91,7 +92,7 @@ def check_seed(seed, name: str = "seed", *, sequence: bool = True):
 
 def as_vector(value, name: str, size: int | None = None) -> np.ndarray:
     """Return ``value`` as a finite 1-D float array, optionally of length ``size``."""
-    arr = _numeric_array(value, name)
+    arr = as_numbers(value, name)
     if arr.ndim == 0:
         arr = arr.reshape(1)
     if arr.ndim != 1:
@@ -105,7 +106,7 @@ def as_vector(value, name: str, size: int | None = None) -> np.ndarray:
 
 def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
     """Return ``value`` as a finite 2-D float array; ``None`` entries of ``shape`` are free."""
-    arr = _numeric_array(value, name)
+    arr = as_numbers(value, name)
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     if arr.ndim != 2:
