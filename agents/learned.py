@@ -20,6 +20,7 @@ env renders at the physics rate, so they remain meaningful at other rates, but n
 from __future__ import annotations
 
 import json
+import math
 import warnings
 from importlib import resources
 from pathlib import Path
@@ -29,8 +30,8 @@ import numpy as np
 from hri_games.agents.base import register_human, register_robot
 from hri_games.interface import STIFFNESS_RANGE, ObservationLayout, stiffness_to_action
 
-__all__ = ["ACTION_TRANSFORMS", "SHIPPED", "LearnedAgent", "apply_action_transform", "load",
-           "load_shipped"]  # fmt: skip
+__all__ = ["ACTION_TRANSFORMS", "SHIPPED", "CheckpointError", "LearnedAgent",
+           "apply_action_transform", "check_config", "load", "load_shipped"]  # fmt: skip
 
 # registered name -> (role, checkpoint stem in hri_games/agents/checkpoints/)
 SHIPPED = {"ppo": ("robot", "ppo_robot"), "sac": ("robot", "sac_robot"),
@@ -59,6 +60,133 @@ def apply_action_transform(action, transform: dict | None) -> np.ndarray:
     low, high = float(transform["low"]), float(transform["high"])
     stiffness = low * (high / low) ** ((np.clip(a, -1.0, 1.0) + 1.0) / 2.0)
     return stiffness_to_action(stiffness)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint's files are missing, unreadable or do not match the config schema; the
+    message names the file and the key."""
+
+
+_ROLES = {"robot": ("stiffness", "force"), "human": ("impedance", "force")}
+_ALGOS = ("ppo", "sac", "td3")
+
+
+def _number(config: dict, key: str, where: str, *, positive: bool = False) -> float:
+    value = config.get(key)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise CheckpointError(f"{where}: key {key!r} must be a finite number, got {value!r}")
+    if positive and not value > 0:
+        raise CheckpointError(f"{where}: key {key!r} must be > 0, got {value!r}")
+    return float(value)
+
+
+def check_config(config, where: str, observation_size: int | None = None) -> dict:
+    """Validate a checkpoint's JSON config against the schema :mod:`~.training` writes.
+
+    Required keys and their types: ``role`` (robot|human), ``action_mode`` (one of the role's),
+    ``algo`` (ppo|sac|td3), ``control_dt`` (finite, > 0 s) and ``observation_normalization``
+    (``mean`` and ``var`` lists of ``observation_size`` finite numbers, ``var >= 0``, ``epsilon``
+    and ``clip`` finite and > 0): a policy fed unnormalised observations acts differently, so
+    the statistics are required, never optional. ``action_transform``: absent, null, or
+    ``{"name": "log_stiffness", "low", "high"}`` with ``0 < low < high`` finite (stiffness-mode
+    robots only). Errors name ``where`` (the file) and the key. Returns ``config``.
+    """
+    if not isinstance(config, dict):
+        raise CheckpointError(
+            f"{where}: the config must be a JSON object, got {type(config).__name__}"
+        )
+    missing = [k for k in ("role", "action_mode", "algo", "control_dt",
+                           "observation_normalization") if k not in config]  # fmt: skip
+    if missing:
+        raise CheckpointError(f"{where}: missing required key(s) {missing}")
+    role = config["role"]
+    if role not in _ROLES:
+        raise CheckpointError(f"{where}: key 'role' must be one of {list(_ROLES)}, got {role!r}")
+    if config["action_mode"] not in _ROLES[role]:
+        raise CheckpointError(
+            f"{where}: key 'action_mode' must be one of {list(_ROLES[role])} for a {role}, "
+            f"got {config['action_mode']!r}"
+        )
+    if config["algo"] not in _ALGOS:
+        raise CheckpointError(
+            f"{where}: key 'algo' must be one of {list(_ALGOS)}, got {config['algo']!r}"
+        )
+    _number(config, "control_dt", where, positive=True)
+    norm = config["observation_normalization"]
+    key = "observation_normalization"
+    if not isinstance(norm, dict):
+        raise CheckpointError(f"{where}: key {key!r} must be an object, got {norm!r}")
+    for stat in ("mean", "var"):
+        values = norm.get(stat)
+        ok = isinstance(values, list) and all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in values
+        )
+        if not ok or not np.all(np.isfinite(np.asarray(values, dtype=float))):
+            raise CheckpointError(
+                f"{where}: key '{key}.{stat}' must be a list of finite numbers, got {values!r}"
+            )
+        if observation_size is not None and len(values) != observation_size:
+            raise CheckpointError(
+                f"{where}: key '{key}.{stat}' has {len(values)} entries, the policy observes "
+                f"{observation_size}"
+            )
+    if min(norm["var"], default=0.0) < 0:
+        raise CheckpointError(f"{where}: key '{key}.var' must be >= 0, got {norm['var']}")
+    for stat in ("epsilon", "clip"):
+        _number(norm, stat, f"{where}: key {key!r}", positive=True)
+    transform = config.get("action_transform")
+    if transform is not None:
+        t_key = "action_transform"
+        if not isinstance(transform, dict) or transform.get("name") not in ACTION_TRANSFORMS:
+            raise CheckpointError(
+                f"{where}: key {t_key!r} must be null or {{name: one of {list(ACTION_TRANSFORMS)}"
+                f", low, high}}, got {transform!r}"
+            )
+        if (role, config["action_mode"]) != ("robot", "stiffness"):
+            raise CheckpointError(f"{where}: key {t_key!r} applies to stiffness-mode robots only")
+        low = _number(transform, "low", f"{where}: key {t_key!r}", positive=True)
+        high = _number(transform, "high", f"{where}: key {t_key!r}", positive=True)
+        if not low < high:
+            raise CheckpointError(f"{where}: key {t_key!r} needs low < high, got {low}, {high}")
+    return config
+
+
+def _check_spaces(model, config: dict, where: str, observation_size: int, m: int) -> None:
+    """The SB3 model's spaces against the config: flat Box observations of the role's size and
+    a Box(-1, 1) action of ``m`` values."""
+    from gymnasium import spaces
+
+    obs, act = getattr(model, "observation_space", None), getattr(model, "action_space", None)
+    if not isinstance(obs, spaces.Box) or obs.shape != (observation_size,):
+        shape = getattr(obs, "shape", None)
+        raise CheckpointError(
+            f"{where}: the model observes {type(obs).__name__} of shape {shape}, a "
+            f"{config['role']} with m = {m} sees ({observation_size},)"
+        )
+    width = m if config["role"] == "robot" or config["action_mode"] == "force" else 2 * m
+    if not isinstance(act, spaces.Box) or act.shape != (width,):
+        raise CheckpointError(
+            f"{where}: the model acts in {act!r}, a {config['role']} in {config['action_mode']} "
+            f"mode acts with Box(-1, 1, ({width},))"
+        )
+    if not (np.all(act.low == -1.0) and np.all(act.high == 1.0)):
+        raise CheckpointError(f"{where}: the model's action space must be Box(-1, 1), got {act}")
+
+
+def _read_config(path: Path) -> dict:
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"checkpoint config {path}: unreadable ({exc})") from None
+
+
+def _load_model(algo: str, model_path, where: str):
+    try:
+        return _algorithm(algo).load(model_path, device="cpu")
+    except Exception as exc:  # SB3 raises zipfile, pickle, torch and KeyErrors for bad files
+        raise CheckpointError(
+            f"checkpoint model {where}: cannot load ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def _algorithm(name: str):
@@ -114,13 +242,19 @@ class LearnedAgent:
 
     batched = True
 
-    def __init__(self, model, config: dict, *, dt: float | None = None, m: int = 2) -> None:
+    def __init__(
+        self, model, config: dict, *, dt: float | None = None, m: int = 2, source: str = "config"
+    ) -> None:
+        self.layout = ObservationLayout(m)
+        role = config.get("role") if isinstance(config, dict) else None
+        size = self.layout.robot_size if role == "robot" else self.layout.human_size
+        check_config(config, source, size)
+        _check_spaces(model, config, source, size, m)
         self.model = model
         self.config = config
         self.role = config["role"]
         self.action_mode = config["action_mode"]
         self.algo = config["algo"]
-        self.layout = ObservationLayout(m)
         self.m = m
         trained_dt = float(config["control_dt"])
         self.dt = trained_dt if dt is None else float(dt)
@@ -246,9 +380,9 @@ def load(path: str | Path, *, dt: float | None = None, m: int = 2) -> LearnedAge
     for p in (config_path, model_path):
         if not p.is_file():
             raise FileNotFoundError(f"checkpoint file {p} not found")
-    config = json.loads(config_path.read_text())
-    model = _algorithm(config["algo"]).load(model_path, device="cpu")
-    return LearnedAgent(model, config, dt=dt, m=m)
+    config = check_config(_read_config(config_path), f"checkpoint config {config_path}")
+    model = _load_model(config["algo"], model_path, str(model_path))
+    return LearnedAgent(model, config, dt=dt, m=m, source=f"checkpoint config {config_path}")
 
 
 def load_shipped(name: str, *, dt: float | None = None, m: int = 2) -> LearnedAgent:
@@ -263,9 +397,10 @@ def load_shipped(name: str, *, dt: float | None = None, m: int = 2) -> LearnedAg
     ):
         if not model_path.is_file():
             raise FileNotFoundError(f"shipped checkpoint {stem}.zip is missing from the package")
-        config = json.loads(Path(config_path).read_text())
-        model = _algorithm(config["algo"]).load(model_path, device="cpu")
-    return LearnedAgent(model, config, dt=dt, m=m)
+        where = f"shipped checkpoint config {stem}.json"
+        config = check_config(_read_config(Path(config_path)), where)
+        model = _load_model(config["algo"], model_path, f"{stem}.zip")
+    return LearnedAgent(model, config, dt=dt, m=m, source=where)
 
 
 def _factory(name: str):
