@@ -271,6 +271,11 @@ def _parser() -> argparse.ArgumentParser:
         add_help=False,
     )
     sub.add_parser(
+        "soak",
+        help="long random-play runs per backend: NaNs, memory growth, leaked clients (--help)",
+        add_help=False,
+    )
+    sub.add_parser(
         "perf",
         help="the perf suite: speed and memory against same-run references (see --help)",
         add_help=False,
@@ -283,6 +288,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "train":
         return _train(argv[1:])
+    if argv and argv[0] == "soak":
+        from hri_games.benchmarks import soak
+
+        return int(soak.main(argv[1:]) or 0)
     if argv and argv[0] == "perf":
         from hri_games.benchmarks import perf
 
