@@ -250,7 +250,7 @@ def _run_locked(
     try:
         for record in executor.map_unordered(run_cell, tasks):
             cell = by_id[record["cell_id"]]
-            record = {**cell_columns(cell), **record, **_provenance(cell)}
+            record = store.stamp({**cell_columns(cell), **record, **_provenance(cell)})
             store.write_cell(out, record)
             done[cell.cell_id] = record
             bar.update(1)

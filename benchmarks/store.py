@@ -53,6 +53,7 @@ __all__ = [
     "package_versions",
     "read_cell",
     "records_to_csv",
+    "stamp",
     "sweep_temporary",
     "write_cell",
     "write_series",
@@ -142,11 +143,18 @@ def cell_paths(out: str | Path, cell_id: str) -> tuple[Path, Path]:
     return folder / f"{cell_id}.json", folder / f"{cell_id}.npz"
 
 
-def write_cell(out: str | Path, record: dict[str, Any]) -> Path:
-    """Write a finished cell's record atomically, stamped with the schema and its checksum."""
-    path, _ = cell_paths(out, record["cell_id"])
+def stamp(record: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``record`` with ``schema_version`` and its ``checksum``."""
     record = {**record, "schema_version": SCHEMA_VERSION}
     record["checksum"] = checksum(record)
+    return record
+
+
+def write_cell(out: str | Path, record: dict[str, Any]) -> Path:
+    """Write a finished cell's record atomically, :func:`stamp`-ed (unless it is already)."""
+    path, _ = cell_paths(out, record["cell_id"])
+    if record.get("checksum") != checksum(record):
+        record = stamp(record)
     atomic_write_text(path, to_json(record))
     return path
 
