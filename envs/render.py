@@ -99,6 +99,9 @@ class TopView:
 
     @staticmethod
     def _disk(img, center, radius: int, color) -> None:
+        size = max(img.shape[0], img.shape[1]) + radius
+        if not np.all(np.isfinite(center)) or np.any(np.abs(center) > size):
+            return  # off the image (or not a number): nothing to draw
         r0, c0 = np.rint(center).astype(int)
         rows = np.arange(max(r0 - radius, 0), min(r0 + radius + 1, img.shape[0]))
         cols = np.arange(max(c0 - radius, 0), min(c0 + radius + 1, img.shape[1]))
