@@ -70,6 +70,8 @@ def test_env_kwargs_either_build_a_finite_env_or_name_the_argument(kwargs):
         env.reset(seed=0)
         zeros = {a: np.zeros(env.action_space(a).shape) for a in env.possible_agents}
         for _ in range(3):
+            if not env.agents:  # a long physics_dt ends the episode in one step
+                break
             _finite_step(env, zeros)
     finally:
         env.close()
