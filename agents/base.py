@@ -1,4 +1,4 @@
-"""The agent protocol and the registries of robots and humans by name.
+"""The agent protocol and the base class of the agents (their names: :mod:`.registry`).
 
 Everything the runner runs, classical controller, human model or stable-baselines3 model, speaks
 SB3's policy protocol::
@@ -13,23 +13,14 @@ Public ``predict`` validates and converts; the protected ``_act`` holds the cont
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from hri_games.errors import NonFiniteError
 from hri_games.interface import ObservationLayout
 
-__all__ = [
-    "HUMANS",
-    "ROBOTS",
-    "Agent",
-    "Policy",
-    "make_human",
-    "make_robot",
-    "register_human",
-    "register_robot",
-]
+__all__ = ["Agent", "Policy"]
 
 
 @runtime_checkable
@@ -70,13 +61,19 @@ class Agent:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """SB3-style ``(action, state)`` for one ``(n,)`` or a batch ``(N, n)`` of observations."""
+        batch, single = self._check_observation(observation)
+        action = np.asarray(self._act(batch), dtype=np.float32)
+        return (action[0] if single else action), state
+
+    def _check_observation(self, observation) -> tuple[np.ndarray, bool]:
+        """``(batch, single)``: the observation as a float64 ``(N, n)`` batch, validated."""
         if (
             isinstance(observation, tuple)
             and len(observation) == 2
             and isinstance(observation[1], dict)
         ):
             raise ValueError(
-                f"{type(self).__name__}.predict got an (obs, info) tuple: pass only the "
+                f"{self._who()}.predict got an (obs, info) tuple: pass only the "
                 "observation (did you forget to unpack env.reset()?)"
             )
         obs = np.asarray(observation, dtype=float)
@@ -84,53 +81,18 @@ class Agent:
         batch = obs[None] if single else obs
         if batch.ndim != 2 or batch.shape[1] != self.observation_size:
             raise ValueError(
-                f"{type(self).__name__} ({self.role}) expects observations of shape "
+                f"{self._who()} ({self.role}) expects observations of shape "
                 f"({self.observation_size},) or (N, {self.observation_size}), got {obs.shape}"
             )
         if not np.all(np.isfinite(batch)):
-            raise ValueError(f"{type(self).__name__} got a non-finite observation: {obs}")
+            raise NonFiniteError(f"{self._who()} got a non-finite observation: {obs}")
         if not self.batched and batch.shape[0] != 1:
-            raise ValueError(f"{type(self).__name__} keeps per-episode state: one env at a time")
-        action = np.asarray(self._act(batch), dtype=np.float32)
-        return (action[0] if single else action), state
+            raise ValueError(f"{self._who()} keeps per-episode state: one env at a time")
+        return batch, single
+
+    def _who(self) -> str:
+        """How errors name this agent."""
+        return type(self).__name__
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError
-
-
-ROBOTS: dict[str, Callable[..., Any]] = {}
-HUMANS: dict[str, Callable[..., Any]] = {}
-
-
-def _register(table: dict, kind: str, name: str, factory: Callable[..., Any]) -> None:
-    if name in table and table[name] is not factory:
-        raise ValueError(f"{kind} {name!r} is already registered")
-    table[name] = factory
-
-
-def register_robot(name: str, factory: Callable[..., Any]) -> None:
-    """Make ``make_robot(name, **kwargs)`` call ``factory(**kwargs)``."""
-    _register(ROBOTS, "robot", name, factory)
-
-
-def register_human(name: str, factory: Callable[..., Any]) -> None:
-    """Make ``make_human(name, **kwargs)`` call ``factory(**kwargs)``."""
-    _register(HUMANS, "human", name, factory)
-
-
-def _make(table: dict, kind: str, name: str, kwargs: dict) -> Any:
-    from hri_games import agents as _agents  # noqa: F401 - importing registers the built-ins
-
-    if name not in table:
-        raise ValueError(f"unknown {kind} {name!r}; valid names: {sorted(table)}")
-    return table[name](**kwargs)
-
-
-def make_robot(name: str, **kwargs) -> Any:
-    """A robot agent by registered name, e.g. ``make_robot("fixed_impedance", stiffness=300)``."""
-    return _make(ROBOTS, "robot", name, kwargs)
-
-
-def make_human(name: str, **kwargs) -> Any:
-    """A human model by registered name, e.g. ``make_human("corrective")``."""
-    return _make(HUMANS, "human", name, kwargs)

@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hri_games.agents.base import register_human, register_robot
-from hri_games.interface import STIFFNESS_RANGE, ObservationLayout, stiffness_to_action
+from hri_games.agents.base import Agent
+from hri_games.agents.hyperparams import sb3_algorithm
+from hri_games.interface import STIFFNESS_RANGE, stiffness_to_action
 
 __all__ = ["ACTION_TRANSFORMS", "SHIPPED", "CheckpointError", "LearnedAgent",
            "apply_action_transform", "check_config", "load", "load_shipped"]  # fmt: skip
@@ -182,20 +183,11 @@ def _read_config(path: Path) -> dict:
 
 def _load_model(algo: str, model_path, where: str):
     try:
-        return _algorithm(algo).load(model_path, device="cpu")
+        return sb3_algorithm(algo).load(model_path, device="cpu")
     except Exception as exc:  # SB3 raises zipfile, pickle, torch and KeyErrors for bad files
         raise CheckpointError(
             f"checkpoint model {where}: cannot load ({type(exc).__name__}: {exc})"
         ) from None
-
-
-def _algorithm(name: str):
-    import stable_baselines3 as sb3
-
-    table = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
-    if name not in table:
-        raise ValueError(f"checkpoint algo must be one of {sorted(table)}, got {name!r}")
-    return table[name]
 
 
 def _float64_layers(model, algo: str) -> dict:
@@ -226,7 +218,7 @@ def _float64_layers(model, algo: str) -> dict:
     return layers
 
 
-class LearnedAgent:
+class LearnedAgent(Agent):
     """An SB3 model as a robot or human agent.
 
     After each single-observation ``predict`` of a stiffness-mode robot, :attr:`stiffness` holds
@@ -235,7 +227,7 @@ class LearnedAgent:
 
     Args:
         model: a loaded SB3 ``BaseAlgorithm``.
-        config: the checkpoint's JSON config (see :mod:`hri_games.agents.training`).
+        config: the checkpoint's JSON config (see :mod:`hri_games.agents.checkpoint_config`).
         dt: control period in s; default: the period the policy was trained at.
         m: number of axes (the shipped policies are planar, m = 2).
     """
@@ -245,7 +237,7 @@ class LearnedAgent:
     def __init__(
         self, model, config: dict, *, dt: float | None = None, m: int = 2, source: str = "config"
     ) -> None:
-        self.layout = ObservationLayout(m)
+        super().__init__(m=m)
         role = config.get("role") if isinstance(config, dict) else None
         size = self.layout.robot_size if role == "robot" else self.layout.human_size
         check_config(config, source, size)
@@ -280,10 +272,6 @@ class LearnedAgent:
         self._rng = np.random.default_rng()
 
     @property
-    def observation_size(self) -> int:
-        return self.layout.robot_size if self.role == "robot" else self.layout.human_size
-
-    @property
     def action_space(self):
         """The policy's action space (the env's too: both are Box(-1, 1))."""
         return self.model.action_space
@@ -302,16 +290,15 @@ class LearnedAgent:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """SB3 protocol on one ``(n,)`` or a batch ``(N, n)`` of raw observations."""
-        obs = self._check(observation)
-        mean, log_std = self._distribution(obs)
+        batch, single = self._check_observation(observation)
+        mean, log_std = self._distribution(batch)
         if deterministic or log_std is None:  # TD3's policy is deterministic
             raw = mean
         else:  # sampled from the agent's own generator, not torch's global one
             raw = mean + np.exp(log_std) * self._rng.standard_normal(mean.shape)
         action = self._to_action_space(raw)
-        action = apply_action_transform(action[0] if obs.ndim == 1 else action,
-                                        self.action_transform)  # fmt: skip
-        if self.role == "robot" and self.action_mode == "stiffness" and obs.ndim == 1:
+        action = apply_action_transform(action[0] if single else action, self.action_transform)
+        if self.role == "robot" and self.action_mode == "stiffness" and single:
             low, high = STIFFNESS_RANGE  # the env's linear scale (hri_games.interface)
             self.stiffness = low + (np.clip(action, -1.0, 1.0) + 1.0) / 2.0 * (high - low)
         return action, state
@@ -324,6 +311,7 @@ class LearnedAgent:
         which the agents' protocol requires; the result agrees with SB3's float32 ``predict``.
         """
         import torch
+        from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
 
         net = self._net
         with torch.no_grad():
@@ -332,8 +320,8 @@ class LearnedAgent:
             mean = net["mean"](latent)
             if self.algo == "ppo":
                 log_std = net["log_std"].expand_as(mean)
-            elif self.algo == "sac":  # SB3's LOG_STD_MIN, LOG_STD_MAX
-                log_std = torch.clamp(net["log_std"](latent), -20.0, 2.0)
+            elif self.algo == "sac":
+                log_std = torch.clamp(net["log_std"](latent), LOG_STD_MIN, LOG_STD_MAX)
             else:
                 return mean.numpy(), None
         return mean.numpy(), log_std.numpy()
@@ -347,26 +335,8 @@ class LearnedAgent:
         squashed = np.tanh(raw) if self.algo == "sac" else raw
         return low + 0.5 * (squashed + 1.0) * (high - low)
 
-    def _check(self, observation) -> np.ndarray:
-        if (
-            isinstance(observation, tuple)
-            and len(observation) == 2
-            and isinstance(observation[1], dict)
-        ):
-            raise ValueError(
-                "LearnedAgent.predict got an (obs, info) tuple: pass only the observation "
-                "(did you forget to unpack env.reset()?)"
-            )
-        obs = np.asarray(observation, dtype=np.float64)
-        n = self.observation_size
-        if obs.shape[-1:] != (n,) or obs.ndim not in (1, 2):
-            raise ValueError(
-                f"{self.algo} {self.role} expects observations of shape ({n},) or (N, {n}), "
-                f"got {obs.shape}"
-            )
-        if not np.all(np.isfinite(obs)):
-            raise ValueError(f"{self.algo} {self.role} got a non-finite observation: {obs}")
-        return obs
+    def _who(self) -> str:
+        return f"LearnedAgent({self.algo})"
 
     def __repr__(self) -> str:
         return f"LearnedAgent({self.algo}, role={self.role!r}, action_mode={self.action_mode!r})"
@@ -403,14 +373,10 @@ def load_shipped(name: str, *, dt: float | None = None, m: int = 2) -> LearnedAg
     return LearnedAgent(model, config, dt=dt, m=m, source=where)
 
 
-def _factory(name: str):
+def shipped_factory(name: str):
     def make(*, dt: float | None = None, m: int = 2) -> LearnedAgent:
         return load_shipped(name, dt=dt, m=m)
 
     make.__name__ = make.__qualname__ = f"make_{name}"
     make.__doc__ = f"The shipped {name!r} checkpoint as an agent (see load_shipped)."
     return make
-
-
-for _name, (_role, _stem) in SHIPPED.items():
-    (register_robot if _role == "robot" else register_human)(_name, _factory(_name))

@@ -1,25 +1,28 @@
 """Run one benchmark cell: build the agents and the env, play one episode, compute its record.
 
 The loop is SB3's evaluation loop for two agents, with nothing but bookkeeping around
-``predict`` and ``env.step``: the robot's ``infos`` dict (already copies, COMMON contract) is
-kept by reference and stacked once at the end. It measures the time spent in the agents and in
+``predict`` and ``env.step``: the robot's ``infos`` dict (already copies, per the env's spec page)
+is kept by reference and stacked once at the end. It measures the time spent in the agents and in
 the env, so the runner's own overhead is ``wall_time - time_agents - time_env``.
 
 Failures: errors while building the env or the agents propagate (a bad spec must stop the run;
-the runner's preflight catches them before any cell runs); an exception inside the episode (a
-diverging law feeding NaN back, say) ends the episode with ``status = "error"`` and the message.
-The metrics are then computed on the steps played, and are all NaN when none was (an error at
-reset or at the first step): never a zero that would read as a perfect score. An error about
-non-finite values (the agents say "non-finite observation", the env "must be finite") also sets
-``diverged``, as does :func:`hri_games.agents.adaptive.divergence` on the robot's own stiffness
-(and the robot's own ``diverged`` flag, for the adaptive controller). ``outcome`` sums it up:
-``"error"``, ``"diverged"``, ``"safety_stop"`` (terminated by the env's safety limits) or
-``"ok"``; the tables count the first three and leave them out of every mean.
+the runner's preflight catches them before any cell runs). Inside the episode, a
+:class:`~hri_games.errors.NonFiniteError` (raised by envs and agents on a NaN or infinite
+action, observation or command: a diverging law feeding NaN back) ends the episode with
+``status = "error"``, its message and ``diverged = 1``; the metrics are computed on the steps
+played, and are all NaN when none was (an error at the first step): never a zero that would
+read as a perfect score. Any other exception is a bug, not a result: the record holds
+``status = "error"``, the message and the ``traceback``, and no metrics. ``diverged`` is also set
+by :func:`hri_games.agents.adaptive.divergence` on the robot's own stiffness and by the robot's
+own ``diverged`` flag (the adaptive controller). ``outcome`` sums it up: ``"error"``,
+``"diverged"``, ``"safety_stop"`` (terminated by the env's safety limits) or ``"ok"``; the
+tables count the first three and leave them out of every mean.
 """
 
 from __future__ import annotations
 
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -27,11 +30,12 @@ from typing import Any
 import numpy as np
 
 from hri_games.agents.adaptive import divergence
-from hri_games.agents.base import make_human, make_robot
+from hri_games.agents.registry import make_human, make_robot
 from hri_games.benchmarks.agent_metrics import agent_metrics
 from hri_games.benchmarks.metrics import episode_metrics
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.benchmarks.spec import Cell
+from hri_games.errors import NonFiniteError
 from hri_games.interface import SAFETY, ObservationLayout
 
 __all__ = ["OUTCOMES", "EpisodeResult", "build_agents", "default_env_factory", "run_episode"]
@@ -44,7 +48,7 @@ class EpisodeResult:
     """What one cell produced: its flat record (metrics and bookkeeping) and time series."""
 
     record: dict[str, Any]
-    series: TimeSeries
+    series: TimeSeries | None  # None for an episode that failed with an unexpected exception
 
 
 def default_env_factory(**kwargs):
@@ -93,7 +97,13 @@ def _play(env, robot, human, seeds: dict[str, int], m: int) -> dict[str, Any]:
     r_state = h_state = None
     clock = time.perf_counter
     t_agents = t_env = 0.0
-    end = {"terminated": False, "truncated": False, "status": "ok", "error": ""}
+    end = {
+        "terminated": False,
+        "truncated": False,
+        "status": "ok",
+        "error": "",
+        "non_finite": False,
+    }
     try:
         while True:
             t0 = clock()
@@ -113,8 +123,9 @@ def _play(env, robot, human, seeds: dict[str, int], m: int) -> dict[str, Any]:
             if terms["robot"] or truncs["robot"]:
                 end["terminated"], end["truncated"] = bool(terms["robot"]), bool(truncs["robot"])
                 break
-    except Exception as exc:
+    except NonFiniteError as exc:
         end["status"], end["error"] = "error", f"{type(exc).__name__}: {exc}"
+        end["non_finite"] = True
     end["safety"] = SAFETY[int(steps[-1]["safety"])] if steps else ""  # the code's name
     return {
         "x0": x0,
@@ -131,7 +142,7 @@ def _play(env, robot, human, seeds: dict[str, int], m: int) -> dict[str, Any]:
 def _divergence(played: dict, robot) -> str:
     """Why the episode counts as diverged ("" if not): the one definition on the robot's own
     stiffness (the env clips what it renders), its own flag, or a non-finite error."""
-    if played["status"] == "error" and "finite" in played["error"]:
+    if played["non_finite"]:
         return played["error"]
     if getattr(robot, "diverged", False) is True:
         return str(getattr(robot, "divergence_reason", "") or "the robot reports diverged")
@@ -163,6 +174,16 @@ def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> Ep
     )
     try:
         played = _play(env, robot, human, seeds, m)
+    except Exception as exc:  # a bug: recorded with its traceback, not scored
+        record = {
+            "status": "error",
+            "error": f"{type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc(),
+            **{f"{who}_seed": s for who, s in seeds.items()},
+            "wall_time": time.perf_counter() - start,
+            "outcome": "error",
+        }
+        return EpisodeResult(record=record, series=None)
     finally:
         env.close()
     series = TimeSeries.from_steps(

@@ -30,6 +30,7 @@ from hri_games.benchmarks import store
 from hri_games.benchmarks.episode import build_agents, run_episode
 from hri_games.benchmarks.executors import Executor, make_executor
 from hri_games.benchmarks.spec import Cell, SpecError, Suite
+from hri_games.provenance import provenance
 
 __all__ = ["RunResult", "cell_columns", "preflight", "run_cell", "run_suite"]
 
@@ -87,7 +88,7 @@ def run_cell(task: _Task) -> dict[str, Any]:
     result = run_episode(task.cell, task.env_factory)
     record = dict(result.record)
     record["timeseries"] = record["timeseries_sha256"] = ""
-    if task.cell.timeseries:
+    if task.cell.timeseries and result.series is not None:  # None: a bug ended the cell
         rel, digest = store.write_series(task.out, task.cell.cell_id, result.series)
         record["timeseries"], record["timeseries_sha256"] = rel, digest
     return {"cell_id": task.cell.cell_id, **record}
@@ -96,8 +97,7 @@ def run_cell(task: _Task) -> dict[str, Any]:
 def _provenance(cell: Cell) -> dict[str, Any]:
     return {
         "config_hash": cell.cell_id,
-        "git_commit": store.git_commit(),
-        "versions": store.package_versions(),
+        **provenance(),
     }
 
 
@@ -149,10 +149,10 @@ def _say(message: str) -> None:
 
 def _stale(record: dict[str, Any]) -> str:
     """Why a trusted record's provenance differs from this run's ("" if it does not)."""
-    parts = []
-    if record.get("git_commit") != store.git_commit():
+    parts, now = [], provenance()
+    if record.get("git_commit") != now["git_commit"]:
         parts.append(f"commit {record.get('git_commit')}")
-    theirs, ours = record.get("versions"), store.package_versions()
+    theirs, ours = record.get("versions"), now["versions"]
     if theirs != ours:
         if isinstance(theirs, dict):
             changed = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
@@ -166,7 +166,16 @@ def _kept_records(cells, out: Path, rerun_stale: bool, say) -> tuple[dict, dict,
     """Trusted records of a resumed run, the cells to re-run (with why) and the stale ones."""
     done, rerun, stale = {}, {}, {}
     for cell in cells:
-        found = store.check_cell(out, cell.cell_id, series=cell.timeseries)
+        found = store.check_cell(out, cell.cell_id)  # its time series too, if it names one
+        record = found.record or {}
+        # (a bug's record, with its traceback, has no series to keep)
+        if (
+            found.ok
+            and cell.timeseries
+            and not record.get("timeseries")
+            and "traceback" not in record
+        ):
+            found = store.CellCheck(record, "no time series (this run keeps them)")
         if not found.ok:
             if found.problem != "missing":
                 rerun[cell.cell_id] = found.problem
@@ -282,8 +291,7 @@ def _manifest(suite: Suite, command: str) -> str:
             "seeds": list(suite.seeds),
             "cells": len(suite.cells),
             "command": command,
-            "git_commit": store.git_commit(),
-            "versions": store.package_versions(),
+            **provenance(),
             "spec": suite.spec,
         },
         indent=2,

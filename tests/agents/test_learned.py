@@ -1,6 +1,7 @@
 """Learned baselines: training is deterministic, checkpoints load by name and beat chance."""
 
 import json
+import sys
 from importlib import resources
 
 import gymnasium as gym
@@ -14,15 +15,12 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import hri_games
 from hri_games.agents import make_human, make_robot
-from hri_games.agents.learned import SHIPPED, load
-from hri_games.agents.training import (
-    EVAL_SEED_OFFSET,
-    HumanPopulationEnv,
-    as_sb3_vec_env,
-    main,
-    make_training_env,
-    train,
-)
+from hri_games.agents.base import Agent
+from hri_games.agents.learned import SHIPPED, apply_action_transform, load
+from hri_games.agents.populations import HumanPopulationEnv
+from hri_games.agents.sb3_vec_env import as_sb3_vec_env
+from hri_games.agents.training import EVAL_SEED_OFFSET, make_training_env, train
+from hri_games.benchmarks.cli import main
 from hri_games.interface import stiffness_to_action
 from hri_games.scenarios import get_scenario
 
@@ -113,7 +111,7 @@ def test_force_action_mode_trains_and_refuses_the_stiffness_transform():
 
 def test_cli_trains_and_writes_the_checkpoint(tmp_path, capsys):
     out = tmp_path / "cli"
-    argv = ["--algo", "ppo", "--timesteps", "64", "--n-envs", "1",
+    argv = ["train", "--algo", "ppo", "--timesteps", "64", "--n-envs", "1",
             "--hyperparams", json.dumps(TINY["ppo"]), "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     captured = capsys.readouterr()
@@ -122,13 +120,14 @@ def test_cli_trains_and_writes_the_checkpoint(tmp_path, capsys):
     assert json.loads(out.with_suffix(".json").read_text())["total_timesteps"] == 64
 
 
-def test_bad_arguments_name_the_argument():
+def test_bad_arguments_name_the_argument(monkeypatch):
     with pytest.raises(ValueError, match="algo must be one of"):
         train("dqn", hri_games.ROBOT_VIEW_ID)
     with pytest.raises(ValueError, match="vec_env must be one of"):
         make_training_env(hri_games.ROBOT_VIEW_ID, {}, n_envs=1, seed=0, vec_env="ray")
     with pytest.raises(ValueError, match="population must be one of"):
         HumanPopulationEnv(hri_games.ROBOT_VIEW_ID, {}, "crowd")
+    monkeypatch.setitem(sys.modules, "tensorboard", None)  # as without the tensorboard extra
     with pytest.raises(ImportError, match="tensorboard"):
         train("ppo", hri_games.ROBOT_VIEW_ID, tensorboard_log="tb")
 
@@ -203,6 +202,28 @@ def _env_of(config: dict, **overrides) -> gym.Env:
     if config["population"]:
         kwargs.update(config["population"][0]["env_kwargs"])
     return gym.make(config["env_id"], **{**kwargs, **overrides})
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
+def test_shipped_checkpoint_forward_pass_is_sb3s(name):
+    """The agent's float64 copy of the actor gives SB3's own ``predict`` on every checkpoint."""
+    agent = _shipped(name)
+    assert isinstance(agent, Agent)
+    env = _env_of(agent.config)
+    obs = [env.reset(seed=HELD_OUT_SEED + i)[0] for i in range(4)]
+    env.action_space.seed(0)
+    for _ in range(40):  # states away from the start too
+        o, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        obs.append(o)
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    obs = np.array(obs)
+    policy_action, _ = agent.model.predict(
+        agent.normalize(obs).astype(np.float32), deterministic=True
+    )
+    expected = apply_action_transform(policy_action, agent.action_transform)
+    np.testing.assert_allclose(agent.predict(obs)[0], expected, atol=1e-5)
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))

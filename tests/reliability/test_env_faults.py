@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from hri_games.agents.base import make_human, make_robot
 from hri_games.agents.partnered import robot_view
+from hri_games.agents.registry import make_human, make_robot
 from hri_games.envs import coassembly_v1
 from hri_games.envs.config import (
     MAX_FORCE_NOISE_STD,

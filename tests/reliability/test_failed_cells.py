@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from hri_games.benchmarks.runner import run_suite
 from hri_games.benchmarks.tables import SAFETY_METRICS, markdown_table, summarize
+from hri_games.errors import NonFiniteError
 
 
 class _FailsAtFirstStep:
-    """The real env, whose first step raises (a backend that breaks before stepping)."""
+    """The real env, whose first step raises: its physics went non-finite before any step (or,
+    with ``error = RuntimeError``, a bug)."""
+
+    error = None
 
     def __init__(self, **kwargs):
         from hri_games.envs import coassembly_v1
@@ -20,14 +26,20 @@ class _FailsAtFirstStep:
         return getattr(self.env, name)
 
     def step(self, actions):
-        raise RuntimeError("simulated: the physics server went away")
+        raise self.error("simulated: the first step fails")
 
 
-def test_a_cell_that_errors_before_stepping_is_counted_not_tabled_as_zero(tiny_suite, tmp_path):
+@pytest.mark.parametrize("error", [NonFiniteError, RuntimeError], ids=["non-finite", "bug"])
+def test_a_cell_that_errors_before_stepping_is_counted_not_tabled_as_zero(
+    tiny_suite, tmp_path, monkeypatch, error
+):
+    monkeypatch.setattr(_FailsAtFirstStep, "error", error)
     result = run_suite(tiny_suite, tmp_path / "run", env_factory=_FailsAtFirstStep, progress=False)
     record = result.records[0]
-    assert (record["status"], record["outcome"], record["steps"]) == ("error", "error", 0.0)
-    assert math.isnan(record["coordination_cost"]) and math.isnan(record["human_effort"])
+    assert (record["status"], record["outcome"]) == ("error", "error")
+    assert record.get("steps", 0.0) == 0.0
+    assert math.isnan(record.get("coordination_cost", math.nan))
+    assert math.isnan(record.get("human_effort", math.nan))
     rows = summarize(result.records, [*SAFETY_METRICS[:1]], by=["scenario", "robot"])
     assert all(r["count"] == 1 and r["n"] == 1 for r in rows)  # errors: 1/1 per condition
     from hri_games.benchmarks.tables import ROBOT_METRICS

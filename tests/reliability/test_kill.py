@@ -52,7 +52,7 @@ def test_a_run_killed_mid_way_resumes_to_the_records_of_an_uninterrupted_run(tmp
     spec.write_text(SPEC)
     killed = tmp_path / "killed"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hri_games.cli", "bench", "--spec", str(spec), "--out",
+        [sys.executable, "-m", "hri_games.benchmarks.cli", "bench", "--spec", str(spec), "--out",
          str(killed), "--workers", "1", "--quiet", "--no-figures"],
         cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip

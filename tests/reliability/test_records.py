@@ -112,8 +112,11 @@ def test_resume_warns_about_records_of_another_commit_and_reruns_them_on_request
     tiny_suite, tmp_path, monkeypatch
 ):
     out = tmp_path / "run"
+    from hri_games.provenance import provenance
+
+    other = {**provenance(), "git_commit": "0" * 40}
     with monkeypatch.context() as patch:
-        patch.setattr(store, "git_commit", lambda: "0" * 40)
+        patch.setattr(runner, "provenance", lambda: other)
         _run(tiny_suite, out)
     result, notices = _run(tiny_suite, out, resume=True)
     assert result.ran == 0 and len(result.stale) == len(tiny_suite.cells)
@@ -121,7 +124,7 @@ def test_resume_warns_about_records_of_another_commit_and_reruns_them_on_request
     assert all(cell.cell_id in notices for cell in tiny_suite.cells)  # every one listed
     result, _ = _run(tiny_suite, out, resume=True, rerun_stale=True)
     assert result.ran == len(tiny_suite.cells)
-    assert all(r["git_commit"] == store.git_commit() for r in result.records)
+    assert all(r["git_commit"] == provenance()["git_commit"] for r in result.records)
 
 
 def test_resume_reruns_a_truncated_time_series(finished):

@@ -6,10 +6,10 @@ import copy
 
 import pytest
 
+from hri_games.benchmarks.cli import main as cli
 from hri_games.benchmarks.executors import SerialExecutor
 from hri_games.benchmarks.runner import run_suite
 from hri_games.benchmarks.spec import MAX_CELLS, SpecError, load_suite, parse_spec
-from hri_games.cli import main as cli
 
 from .conftest import TINY_SPEC
 
