@@ -221,7 +221,6 @@ class AdaptiveOptimalController(Agent):
         self._divergence = ""
         lo, hi = STIFFNESS_RANGE
         self._k_bounds = (lo - DIVERGENCE_SLACK, hi + DIVERGENCE_SLACK)
-        self._weights_split = 2 * m  # theta[:2m] = diag Q1, Q2 (>= 0); theta[2m:] = R1, R2 (> 0)
 
     def reset(self, *, seed: int | None = None) -> None:
         """Restore Section IV-A's initial weights; clear the history (no randomness)."""
@@ -253,18 +252,13 @@ class AdaptiveOptimalController(Agent):
         law.step(row)
         self._steps += 1
         if not self._divergence:
-            # Cheap pre-test (the same conditions as divergence()) on the law's lists: the
-            # 1 kHz budget; divergence() gives the reason once a condition fails.
-            K, th, (lo, hi), m2 = law.stiffness, law.theta, self._k_bounds, self._weights_split
-            if not (
-                math.isfinite(sum(K) + sum(th))
-                and lo <= min(K)
-                and max(K) <= hi
-                and min(th[:m2]) >= 0.0
-                and min(th[m2:]) > 0.0
-                and not law.diverged
-            ):
+            # A cheap sufficient test on the law's lists (the 1 kHz budget); only when it fails
+            # does divergence() decide (a weight of exactly 0 passes there) and give the reason.
+            K, th, (lo, hi) = law.stiffness, law.theta, self._k_bounds
+            if law.diverged:
                 self._divergence = divergence(K, th) or "non-finite estimates (held)"
+            elif not (lo <= min(K) and max(K) <= hi and min(th) > 0.0 and math.isfinite(sum(K))):
+                self._divergence = divergence(K, th)
         if self.record_history:
             self._record()
         if self.action_mode == "stiffness":
