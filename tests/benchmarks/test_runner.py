@@ -15,7 +15,7 @@ from hri_games.benchmarks.runner import run_suite
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.benchmarks.spec import SpecError, parse_spec
 
-TIMING = ("wall_time", "time_env", "time_agents")
+TIMING = ("wall_time", "time_env", "time_agents", "checksum")  # the checksum covers the timings
 
 
 def tiny_suite(seeds=(0, 1), duration=3.0, robots=("stiff", "compliant")):
@@ -150,7 +150,8 @@ def test_an_unexpected_exception_is_an_error_with_its_traceback_not_a_result(tmp
         assert metric not in r, metric  # no numbers for a failed run
     assert r["timeseries"] == ""
     markdown, _ = write_outputs(tmp_path, result.records, command="", report="paper", figures=False)
-    assert "| point | stiff | corrective | 0 | – |" in markdown  # no seed scored in the tables
+    # no seed scored in the tables: the failed seed is counted and marked, never a number
+    assert "| point | stiff | corrective | 1 | ✗ 1 failed |" in markdown
 
 
 def test_bad_agent_kwargs_fail_before_any_cell_runs(tmp_path):
