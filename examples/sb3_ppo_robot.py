@@ -17,6 +17,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -56,6 +57,7 @@ def main(argv=None) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/recipe"))
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)  # small MLPs: threads only contend on 2 cores
 
     venv = VecNormalize(make_vec_env(ENV_ID, n_envs=4, seed=args.seed), gamma=0.95)
     eval_env = VecNormalize(make_vec_env(ENV_ID, n_envs=1, seed=args.seed + 1000),
