@@ -25,9 +25,15 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from hri_games.benchmarks.tables import MetricSpec, bootstrap_rng, summarize
+from hri_games.benchmarks.outcomes import is_ok
+from hri_games.benchmarks.tables import (
+    MetricSpec,
+    bootstrap_rng,
+    condition_columns,
+    summarize,
+)
 
-__all__ = ["CLAIMS", "Claim", "paper_report"]
+__all__ = ["CLAIMS", "Claim", "paper_report", "seeds_line"]
 
 K0 = 300.0  # N/m, the paper's initial and comparison stiffness
 TOL = 0.02  # m
@@ -110,17 +116,9 @@ CLAIMS = (
 )
 
 
-def _ok(record: dict) -> bool:
-    return (
-        record.get("status", "ok") == "ok"
-        and not record.get("diverged")
-        and not record.get("terminated")
-    )
-
-
 def _holds(claim: Claim, record: dict, baseline: dict | None) -> bool | None:
     """Per seed: True/False, or None when the measure does not apply (NaN) or is missing."""
-    if not _ok(record):
+    if not is_ok(record):
         return False
     measure = record.get(claim.measure)
     if not isinstance(measure, int | float) or not math.isfinite(measure):
@@ -168,11 +166,10 @@ def paper_report(
     """Markdown: claim by claim, per backend and adaptive variant, whether it holds."""
     rng = bootstrap_rng(records)
     backends = list(dict.fromkeys(r["backend"] for r in records))
-    seeds = sorted({int(r["seed"]) for r in records})
     lines = [
         "# Paper reproduction: Li et al. (IROS 2015), Figs. 2 and 3",
         "",
-        f"Seeds: {', '.join(map(str, seeds))}. Reproduce: `{command}`",
+        f"{seeds_line(records)} Reproduce: `{command}`",
         "",
         "Verdict per claim: holds (every seed), partly, fails (no seed), n/a (no data); the "
         "value is the measure's mean [95% bootstrap CI] over seeds. An episode that diverged, "
@@ -191,6 +188,32 @@ def paper_report(
             lines.append("| " + " | ".join(row) + " |")
         lines += ["", _baseline_line(records, backend, baseline, rng)]
     return "\n".join(lines) + "\n"
+
+
+_GROUPINGS = ((), ("scenario",), ("scenario", "backend"), ("scenario", "backend", "robot"))
+
+
+def seeds_line(records: Sequence[dict]) -> str:
+    """``"Seeds: 0, 1, 2."``, or per group (``"Seeds: case1: 0; case2: 0, 1, 2."``) at the
+    coarsest grouping (scenario, then backend, then robot, then every column that tells cells
+    apart) inside which every cell ran the same seeds."""
+    if not records:
+        return "Seeds: none (no records)."
+    identity = [c for c in condition_columns(records) if c != "seed"]
+    cells: dict[tuple, set[int]] = {}
+    for r in records:
+        cells.setdefault(tuple(str(r.get(c)) for c in identity), set()).add(int(r["seed"]))
+    for grouping in (*_GROUPINGS, tuple(identity)):
+        index = [identity.index(c) for c in grouping if c in identity]
+        groups: dict[tuple, set[tuple[int, ...]]] = {}
+        for key, seeds in cells.items():
+            groups.setdefault(tuple(key[i] for i in index), set()).add(tuple(sorted(seeds)))
+        if all(len(seed_sets) == 1 for seed_sets in groups.values()):
+            break
+    text = {"/".join(g): ", ".join(map(str, next(iter(v)))) for g, v in groups.items()}
+    if list(text) == [""]:
+        return f"Seeds: {text['']}."
+    return "Seeds: " + "; ".join(f"{group}: {seeds}" for group, seeds in text.items()) + "."
 
 
 def _select(records, backend, robot, scenario):
@@ -219,7 +242,7 @@ def _baseline_line(records, backend: str, baseline: str, rng) -> str:
     for scenario in ("case1", "case2"):
         mine = _select(records, backend, baseline, scenario)
         if mine:
-            ok = sum(_ok(r) for r in mine)
+            ok = sum(is_ok(r) for r in mine)
             effort = _value_text(mine, "human_effort", rng) if scenario == "case2" else ""
             parts.append(
                 f"{scenario}: {ok}/{len(mine)} episodes completed"

@@ -31,7 +31,7 @@ import io
 import json
 import math
 import os
-import tempfile
+import secrets
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,7 +60,10 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so readers see the old file or the new one, never a part."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    # Not tempfile.mkstemp: it creates mode 0600 whatever the umask, and os.replace keeps that
+    # mode, so results would be private. os.open's 0666 is masked by the umask like open()'s.
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -150,8 +153,8 @@ def write_series(out: str | Path, cell_id: str, series) -> tuple[str, str]:
     """
     _, npz = cell_paths(out, cell_id)
     npz.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=npz.parent, prefix=f".{npz.stem}.", suffix=".tmp.npz")
-    os.close(fd)
+    # Created by the save itself (not tempfile.mkstemp, whose 0600 the umask would not loosen).
+    tmp = npz.parent / f".{npz.stem}.{secrets.token_hex(8)}.tmp.npz"
     try:
         series.save(tmp)
         digest = file_sha256(tmp)
