@@ -14,9 +14,10 @@ played, and are all NaN when none was (an error at the first step): never a zero
 read as a perfect score. Any other exception is a bug, not a result: the record holds
 ``status = "error"``, the message and the ``traceback``, and no metrics. ``diverged`` is also set
 by :func:`hri_games.agents.adaptive.divergence` on the robot's own stiffness and by the robot's
-own ``diverged`` flag (the adaptive controller). ``outcome`` sums it up: ``"error"``,
-``"diverged"``, ``"safety_stop"`` (terminated by the env's safety limits) or ``"ok"``; the
-tables count the first three and leave them out of every mean.
+own ``diverged`` flag (the adaptive controller). ``outcome`` sums it up
+(:func:`hri_games.benchmarks.outcomes.episode_outcome`: ``"diverged"``, ``"error"``,
+``"safety stop"`` or ``"ok"``); the tables count the failed ones and leave them out of every
+mean.
 """
 
 from __future__ import annotations
@@ -33,14 +34,13 @@ from hri_games.agents.adaptive import divergence
 from hri_games.agents.registry import make_human, make_robot
 from hri_games.benchmarks.agent_metrics import agent_metrics
 from hri_games.benchmarks.metrics import episode_metrics
+from hri_games.benchmarks.outcomes import episode_outcome
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.benchmarks.spec import Cell
 from hri_games.errors import NonFiniteError
 from hri_games.interface import SAFETY, ObservationLayout
 
-__all__ = ["OUTCOMES", "EpisodeResult", "build_agents", "default_env_factory", "run_episode"]
-
-OUTCOMES = ("ok", "safety_stop", "diverged", "error")  # a record's "outcome"
+__all__ = ["EpisodeResult", "build_agents", "default_env_factory", "run_episode"]
 
 
 @dataclass
@@ -149,15 +149,6 @@ def _divergence(played: dict, robot) -> str:
     return divergence(played["internal_stiffness"]) if played["internal_stiffness"] else ""
 
 
-def outcome(record: dict) -> str:
-    """``"error"``, ``"diverged"``, ``"safety_stop"`` or ``"ok"`` (module docstring)."""
-    if record.get("status") != "ok":
-        return "error"
-    if record.get("diverged") == 1.0:
-        return "diverged"
-    return "safety_stop" if record.get("terminated") == 1.0 else "ok"
-
-
 def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> EpisodeResult:
     """Play ``cell`` (sub-seeds from ``SeedSequence(cell.seed).spawn(3)``) and score it."""
     start = time.perf_counter()
@@ -181,7 +172,7 @@ def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> Ep
             "traceback": traceback.format_exc(),
             **{f"{who}_seed": s for who, s in seeds.items()},
             "wall_time": time.perf_counter() - start,
-            "outcome": "error",
+            "outcome": "error",  # episode_outcome's word for it
         }
         return EpisodeResult(record=record, series=None)
     finally:
@@ -207,5 +198,5 @@ def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> Ep
         "time_env": played["time_env"],
         "wall_time": time.perf_counter() - start,
     }
-    record["outcome"] = outcome(record)
+    record["outcome"] = episode_outcome(record)
     return EpisodeResult(record=record, series=series)

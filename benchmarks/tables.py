@@ -10,8 +10,9 @@ records: scenario, backend, robot, human, swept kwargs) and metric, over the see
 - with one value, the value and ``n=1`` instead of an interval. NaN values (a metric that does
   not apply, e.g. the intent without an intervention) are left out; ``n`` counts the rest.
 
-Failed episodes are never numbers: a record whose ``outcome`` (status, ``diverged``,
-``terminated``) is an error, a divergence or a safety stop gives no value to any metric; it is
+Failed episodes are never numbers: a record whose outcome
+(:func:`hri_games.benchmarks.outcomes.episode_outcome`) is a divergence, an error or a safety
+stop gives no value to any metric; it is
 counted instead. Every summary row carries ``n_error``, ``n_diverged`` and ``n_safety_stop`` (and
 ``failed``, their sum, for the metrics they are left out of); a table cell with failed seeds is
 marked ``✗k`` after its value, or reads ``✗ k failed`` when no seed is left. Rate metrics
@@ -32,6 +33,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from hri_games.benchmarks.outcomes import episode_outcome
 from hri_games.benchmarks.store import records_to_csv
 
 __all__ = [
@@ -167,20 +169,8 @@ def _aggregate(values: dict[str, list[float]], rng) -> dict[str, float]:
     return out
 
 
-FAILURES = ("error", "diverged", "safety_stop")  # outcomes that give no metric a value
-
-
-def record_outcome(record: dict) -> str:
-    """``"error"``, ``"diverged"``, ``"safety_stop"`` or ``"ok"``: the record's ``outcome``, or
-    (older records) derived the same way from ``status``, ``diverged`` and ``terminated``."""
-    found = record.get("outcome")
-    if found in (*FAILURES, "ok"):
-        return found
-    if record.get("status", "ok") != "ok":
-        return "error"
-    if _number(record, "diverged") == 1.0:
-        return "diverged"
-    return "safety_stop" if _number(record, "terminated") == 1.0 else "ok"
+# Outcomes that give no metric a value, as summary keys (n_error, n_diverged, n_safety_stop).
+FAILURES = {"error": "n_error", "diverged": "n_diverged", "safety stop": "n_safety_stop"}
 
 
 def _number(record: dict, name: str) -> float:
@@ -209,8 +199,8 @@ def summarize(
         groups.setdefault(tuple(_key(r.get(c)) for c in by), []).append(r)
     rows = []
     for key, members in groups.items():
-        outcomes = [record_outcome(r) for r in members]
-        counts = {f"n_{o}": outcomes.count(o) for o in FAILURES}
+        outcomes = [episode_outcome(r) for r in members]  # the one classification
+        counts = {key: outcomes.count(o) for o, key in FAILURES.items()}
         for metric in metrics:
             strata_values: dict[str, list[float]] = {}
             for r, result in zip(members, outcomes, strict=True):

@@ -29,14 +29,18 @@ class _FailsAtFirstStep:
         raise self.error("simulated: the first step fails")
 
 
-@pytest.mark.parametrize("error", [NonFiniteError, RuntimeError], ids=["non-finite", "bug"])
+@pytest.mark.parametrize(
+    ("error", "outcome"),
+    [(NonFiniteError, "diverged"), (RuntimeError, "error")],
+    ids=["non-finite", "bug"],
+)
 def test_a_cell_that_errors_before_stepping_is_counted_not_tabled_as_zero(
-    tiny_suite, tmp_path, monkeypatch, error
+    tiny_suite, tmp_path, monkeypatch, error, outcome
 ):
     monkeypatch.setattr(_FailsAtFirstStep, "error", error)
     result = run_suite(tiny_suite, tmp_path / "run", env_factory=_FailsAtFirstStep, progress=False)
     record = result.records[0]
-    assert (record["status"], record["outcome"]) == ("error", "error")
+    assert (record["status"], record["outcome"]) == ("error", outcome)
     assert record.get("steps", 0.0) == 0.0
     assert math.isnan(record.get("coordination_cost", math.nan))
     assert math.isnan(record.get("human_effort", math.nan))
@@ -47,7 +51,7 @@ def test_a_cell_that_errors_before_stepping_is_counted_not_tabled_as_zero(
     cost = [m for m in ROBOT_METRICS if m.name == "coordination_cost"]
     rows = summarize(result.records, cost, by=["scenario", "robot"])
     table = markdown_table(rows, ["scenario", "robot"], cost)
-    assert all(r["n"] == 0 and r["n_error"] == 1 for r in rows)
+    assert all(r["n"] == 0 and r["failed"] == 1 for r in rows)
     assert "✗ 1 failed" in table and "0 (n=1)" not in table
 
 
