@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -175,21 +176,35 @@ def best_response(A, B_self, B_other, K_other, Q_self, R_self_self, R_self_other
     return BestResponse(K=np.linalg.solve(R, B_self.T @ P), P=P)
 
 
+_GAME_ARGS = ("A", "B1", "B2", "Q1", "Q2", "R11", "R12", "R21", "R22")
+
+
+def _game_and_rest(name: str, first, rest: tuple, n_rest: int) -> tuple[LQGame, tuple]:
+    """``(game, rest)`` for ``name(game, *rest)``, or for the deprecated ``name(A, B1, B2, Q1, Q2,
+    R11, R12, R21, R22, *rest)`` (the game's nine matrices first; DeprecationWarning)."""
+    if isinstance(first, LQGame):
+        if len(rest) != n_rest:
+            raise TypeError(f"{name}(game, ...) takes {n_rest} arguments after the game")
+        return first, rest
+    if len(rest) != len(_GAME_ARGS) - 1 + n_rest:
+        raise TypeError(f"{name}: game must be an LQGame, got {type(first).__name__}")
+    warnings.warn(
+        f"{name}({', '.join(_GAME_ARGS)}, ...) is deprecated: pass the game, "
+        f"{name}(LQGame(...), ...), as the discrete functions take theirs",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return LQGame(first, *rest[: len(_GAME_ARGS) - 1]), rest[len(_GAME_ARGS) - 1 :]
+
+
 def lq_nash(
-    A,
-    B1,
-    B2,
-    Q1,
-    Q2,
-    R11,
-    R12,
-    R21,
-    R22,
-    *,
+    game=None,
+    *matrices,
     initial_gains=None,
     tolerance: float = 1e-12,
     max_iterations: int = 50,
     best_response_sweeps: int = 30,
+    **named_matrices,
 ) -> NashSolution:
     """Feedback Nash equilibrium of the two-player LQ game (coupled Riccati equations).
 
@@ -207,7 +222,8 @@ def lq_nash(
        R22)`` (needs only ``(A, [B1 B2])`` stabilisable).
 
     Args:
-        A, B1, B2, Q1, Q2, R11, R12, R21, R22: the game, as :class:`LQGame`.
+        game: an :class:`LQGame` (its nine matrices instead, ``lq_nash(A, B1, ..., R22)``, is
+            deprecated).
         initial_gains: a stabilising ``(K1, K2)`` to start from instead of the list above.
         tolerance: on the relative residual of each equation (see :class:`NashSolution`).
         max_iterations: Newton steps allowed per start.
@@ -218,7 +234,12 @@ def lq_nash(
             each start's reason (not stabilisable, no convergence, line search failure, or a
             non-stabilising limit).
     """
-    return LQGame(A, B1, B2, Q1, Q2, R11, R12, R21, R22).nash(
+    if game is None and set(named_matrices) == set(_GAME_ARGS):  # lq_nash(A=..., ..., R22=...)
+        game, matrices = named_matrices["A"], tuple(named_matrices[k] for k in _GAME_ARGS[1:])
+    elif named_matrices:
+        raise TypeError(f"lq_nash: unexpected keyword argument(s) {sorted(named_matrices)}")
+    game, _ = _game_and_rest("lq_nash", game, matrices, 0)
+    return game.nash(
         initial_gains=initial_gains,
         tolerance=tolerance,
         max_iterations=max_iterations,
@@ -226,19 +247,25 @@ def lq_nash(
     )
 
 
-def policy_value_matrices(A, B1, B2, Q1, Q2, R11, R12, R21, R22, K1, K2):
-    """Value matrices ``(P1, P2)`` of ``u_i = -K_i x`` (Lyapunov equations); raises if unstable."""
-    return LQGame(A, B1, B2, Q1, Q2, R11, R12, R21, R22).policy_value_matrices(K1, K2)
+def policy_value_matrices(game, *args):
+    """Value matrices ``(P1, P2)`` of ``u_i = -K_i x``: ``policy_value_matrices(game, K1, K2)``
+    (Lyapunov equations); raises if the loop is unstable."""
+    game, (K1, K2) = _game_and_rest("policy_value_matrices", game, args, 2)
+    return game.policy_value_matrices(K1, K2)
 
 
-def policy_cost(A, B1, B2, Q1, Q2, R11, R12, R21, R22, K1, K2, x0) -> tuple[float, float]:
-    """Each player's infinite-horizon cost ``x0' P_i x0``; ``+inf`` for a non-Hurwitz loop."""
-    return LQGame(A, B1, B2, Q1, Q2, R11, R12, R21, R22).policy_cost(K1, K2, x0)
+def policy_cost(game, *args) -> tuple[float, float]:
+    """Each player's infinite-horizon cost ``x0' P_i x0``: ``policy_cost(game, K1, K2, x0)``;
+    ``+inf`` for a non-Hurwitz loop."""
+    game, (K1, K2, x0) = _game_and_rest("policy_cost", game, args, 3)
+    return game.policy_cost(K1, K2, x0)
 
 
-def exploitability(A, B1, B2, Q1, Q2, R11, R12, R21, R22, K1, K2, x0) -> tuple[float, float]:
-    """Per player, ``J_i(K_i, K_-i) - min_K J_i(K, K_-i)`` from ``x0``: >= 0, zero at Nash."""
-    return LQGame(A, B1, B2, Q1, Q2, R11, R12, R21, R22).exploitability(K1, K2, x0)
+def exploitability(game, *args) -> tuple[float, float]:
+    """Per player, ``J_i(K_i, K_-i) - min_K J_i(K, K_-i)`` from ``x0``:
+    ``exploitability(game, K1, K2, x0)``; >= 0, zero at Nash."""
+    game, (K1, K2, x0) = _game_and_rest("exploitability", game, args, 3)
+    return game.exploitability(K1, K2, x0)
 
 
 # --- sampled data: the discrete game of a continuous one -------------------------------------

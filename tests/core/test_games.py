@@ -104,7 +104,7 @@ def test_team_optimum_scalar_closed_form():
 @pytest.mark.parametrize("seed", SEEDS)
 def test_lq_nash_solves_coupled_riccati_equations(seed):
     g = random_game(seed)
-    sol = lq_nash(g.A, g.B1, g.B2, g.Q1, g.Q2, g.R11, g.R12, g.R21, g.R22)
+    sol = lq_nash(g)
     assert max(coupled_riccati_residuals(g, sol.P1, sol.P2)) < 1e-9
     assert max(sol.residual_norms) < 1e-9
     np.testing.assert_allclose(sol.K1, np.linalg.solve(g.R11, g.B1.T @ sol.P1), rtol=1e-12)
@@ -205,7 +205,7 @@ def test_policy_cost_equals_simulated_integral(seed):
     sim = solve_ivp(
         rhs, (0, 40 / margin), np.concatenate([x0, [0, 0]]), method="DOP853", rtol=1e-11, atol=1e-13
     )
-    J = policy_cost(g.A, g.B1, g.B2, g.Q1, g.Q2, g.R11, g.R12, g.R21, g.R22, K1, K2, x0)
+    J = policy_cost(g, K1, K2, x0)
     np.testing.assert_allclose(J, sim.y[g.n :, -1], rtol=1e-7)
 
 
@@ -216,7 +216,7 @@ def test_policy_cost_is_infinite_for_unstable_loop():
     assert g.policy_cost(K1, K2, np.ones(4)) == (np.inf, np.inf)
     assert g.exploitability(K1, K2, np.ones(4)) == (np.inf, np.inf)
     with pytest.raises(ValueError, match="not Hurwitz"):
-        policy_value_matrices(g.A, g.B1, g.B2, g.Q1, g.Q2, g.R11, g.R12, g.R21, g.R22, K1, K2)
+        policy_value_matrices(g, K1, K2)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -224,13 +224,12 @@ def test_exploitability_zero_at_nash_positive_elsewhere(seed):
     g = random_game(seed)
     sol = g.nash()
     x0 = np.random.default_rng(seed).normal(size=g.n)
-    args = (g.A, g.B1, g.B2, g.Q1, g.Q2, g.R11, g.R12, g.R21, g.R22)
     costs = g.policy_cost(sol.K1, sol.K2, x0)
-    e = exploitability(*args, sol.K1, sol.K2, x0)
+    e = exploitability(g, sol.K1, sol.K2, x0)
     assert e[0] <= 1e-9 * costs[0] and e[1] <= 1e-9 * costs[1]
     # The team optimum of the summed costs is not a Nash pair of this general-sum game.
     team = team_optimum(g.A, g.B1, g.B2, g.Q1 + g.Q2, g.R11, g.R22)
-    e_team = exploitability(*args, team.K1, team.K2, x0)
+    e_team = exploitability(g, team.K1, team.K2, x0)
     assert min(e_team) > 1e-6 * max(costs)
     # Player 1 detuned: only player 1 can gain by deviating back.
     e_detuned = g.exploitability(1.3 * sol.K1, sol.K2, x0)
@@ -435,8 +434,29 @@ def test_bad_game_data_name_the_argument(name, value, message):
     kwargs = _good() | {name: value}
     with pytest.raises(ValueError, match=message):
         LQGame(**kwargs)
-    with pytest.raises(ValueError, match=message):
-        lq_nash(**kwargs)
+    with pytest.raises(ValueError, match=message), pytest.warns(DeprecationWarning):
+        lq_nash(**kwargs)  # the deprecated keyword form validates the same way
+
+
+def test_the_nine_matrix_signatures_are_deprecated_and_agree_with_the_game_form():
+    g = random_game(1)
+    sol = lq_nash(g)
+    x0 = np.ones(g.n)
+    matrices = (g.A, g.B1, g.B2, g.Q1, g.Q2, g.R11, g.R12, g.R21, g.R22)
+    with pytest.warns(DeprecationWarning, match=r"policy_cost\(A, B1, .*is deprecated"):
+        old = policy_cost(*matrices, sol.K1, sol.K2, x0)
+    assert old == policy_cost(g, sol.K1, sol.K2, x0)
+    with pytest.warns(DeprecationWarning, match="exploitability"):
+        assert exploitability(*matrices, sol.K1, sol.K2, x0) == exploitability(
+            g, sol.K1, sol.K2, x0
+        )
+    with pytest.warns(DeprecationWarning, match="policy_value_matrices"):
+        P1, _ = policy_value_matrices(*matrices, sol.K1, sol.K2)
+    np.testing.assert_array_equal(P1, policy_value_matrices(g, sol.K1, sol.K2)[0])
+    with pytest.warns(DeprecationWarning, match="lq_nash"):
+        np.testing.assert_array_equal(lq_nash(*matrices).K1, sol.K1)
+    with pytest.raises(TypeError, match="game must be an LQGame, got list"):
+        policy_cost([1.0], sol.K1, sol.K2, x0)
 
 
 def test_bad_gains_states_and_options_name_the_argument():
