@@ -42,6 +42,8 @@ lint: $(BIN)/lint-imports
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
 		--no-build-isolation --target $(LAYOUT) .
 	cd $(LAYOUT) && $(ABS_BIN)/lint-imports $(CURDIR)/pyproject.toml
+	cd $(LAYOUT) && $(ABS_BIN)/mypy --config-file $(CURDIR)/pyproject.toml \
+		--cache-dir $(CURDIR)/build/mypy_cache -p hri_games
 
 test: install lint
 	HRI_GAMES_TEST_INSTALLED=1 MPLBACKEND=Agg OPENBLAS_NUM_THREADS=1 $(BIN)/pytest -n 2 --dist loadfile

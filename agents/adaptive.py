@@ -166,6 +166,7 @@ class AdaptiveOptimalController(Agent):
             raise ValueError(f"model and initial_cost must have m = {m} axes")
         if not self.model.is_diagonal:
             raise ValueError("model must be diagonal: the stiffness (42) is rendered per axis")
+        saturation: tuple[str, float, float] | tuple[str, float]
         if action_mode == "stiffness":  # the update laws see u after the action's range
             saturation = ("stiffness", *STIFFNESS_RANGE)
         else:

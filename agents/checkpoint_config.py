@@ -15,6 +15,7 @@ from pathlib import Path
 
 import gymnasium as gym
 
+from hri_games.envs.views import SingleAgentView
 from hri_games.provenance import provenance
 
 __all__ = ["checkpoint_config", "learner_of", "save_checkpoint", "train_command"]
@@ -28,6 +29,8 @@ def learner_of(run: dict) -> dict:
     env = gym.make(run["env_id"], disable_env_checker=True, **kwargs)
     try:
         view = env.unwrapped  # a SingleAgentView: .agent and the ParallelEnv's .config
+        if not isinstance(view, SingleAgentView):
+            raise TypeError(f"{run['env_id']} is not a CoAssembly single-agent view: {view!r}")
         config = view.env.config
         return {
             "role": view.agent,

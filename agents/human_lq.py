@@ -126,10 +126,16 @@ class LQOptimalHuman(HumanModel):
         self.value_matrix = sol.P2
         self._offset_gain = np.zeros((self.m, self.m))  # e* = 0: both regulate to x_h
 
+    def _robot_stiffness(self) -> np.ndarray:
+        """``K_r`` of the best-response solution (set whenever ``solution`` needs it)."""
+        if self.robot_stiffness is None:
+            raise RuntimeError("robot_stiffness is set only for solution='best_response'")
+        return self.robot_stiffness
+
     def _design_best_response(self) -> None:
         c, m = self.true_cost, self.m
         A, B = self.model.state_space()
-        Kr = np.hstack([np.diag(self.robot_stiffness), np.zeros((m, m))])
+        Kr = np.hstack([np.diag(self._robot_stiffness()), np.zeros((m, m))])
         # The spring is part of the plant (rendered in the physics step); the human pays for
         # its force u = -Kr s through R1, integrated exactly with the state cost.
         Q_h = block_diag(c.Q1, c.Q2) + Kr.T @ c.R1 @ Kr
@@ -137,7 +143,7 @@ class LQOptimalHuman(HumanModel):
         self.game = games.discretize_lq_game(game, self.dt)
         br = games.discrete_best_response(self.game, 2, np.zeros((m, 2 * m)))
         self.gain, self.value_matrix, self.robot_gain = br.K, br.P, Kr
-        W = np.diag(self.robot_stiffness) @ (c.R1 + c.R2) @ np.diag(self.robot_stiffness)
+        W = np.diag(self._robot_stiffness()) @ (c.R1 + c.R2) @ np.diag(self._robot_stiffness())
         self._offset_gain = np.linalg.lstsq(c.Q1 + W, W, rcond=None)[0]  # e* = G r
 
     def set_point(self, x_d, x_h) -> tuple[np.ndarray, np.ndarray]:

@@ -150,7 +150,7 @@ class LearnedAgent(Agent):
     def normalize(self, observation: np.ndarray) -> np.ndarray:
         """The observation as the policy saw it in training (``VecNormalize``), float64."""
         obs = np.asarray(observation, dtype=np.float64)
-        if self._mean is not None:
+        if self._mean is not None and self._std is not None and self._clip is not None:
             obs = np.clip((obs - self._mean) / self._std, -self._clip, self._clip)
         return obs
 

@@ -52,6 +52,7 @@ from hri_games.agents.checkpoint_config import (
 )
 from hri_games.agents.hyperparams import get_hyperparams, sb3_algorithm
 from hri_games.agents.populations import HumanPopulationEnv, population_spec, wrap_for_training
+from hri_games.seeding import fresh_seed
 
 __all__ = [
     "EVAL_SEED_OFFSET",
@@ -118,7 +119,8 @@ def make_training_env(
         adapter = SB3VectorEnv(venv, action_transform)
         adapter.seed(seed)
         return VecMonitor(adapter)
-    factory, kwargs = env_id, env_kwargs
+    factory: str | type[HumanPopulationEnv] = env_id
+    kwargs: dict[str, Any] = env_kwargs
     if population is not None:
         factory = HumanPopulationEnv
         kwargs = {"env_id": env_id, "env_kwargs": env_kwargs, "population": population}
@@ -177,8 +179,10 @@ def _callbacks(eval_env, eval_freq: int, n_envs: int, n_eval_episodes: int, prog
 
     class _Record(BaseCallback):  # called by EvalCallback after each evaluation
         def _on_step(self) -> bool:
-            history["timesteps"].append(int(self.parent.num_timesteps))
-            history["mean_return"].append(float(self.parent.last_mean_reward))
+            evaluation = self.parent
+            assert isinstance(evaluation, EvalCallback)  # the callback_after_eval of one
+            history["timesteps"].append(int(evaluation.num_timesteps))
+            history["mean_return"].append(float(evaluation.last_mean_reward))
             return True
 
     callbacks = []
@@ -266,8 +270,8 @@ def train(
     ):
         raise ValueError(f"total_timesteps must be a positive int, got {total_timesteps!r}")
     if seed is None:  # no fixed default seed: draw one and record it with the checkpoint
-        seed = int(np.random.SeedSequence().entropy % (2**31 - 1 - EVAL_SEED_OFFSET))
-    run = {
+        seed = fresh_seed(2**31 - 1 - EVAL_SEED_OFFSET)
+    run: dict[str, Any] = {
         "algo": algo, "env_id": env_id, "env_kwargs": dict(env_kwargs or {}),
         "total_timesteps": total_timesteps, "seed": seed, "n_envs": n_envs, "vec_env": vec_env,
         "eval_freq": eval_freq, "n_eval_episodes": n_eval_episodes,

@@ -117,7 +117,8 @@ def apply_scenario_changes(base: Scenario, changes: Mapping[str, Any]) -> Scenar
     """``base`` with Scenario fields and ``intervention.<field>`` entries replaced."""
     scenario_fields = {f.name for f in dataclasses.fields(Scenario)}
     iv_fields = {f.name for f in dataclasses.fields(Intervention)}
-    top, iv = {}, {}
+    top: dict[str, Any] = {}
+    iv: dict[str, Any] = {}
     for key, value in changes.items():
         value = tuple(value) if isinstance(value, list) else value
         if key.startswith("intervention."):

@@ -20,6 +20,7 @@ import textwrap
 from pathlib import Path
 
 from hri_games.envs.backends import BACKENDS
+from hri_games.seeding import fresh_seed
 
 __all__ = ["main"]
 
@@ -193,7 +194,7 @@ def _demo(args) -> int:
     from hri_games.benchmarks.episode import run_episode
     from hri_games.benchmarks.spec import load_suite
 
-    seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % 2**31)
+    seed = args.seed if args.seed is not None else fresh_seed(2**31)
     suite = load_suite("paper").filter(
         scenarios=["case2"], backends=[args.backend], robots=[args.robot, "stiff"]
     )
@@ -206,6 +207,9 @@ def _demo(args) -> int:
         results[template.robot] = run_episode(dataclasses.replace(template, seed=seed))
     ts = results[args.robot].series
     rec = results[args.robot].record
+    if ts is None:  # the episode failed with an unexpected exception
+        print(f"{args.robot}: {rec['error']}\n{rec['traceback']}", file=sys.stderr)
+        return 1
     before = ts.stiffness[np.searchsorted(ts.t, 1.0)]
     print(
         f"{args.robot}: stiffness X/Y (N/m) at t = 1 s {before[0]:.0f}/{before[1]:.0f}, "

@@ -20,7 +20,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -84,7 +84,7 @@ def seconds_per_call(fn: Callable[[], object], quick: bool, budget: float = 0.5)
 
 
 # -- a trivial two-agent ParallelEnv: the floor of any numpy ParallelEnv ---------------------
-def trivial_parallel_env():
+def trivial_parallel_env() -> Any:
     """Two agents, a point mass stepped by forward Euler: action checks, a numpy state update,
     float32 observations, rewards and infos; the least a numpy ParallelEnv does per step."""
     from gymnasium import spaces
@@ -98,7 +98,7 @@ def trivial_parallel_env():
             box = spaces.Box(-np.inf, np.inf, (10,), np.float32)
             self._obs_space = {a: box for a in self.possible_agents}
             self._act_space = {a: spaces.Box(-1, 1, (2,), np.float32) for a in self.possible_agents}
-            self.agents = []
+            self.agents: list[str] = []
 
         def observation_space(self, agent):
             return self._obs_space[agent]

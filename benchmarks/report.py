@@ -35,7 +35,7 @@ TOL = 0.02  # m
 
 def _near_300(r: dict) -> bool:
     values = [r.get(f"stiffness_{s}_{a}") for s in ("min", "final") for a in ("x", "y")]
-    return all(abs(float(v) - K0) <= 0.2 * K0 for v in values)
+    return all(v is not None and abs(float(v) - K0) <= 0.2 * K0 for v in values)
 
 
 @dataclass(frozen=True)

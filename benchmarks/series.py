@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -99,7 +100,8 @@ class TimeSeries:
 
     def save(self, path: str | Path) -> None:
         """Write a compressed ``.npz`` (not atomic; :mod:`hri_games.benchmarks.store` is)."""
-        np.savez_compressed(path, **self.to_dict())
+        arrays: dict[str, Any] = self.to_dict()
+        np.savez_compressed(path, **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> TimeSeries:
@@ -120,17 +122,9 @@ class TimeSeries:
         """
         m = np.shape(x0)[0]
         if not infos:
-            empty = np.zeros((0, m))
-            return cls(
-                dt,
-                x0,
-                np.zeros(0),
-                *([empty] * 4),
-                np.zeros(0),
-                *([empty] * 4),
-                np.zeros(0),
-                np.zeros(0),
-            )
+            empty, none = np.zeros((0, m)), np.zeros(0)
+            e = empty
+            return cls(dt, x0, none, e, e, e, e, none, e, e, e, e, none, none)
 
         def stack(key):
             return np.array([info[key] for info in infos], dtype=float)

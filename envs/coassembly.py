@@ -8,7 +8,7 @@ actions, turns the simulation's batched arrays into per-agent dicts and infos, m
 from __future__ import annotations
 
 import time
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from pettingzoo import ParallelEnv
@@ -17,6 +17,9 @@ from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.core import COST_TERM_KEYS, Simulation
 from hri_games.envs.spaces import action_space, observation_space, state_slices, state_space
 from hri_games.errors import NonFiniteError
+
+if TYPE_CHECKING:
+    from hri_games.envs.render import HumanWindow, TopView
 
 __all__ = ["CoAssemblyEnv"]
 
@@ -41,7 +44,10 @@ class CoAssemblyEnv(ParallelEnv):
     def __init__(self, **kwargs) -> None:
         self.config = config = config_from_kwargs(kwargs)
         # render_fps depends on control_dt: a new dict on the instance, the class dict untouched.
-        self.metadata = {**type(self).metadata, "render_fps": round(1.0 / config.control_dt)}
+        self.metadata = {  # type: ignore[misc]  # PettingZoo declares it a ClassVar
+            **type(self).metadata,
+            "render_fps": round(1.0 / config.control_dt),
+        }
         self.render_mode = config.render_mode
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
@@ -56,7 +62,8 @@ class CoAssemblyEnv(ParallelEnv):
         robot_dim = self._action_spaces["robot"].shape[0]
         self._columns = {"robot": slice(0, robot_dim), "human": slice(robot_dim, None)}
         self._joint = np.zeros((1, robot_dim + self._action_spaces["human"].shape[0]))
-        self._view = self._window = None
+        self._view: TopView | None = None
+        self._window: HumanWindow | None = None
         self._last_frame = 0.0
         if self.render_mode == "human":  # fail here, with the fix, if there is no display
             from hri_games.envs.render import HumanWindow, require_display
@@ -222,7 +229,9 @@ class CoAssemblyEnv(ParallelEnv):
         from hri_games.envs.render import TopView
 
         if self._view is None:
-            self._view = TopView(self._sim.scenarios[0], *RENDER_SIZE)
+            scenario = self._sim.scenarios[0]
+            assert scenario is not None  # set by reset(), which render() needs first
+            self._view = TopView(scenario, *RENDER_SIZE)
         row, sl = self._sim.state[0], self._slices
         return self._view.draw(
             row[sl["x"]], row[sl["x_d"]], row[sl["x_h"]], row[sl["f_measured"]],

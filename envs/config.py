@@ -57,21 +57,22 @@ class CoAssemblyConfig:
     """
 
     backend: str = "point"
-    scenario: str | Scenario = "case2"
+    # Fields given as a name or None are resolved in __post_init__; annotated with their type after.
+    scenario: Scenario = "case2"  # type: ignore[assignment]  # a name or a Scenario
     game: str = "coordination"
     robot_action: str = "stiffness"
     human_action: str = "impedance"
     physics_dt: float = 1e-3
-    control_dt: float | None = None
+    control_dt: float = None  # type: ignore[assignment]  # None: physics_dt
     force_noise_std: float = 0.0
     force_noise_lowpass_std: float = 0.0
     force_noise_bandwidth_hz: float = 2.0
     randomize: bool = False
     termination_penalty: float | str = "auto"
     max_cycles: int | None = None
-    human_cost: QuadraticCost | None = None
-    robot_cost: QuadraticCost | None = None
-    impedance: ImpedanceModel | None = None
+    human_cost: QuadraticCost = None  # type: ignore[assignment]  # None: the paper's
+    robot_cost: QuadraticCost = None  # type: ignore[assignment]  # None: the paper's
+    impedance: ImpedanceModel = None  # type: ignore[assignment]  # None: the paper's
     render_mode: str | None = None
     backend_options: dict | None = None  # the backend's own options (kuka: KukaOptions fields)
     substeps: int = field(init=False)  # physics steps per control step

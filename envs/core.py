@@ -194,6 +194,7 @@ class Simulation:
         if reseeded:
             self.rngs[i] = np.random.default_rng(seed)
         rng = self.rngs[i]
+        assert rng is not None  # seeded just above when it was not
         options = {} if options is None else options
         base = self.config.scenario
         if "scenario" in options:
@@ -348,7 +349,7 @@ class Simulation:
             samples.append((x_prev, win.x_d[:n]))
         for i, sample in enumerate(samples):
             if isinstance(sample, tuple):
-                np.subtract(*sample, out=square)
+                np.subtract(sample[0], sample[1], out=square)
                 np.multiply(square, square, out=square)
             else:
                 np.multiply(sample, sample, out=square)

@@ -15,6 +15,8 @@ makes thousands of envs cheap); the stream an env sees does not depend on how ma
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 __all__ = ["BLOCK", "ForceNoise"]
@@ -74,14 +76,17 @@ class ForceNoise:
         self._cursor[i] += 1
         return out
 
-    def sample(self, rngs: list[np.random.Generator], active: np.ndarray | None = None):
+    def sample(self, rngs: Sequence[np.random.Generator | None], active: np.ndarray | None = None):
         """The noise ``w + d`` of this control step, ``(N, m)``; rows not ``active`` get 0 and
         draw nothing (their step is discarded)."""
         if not self.enabled:
             return 0.0
         rows = self._rows if active is None else self._rows[active]
         for i in rows[self._cursor[rows] == BLOCK]:
-            self._block[i] = rngs[i].standard_normal((BLOCK, self._width))
+            rng = rngs[i]
+            if rng is None:
+                raise RuntimeError(f"env {i} steps before its first reset(): no generator yet")
+            self._block[i] = rng.standard_normal((BLOCK, self._width))
             self._cursor[i] = 0
         e = np.zeros((len(self._rows), self._width))
         e[rows] = self._block[rows, self._cursor[rows]]

@@ -141,7 +141,9 @@ class PathTable:
             self.intent.set(i, scenario.reference)
         else:
             self.start[i], self.release[i] = iv.start, iv.release
-            self.intent.set(i, scenario.intent_path)
+            path = scenario.intent_path
+            assert path is not None  # a scenario with an intervention has an intent path
+            self.intent.set(i, path)
 
     def evaluate(self, t: np.ndarray, rows=None, velocity: str = "all"):
         """``x_d, x_d', x_h, x_h', engaged`` at times ``t`` ``(T, N)``, as

@@ -14,10 +14,14 @@ from __future__ import annotations
 import itertools
 import os
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hri_games.scenarios import Scenario
+
+if TYPE_CHECKING:
+    from matplotlib.image import AxesImage
 
 __all__ = ["FORCE_SCALE", "HumanWindow", "TopView", "display_available", "require_display"]
 
@@ -143,7 +147,7 @@ class HumanWindow:
             )
         self._axes = self.figure.add_subplot()
         self._axes.set_axis_off()
-        self._image = None
+        self._image: AxesImage | None = None
 
     def show(self, frame: np.ndarray) -> None:
         if self._image is None:

@@ -20,8 +20,6 @@ per sub-env: with a stochastic partner, the sub-envs equal single views only in 
 
 from __future__ import annotations
 
-from typing import ClassVar
-
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -49,7 +47,8 @@ class CoAssemblyVectorEnv(VectorEnv):
         **env_kwargs: the CoAssembly keyword arguments (``backend`` must be ``"point"``).
     """
 
-    metadata: ClassVar[dict] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    # Gymnasium declares metadata an instance attribute (of type dict), hence no ClassVar
+    metadata: dict = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
 
     def __init__(
         self, num_envs: int, agent: str, partner_policy, *, deterministic_partner: bool = True,

@@ -61,7 +61,7 @@ class QuadraticCost:
     Q2: np.ndarray
     R1: np.ndarray
     R2: np.ndarray
-    m: int | None = None
+    m: int = None  # type: ignore[assignment]  # inferred in __post_init__ when None
 
     def __post_init__(self) -> None:
         m = self.m
@@ -143,4 +143,5 @@ class QuadraticCost:
 
     def __call__(self, position, velocity, target, u, f) -> np.ndarray:
         """Instantaneous cost ``c`` of (5); scalar or ``(T,)``."""
-        return sum(self.terms(position, velocity, target, u, f).values())
+        tracking, velocity_, robot, human = self.terms(position, velocity, target, u, f).values()
+        return tracking + velocity_ + robot + human

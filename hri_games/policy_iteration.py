@@ -79,10 +79,10 @@ class InputAffineGame:
     g2: Callable[[np.ndarray], np.ndarray]
     state_cost1: Callable[[np.ndarray], float]
     state_cost2: Callable[[np.ndarray], float]
-    R11: np.ndarray
-    R12: np.ndarray
-    R21: np.ndarray
-    R22: np.ndarray
+    R11: np.ndarray | float
+    R12: np.ndarray | float
+    R21: np.ndarray | float
+    R22: np.ndarray | float
 
     def __post_init__(self) -> None:
         for name in ("drift", "g1", "g2", "state_cost1", "state_cost2"):

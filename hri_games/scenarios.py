@@ -114,9 +114,10 @@ class Scenario:
     def intent(self, t) -> tuple[np.ndarray, np.ndarray]:
         """``(x_h, x_h')``: the human's wanted position, ``x_d`` outside the intervention."""
         x_d, v_d, _ = self.reference(t)
-        if self.intervention is None:
+        path = self.intent_path
+        if path is None:  # no intervention
             return x_d, v_d
-        x_i, v_i, _ = self.intent_path(t)
+        x_i, v_i, _ = path(t)
         on = self.engaged(t)[..., None] if np.ndim(t) else self.engaged(t)
         return np.where(on > 0, x_i, x_d), np.where(on > 0, v_i, v_d)
 
@@ -169,11 +170,12 @@ def randomize(base: Scenario, rng: np.random.Generator, *, spread: float = 0.05)
             + move_time
             + float(rng.uniform(0.5, 1.5) * (iv.release - iv.start - iv.move_time))
         )
-        iv = Intervention(tuple(map(float, target)), start, move_time, min(release, duration))
+        x, y = map(float, target)
+        iv = Intervention((x, y), start, move_time, min(release, duration))
     return replace(
         base,
         name=f"{base.name}_random",
-        via_points=tuple(tuple(map(float, p)) for p in pts),
+        via_points=tuple((float(p[0]), float(p[1])) for p in pts),
         move_durations=tuple(map(float, moves)),
         rest_durations=tuple(map(float, rests)),
         duration=duration,

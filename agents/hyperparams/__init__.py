@@ -12,8 +12,12 @@ under 1 MB.
 from __future__ import annotations
 
 import copy
+from typing import TYPE_CHECKING
 
 from hri_games.agents.hyperparams import ppo, sac, td3
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 __all__ = ["ALGORITHMS", "get_hyperparams", "sb3_algorithm"]
 
@@ -35,7 +39,7 @@ def get_hyperparams(algo: str) -> dict:
     return copy.deepcopy(ALGORITHMS[algo])
 
 
-def sb3_algorithm(algo: str) -> type:
+def sb3_algorithm(algo: str) -> type[BaseAlgorithm]:
     """The stable-baselines3 class of ``algo``: its name upper-cased (``"ppo"`` -> ``sb3.PPO``)."""
     import stable_baselines3 as sb3  # torch is imported only when an algorithm is needed
 

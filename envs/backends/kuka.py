@@ -108,11 +108,11 @@ _REC_COLUMNS = (slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8))
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
 POINTING_DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about world Y: the tool axis along -Z
 REST_POSTURE = (0.0, 0.28, 0.0, -1.576, 0.0, 1.285, 0.0)  # IK at (0.5, 0, 0.55), elbow up
-_NONNEGATIVE = ("posture_stiffness", "posture_damping", "added_damping", "joint_damping")
-_NONNEGATIVE += ("joint_limit_margin", "joint_limit_stiffness", "joint_limit_damping")
-_NONNEGATIVE += ("wall_stiffness", "wall_damping")
-_POSITIVE = ("plane_height", "hold_frequency", "hold_damping_ratio", "max_task_inertia")
-_POSITIVE += ("ik_tolerance",)
+_NONNEGATIVE = ("posture_stiffness", "posture_damping", "added_damping", "joint_damping",
+                "joint_limit_margin", "joint_limit_stiffness", "joint_limit_damping",
+                "wall_stiffness", "wall_damping")  # fmt: skip
+_POSITIVE = ("plane_height", "hold_frequency", "hold_damping_ratio", "max_task_inertia",
+             "ik_tolerance")  # fmt: skip
 _ANNULUS_CACHE: dict[tuple, tuple[float, float]] = {}
 
 
@@ -426,8 +426,8 @@ class KukaBackend(Backend):
             residuals.append((*self._qd, *qd, *cg, *tau))
             x, v = self._x, self._v
             rec[k] = (x[0], x[1], v[0], v[1], u0, u1, f0, f1)
-        fields_ = (rec[:, cols] for cols in _REC_COLUMNS)  # disjoint views of a fresh buffer
-        return StepTrace(*fields_, _sense(residuals, segments))
+        position, velocity, robot_force, human_force = (rec[:, c] for c in _REC_COLUMNS)  # views
+        return StepTrace(position, velocity, robot_force, human_force, _sense(residuals, segments))
 
     def reset(self, position: np.ndarray, velocity: np.ndarray) -> None:
         """Place the point at ``position`` (m), tool down, moving at ``velocity`` (m/s).

@@ -174,7 +174,7 @@ class PointBackend(Backend):
         self._P, self._Q, self._B = (np.zeros((2, *shape)) for _ in range(3))
         self._stiffness, self._total_damping = np.full(shape, np.nan), np.full(shape, np.nan)
         self._key = (b"", b"")
-        self._full = None
+        self._full: tuple[np.ndarray, np.ndarray] | None = None
         self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
 
     # -- state -------------------------------------------------------------------------------
@@ -287,6 +287,7 @@ class PointBackend(Backend):
                 out += Br[j]
                 z = out
         else:
+            assert self._full is not None  # set with the coefficients of a non-diagonal model
             Ad, Bd = self._full
             z = z0
             for j in range(n):
@@ -344,6 +345,7 @@ class PointBackend(Backend):
                 np.multiply(self._B, r, out=tmp2)
                 out += tmp2
             else:
+                assert self._full is not None  # set with the coefficients of a non-diagonal model
                 Ad, Bd = self._full
                 zz = np.einsum("nij,nj->ni", Ad, np.concatenate([x, v], axis=1))
                 zz += np.einsum("nij,nj->ni", Bd, r)

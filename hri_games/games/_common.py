@@ -56,7 +56,7 @@ def _sym(P: np.ndarray) -> np.ndarray:
 def _check_stabilisable(A, B, what: str, discrete: bool) -> None:
     """PBH test: every eigenvalue on or outside the stability boundary is controllable."""
     n = A.shape[0]
-    scale = max(1.0, np.linalg.norm(A, 2), np.linalg.norm(B, 2))
+    scale = max(1.0, float(np.linalg.norm(A, 2)), float(np.linalg.norm(B, 2)))
     for lam in np.linalg.eigvals(A):
         margin = 1.0 - abs(lam) if discrete else -lam.real
         if margin > _RANK_RTOL * scale:
