@@ -22,11 +22,11 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade pip setuptools wheel
 
 install: $(BIN)/python
-	$(PIP_INSTALL) ".[dev]"
+	$(PIP_INSTALL) ".[dev,clients]"
 	$(PIP_INSTALL) --no-deps --force-reinstall --no-build-isolation .
 
 dev: $(BIN)/python
-	$(PIP_INSTALL) -e ".[dev]"
+	$(PIP_INSTALL) -e ".[dev,clients]"
 
 # The dev tools (ruff, import-linter, mypy), installed once if `make install`/`make dev` has not.
 $(BIN)/lint-imports: | $(BIN)/python
