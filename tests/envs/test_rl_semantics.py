@@ -6,8 +6,7 @@ from functools import cache
 import numpy as np
 import pytest
 
-from hri_games.agents import make_human, make_robot
-from hri_games.agents import ROBOTS
+from hri_games.agents import ROBOTS, make_human, make_robot
 from hri_games.envs import SAFETY_OK, coassembly_v1
 from hri_games.envs.config import config_from_kwargs, termination_penalties
 from hri_games.interface import MAX_HUMAN_FORCE, MAX_ROBOT_FORCE
