@@ -21,7 +21,10 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade pip setuptools wheel
 
+# build/lib is removed first: setuptools reuses it, so a module deleted from the tree would
+# otherwise come back in the install.
 install: $(BIN)/python
+	rm -rf build/lib
 	$(PIP_INSTALL) ".[dev,clients]"
 	$(PIP_INSTALL) --no-deps --force-reinstall --no-build-isolation .
 
@@ -38,7 +41,7 @@ bench: install
 lint: $(BIN)/lint-imports
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	rm -rf $(LAYOUT)
+	rm -rf $(LAYOUT) build/lib
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
 		--no-build-isolation --target $(LAYOUT) .
 	cd $(LAYOUT) && $(ABS_BIN)/lint-imports $(CURDIR)/pyproject.toml

@@ -126,6 +126,7 @@ def check_config(config, where: str, observation_size: int | None = None) -> dic
             raise CheckpointError(
                 f"{where}: key '{key}.{stat}' must be a list of finite numbers, got {values!r}"
             )
+        assert isinstance(values, list)  # checked above
         if observation_size is not None and len(values) != observation_size:
             raise CheckpointError(
                 f"{where}: key '{key}.{stat}' has {len(values)} entries, the policy observes "

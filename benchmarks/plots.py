@@ -272,7 +272,7 @@ def bars_figure(
 def _bar(ax, i: int, row: dict | None, failure: str | None) -> None:
     """One condition's bar (with its interval), greyed and labelled if episodes failed in it."""
     mean = row["mean"] if row is not None else math.nan
-    if math.isfinite(mean):
+    if row is not None and math.isfinite(mean):
         lo = row["mean_lo"] if math.isfinite(row["mean_lo"]) else mean
         hi = row["mean_hi"] if math.isfinite(row["mean_hi"]) else mean
         style = FAILED_STYLE if failure else {"color": "C0"}

@@ -180,6 +180,7 @@ def _kept_records(cells, out: Path, rerun_stale: bool, say) -> tuple[dict, dict,
             if found.problem != "missing":
                 rerun[cell.cell_id] = found.problem
             continue
+        assert found.record is not None  # found.ok
         why = _stale(found.record)
         if why:
             stale[cell.cell_id] = why

@@ -25,6 +25,8 @@ import time
 import numpy as np
 from tqdm.auto import tqdm
 
+from hri_games.seeding import fresh_seed
+
 __all__ = ["main", "soak_kuka", "soak_point"]
 
 
@@ -136,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, name) < 1:
             print(f"hri-games soak: --{name.replace('_', '-')} must be >= 1", file=sys.stderr)
             return 2
-    seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % 2**31)
+    seed = args.seed if args.seed is not None else fresh_seed(2**31)
     print(f"hri-games soak: seed {seed} (rerun: hri-games soak --seed {seed})")
     results = []
     if "point" in args.backend:
