@@ -55,6 +55,18 @@ def sampled_damping_limit(mass, damping, dt: float) -> np.ndarray:
     return C / np.tanh(C * dt / (2.0 * M))
 
 
+def _engaged_axes(value, m: int) -> np.ndarray:
+    """``engaged_axes``: None (every axis) or ``m`` booleans, at least one True."""
+    if value is None:
+        return np.ones(m, dtype=bool)
+    arr = np.asarray(value)
+    if arr.shape != (m,) or not all(isinstance(v, (bool, np.bool_)) for v in arr.tolist()):
+        raise ValueError(f"engaged_axes must be None or {m} booleans (one per axis), got {value!r}")
+    if not arr.any():
+        raise ValueError(f"engaged_axes must engage at least one axis, got {value!r}")
+    return arr.astype(bool)
+
+
 def _axis_values(value, name: str, m: int, low: float = 0.0, high: float = np.inf):
     """A per-axis parameter: scalar (every axis) or ``(m,)``, finite, within ``[low, high]``."""
     arr = np.asarray(value, dtype=float)
@@ -169,6 +181,13 @@ class CorrectiveHuman(HumanModel):
     with motor noise ``w`` and integral action ``f_I' = K_I (x_h - x)`` (off by default,
     ``|f_I| <= integral_limit``, reset on release). Released (``engaged == 0``): zero force.
 
+    Per-axis engagement: ``engaged_axes`` says along which axes the hand acts. On an axis it
+    leaves out the arm is compliant: no force at all (stiffness 0 in impedance mode), so the
+    end-effector moves freely there. The paper's case-2 human (Sec. IV-B, Fig. 3) pulls along X
+    only and leaves Y to the robot: ``engaged_axes=(True, False)``, registered as
+    ``"corrective_x"``; the Y-axis force noise of Fig. 3(b, e) then belongs to the force sensor
+    (the env's per-axis ``force_noise_std``), since a compliant axis applies no motor noise.
+
     ``action_mode="impedance"`` (default) asks the env to render this arm inside the physics
     step: stiffness ``engaged K_h`` towards the virtual point
     ``p = x_h + HUMAN_DAMPING_TIME x_h' + (f_I + w)/K_h``, so the rendered
@@ -198,6 +217,8 @@ class CorrectiveHuman(HumanModel):
         model: the impedance model (1) used for the force-mode stability check (default: the
             paper's ``M_d = 3e-3``, ``C_d = 10`` per axis).
         allow_unstable: skip the force-mode sampled-data check.
+        engaged_axes: ``None`` (every axis, default) or one bool per axis: where the hand acts
+            (class docstring); at least one axis. A compliant axis must have no motor noise.
         dt, m: control period (s) and number of axes.
     """
 
@@ -212,10 +233,12 @@ class CorrectiveHuman(HumanModel):
         integral_limit=50.0,
         model: ImpedanceModel | None = None,
         allow_unstable: bool = False,
+        engaged_axes=None,
         dt: float = 1e-3,
         m: int = 2,
     ) -> None:
         super().__init__(action_mode=action_mode, dt=dt, m=m)
+        self.engaged_axes = _engaged_axes(engaged_axes, self.m)
         high = HUMAN_STIFFNESS_RANGE[1] if action_mode == "impedance" else np.inf
         self.stiffness = _axis_values(stiffness, "stiffness", self.m, 0.0, high)
         if np.any(self.stiffness <= 0.0):
@@ -231,6 +254,12 @@ class CorrectiveHuman(HumanModel):
                 "action_mode='force' for another damping"
             )
         self.force_noise_std = _axis_values(force_noise_std, "force_noise_std", self.m)
+        if np.any(self.force_noise_std[~self.engaged_axes] > 0.0):
+            raise ValueError(
+                f"force_noise_std {self.force_noise_std} N: a compliant axis (engaged_axes = "
+                f"{self.engaged_axes.tolist()}) applies no force, motor noise included; put "
+                "sensor noise on it with the env's per-axis force_noise_std instead"
+            )
         self.integral_gain = _axis_values(integral_gain, "integral_gain", self.m)
         self.integral_limit = _axis_values(integral_limit, "integral_limit", self.m)
         self.model = ImpedanceModel(mass=3e-3, damping=10.0, m=self.m) if model is None else model
@@ -280,6 +309,7 @@ class CorrectiveHuman(HumanModel):
         o = np.ascontiguousarray(obs.T)
         sl = self.layout.slices
         x, x_h, x_h_dot, engaged = (o[sl[name]] for name in ("x", "x_h", "x_h_dot", "engaged"))
+        engaged = engaged * self.engaged_axes[:, None]  # (m, N): per-axis engagement
         stiffness = self.stiffness[:, None]
         error = x_h - x
         extra = self._extra_force(error.T, engaged.T).T
@@ -297,5 +327,13 @@ from hri_games.agents.human_lq import LQOptimalHuman, NoisyRationalHuman  # noqa
 
 register_human("passive", PassiveHuman)
 register_human("corrective", CorrectiveHuman)
+
+
+def paper_case2_human(**kwargs) -> CorrectiveHuman:
+    """The case-2 human as Sec. IV-B describes it: pulls along X only, compliant along Y."""
+    return CorrectiveHuman(**{"engaged_axes": (True, False), **kwargs})
+
+
+register_human("corrective_x", paper_case2_human)
 register_human("lq_optimal", LQOptimalHuman)
 register_human("noisy_rational", NoisyRationalHuman)

@@ -45,6 +45,15 @@ def _non_negative(value, name: str) -> float:
     return out
 
 
+def _per_axis_std(value, name: str, m: int = 2) -> float | tuple[float, ...]:
+    """A std >= 0 for every axis (float) or one per axis (tuple of ``m`` floats)."""
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__"):
+        return _non_negative(value, name)
+    if len(value) != m:
+        raise ValueError(f"{name} must be a number or {m} numbers (one per axis), got {value!r}")
+    return tuple(_non_negative(v, f"{name}[{i}]") for i, v in enumerate(value))
+
+
 @dataclass(frozen=True)
 class CoAssemblyConfig:
     """Everything that defines a CoAssembly env instance (the Arguments table of the spec page).
@@ -60,7 +69,7 @@ class CoAssemblyConfig:
     human_action: str = "impedance"
     physics_dt: float = 1e-3
     control_dt: float | None = None
-    force_noise_std: float = 0.0
+    force_noise_std: float | tuple[float, ...] = 0.0  # N: every axis, or one value per axis
     force_noise_lowpass_std: float = 0.0
     force_noise_bandwidth_hz: float = 2.0
     randomize: bool = False
@@ -93,8 +102,9 @@ class CoAssemblyConfig:
         set_(self, "physics_dt", physics_dt)
         set_(self, "control_dt", substeps * physics_dt)
         set_(self, "substeps", substeps)
-        for name in ("force_noise_std", "force_noise_lowpass_std"):
-            set_(self, name, _non_negative(getattr(self, name), name))
+        set_(self, "force_noise_std", _per_axis_std(self.force_noise_std, "force_noise_std"))
+        name = "force_noise_lowpass_std"
+        set_(self, name, _non_negative(getattr(self, name), name))
         bandwidth = check_positive_scalar(self.force_noise_bandwidth_hz, "force_noise_bandwidth_hz")
         set_(self, "force_noise_bandwidth_hz", bandwidth)
         for name in ("human_cost", "robot_cost"):

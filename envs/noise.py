@@ -2,7 +2,8 @@
 
 The measured force is ``f_measured = f_sensed + w + d`` at each observation (control step):
 
-- ``w`` white Gaussian, std ``white_std`` (N), independent per sample;
+- ``w`` white Gaussian, std ``white_std`` (N; one value for every axis or one per axis, e.g.
+  ``(0, 0.5)`` for Fig. 3's noise along Y only), independent per sample;
 - ``d`` a first-order low-pass (Ornstein-Uhlenbeck) process with stationary std
   ``lowpass_std`` (N) and corner frequency ``bandwidth_hz``: ``d' = -2 pi f_c d + noise``. It is
   sampled exactly at the observation instants, ``d[j+1] = a d[j] + sqrt(1 - a^2) lowpass_std e``
@@ -27,7 +28,7 @@ class ForceNoise:
 
     Args:
         num_envs, m: batch size and axes.
-        white_std: std of the white part (N), >= 0.
+        white_std: std of the white part (N), >= 0: a scalar or ``(m,)``, one per axis.
         lowpass_std: stationary std of the low-pass part (N), >= 0.
         bandwidth_hz: corner frequency of the low-pass part (Hz), > 0.
         control_dt: time between observations (s).
@@ -43,8 +44,16 @@ class ForceNoise:
         bandwidth_hz: float,
         control_dt: float,
     ) -> None:
-        self.white_std, self.lowpass_std = float(white_std), float(lowpass_std)
-        self.enabled = self.white_std > 0.0 or self.lowpass_std > 0.0
+        white = np.asarray(white_std, dtype=float)
+        if white.shape not in ((), (m,)) or not np.all(np.isfinite(white)) or np.any(white < 0):
+            raise ValueError(
+                f"white_std must be a finite std >= 0 (N), scalar or one per axis ({m},), "
+                f"got {white_std!r}"
+            )
+        # A scalar stays a float: the arithmetic is then the scalar one, bit for bit.
+        self.white_std = float(white) if white.ndim == 0 else white
+        self.lowpass_std = float(lowpass_std)
+        self.enabled = bool(np.any(white > 0.0)) or self.lowpass_std > 0.0
         self.a = float(np.exp(-2.0 * np.pi * bandwidth_hz * control_dt))
         self.b = float(np.sqrt(1.0 - self.a * self.a)) * self.lowpass_std
         self.drift = np.zeros((num_envs, m))  # the low-pass state d (N)
