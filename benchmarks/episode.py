@@ -23,6 +23,7 @@ import numpy as np
 
 from hri_games.agents.base import make_human, make_robot
 from hri_games.benchmarks.agent_metrics import agent_metrics
+from hri_games.benchmarks.game_metrics import game_metrics
 from hri_games.benchmarks.metrics import episode_metrics
 from hri_games.benchmarks.series import TimeSeries
 from hri_games.benchmarks.spec import Cell
@@ -154,6 +155,7 @@ def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> Ep
     )
     metrics = episode_metrics(series)
     metrics.update(agent_metrics(robot, human, cell.control_dt, m))
+    metrics.update(game_metrics(cell, robot, human, played, build_agents))
     if played["status"] == "error" and "finite" in played["error"]:
         metrics["diverged"] = 1.0
     if _out_of_range(played["internal_stiffness"]):  # the env clips what it renders

@@ -8,6 +8,8 @@ A spec (``benchmarks/suites/*.toml`` or any file given to ``hri-games bench --sp
     control_dt = 0.001         # s, the agents' control period (env control_dt)
     timeseries = true          # keep each cell's time series (.npz) for plots
     report = "paper"           # optional: "paper" (reproduction report) or "robustness"
+    exploitability = {algo = "ppo", timesteps = 20000, agents = ["robot", "human"]}
+                               # optional, costly: a trained best response per cell and agent
 
     [[cells]]                  # one block = the product of its lists
     scenario = ["case1", {base = "case2", label = "far", "intervention.target" = [0.7, 0.0]}]
@@ -54,7 +56,11 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli ba
 __all__ = ["BACKENDS", "Cell", "SpecError", "Suite", "list_suites", "load_suite", "parse_seeds"]
 
 BACKENDS = ("point", "kuka")
-_TOP_KEYS = {"name", "description", "seeds", "control_dt", "timeseries", "report", "cells"}
+_TOP_KEYS = {
+    "name", "description", "seeds", "control_dt", "timeseries", "report", "cells",
+    "exploitability",
+}  # fmt: skip
+_EXPLOITABILITY_KEYS = {"algo", "timesteps", "agents", "hyperparams"}
 _BLOCK_KEYS = {
     "scenario",
     "backend",
@@ -112,11 +118,14 @@ class Cell:
     seed: int
     swept: tuple[str, ...] = ()  # grid keys, e.g. "env.force_noise_std"
     timeseries: bool = True
+    exploitability: Mapping[str, Any] | None = None  # the suite's trained best response, if any
 
     def config(self) -> dict[str, Any]:
         """Everything that determines the episode (not the suite's name, not the storage)."""
+        extra = {} if self.exploitability is None else {"exploitability": self.exploitability}
         return _canonical(
             {
+                **extra,
                 "scenario": self.scenario_base,
                 "scenario_changes": dict(self.scenario_changes),
                 "backend": self.backend,
@@ -306,6 +315,33 @@ def _check_dt(value, where: str) -> float:
     return float(value)
 
 
+def _check_exploitability(value, where: str) -> dict[str, Any] | None:
+    """The optional ``exploitability`` table: algo, timesteps, agents (validated here, so a bad
+    budget fails before any cell runs)."""
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise SpecError(f"{where}: exploitability must be a table, got {value!r}")
+    bad = sorted(set(value) - _EXPLOITABILITY_KEYS)
+    if bad:
+        raise SpecError(f"{where}: exploitability: unknown key(s) {bad}; valid: "
+                        f"{sorted(_EXPLOITABILITY_KEYS)}")  # fmt: skip
+    from hri_games.agents.exploitability import AGENTS, BestResponseBudget
+
+    out = {"algo": "ppo", "agents": list(AGENTS), "hyperparams": {}, **dict(value)}
+    if "timesteps" not in value:
+        raise SpecError(f"{where}: exploitability needs timesteps (the training budget)")
+    try:
+        BestResponseBudget(out["timesteps"], (0,), out["algo"], dict(out["hyperparams"]))
+    except (TypeError, ValueError) as err:
+        raise SpecError(f"{where}: exploitability: {err}") from None
+    agents = out["agents"]
+    if not isinstance(agents, list) or not agents or any(a not in AGENTS for a in agents):
+        raise SpecError(f"{where}: exploitability.agents must be a non-empty subset of "
+                        f"{list(AGENTS)}, got {agents!r}")  # fmt: skip
+    return _canonical(out)
+
+
 def parse_spec(data: Mapping[str, Any], *, source: str = "<spec>") -> Suite:
     """Validate a spec dict (as read from TOML) and expand it into cells."""
     from hri_games.benchmarks.spec_blocks import expand_block  # small module of its own
@@ -328,6 +364,7 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<spec>") -> Suite:
     timeseries = data.get("timeseries", True)
     if not isinstance(timeseries, bool):
         raise SpecError(f"{where}: timeseries must be true or false, got {timeseries!r}")
+    exploitability = _check_exploitability(data.get("exploitability"), where)
     cells: list[Cell] = []
     for i, block in enumerate(blocks):
         if not isinstance(block, Mapping):
@@ -348,6 +385,7 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<spec>") -> Suite:
                         control_dt=block_dt,
                         seed=seed,
                         timeseries=timeseries,
+                        exploitability=exploitability,
                         **template,
                     )
                 )

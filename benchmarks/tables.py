@@ -85,6 +85,10 @@ SAFETY_METRICS = (
     MetricSpec("cost_estimation_error", "theta error", "1"),
     MetricSpec("exploitability_robot", "exploit. robot", "s"),
     MetricSpec("exploitability_human", "exploit. human", "s"),
+    MetricSpec("exploitability_local_robot", "local exploit. robot", "s"),
+    MetricSpec("exploitability_local_human", "local exploit. human", "s"),
+    MetricSpec("exploitability_trained_robot", "trained exploit. robot", "s"),
+    MetricSpec("exploitability_trained_human", "trained exploit. human", "s"),
 )
 
 

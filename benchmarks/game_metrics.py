@@ -1,0 +1,85 @@
+"""Game metrics of any policy pair, per cell: local LQ and (opt-in) trained exploitability.
+
+===================================  ====  ====================================================
+metric                               unit  definition
+===================================  ====  ====================================================
+``exploitability_local_robot``       s     the robot's cost gain from its local LQ best
+                                           response around the played episode
+                                           (:mod:`hri_games.agents.local_best_response`,
+                                           ``at="visited"``: over the errors the episode
+                                           visited); cheap, always computed
+``exploitability_local_human``       s     the same for the human
+``exploitability_local_status``            ``ok``, ``diverged`` (the episode terminated or
+                                           failed), ``unstable_fit``, ``no_best_response``
+``exploitability_trained_robot``     s     the robot's cost gain from a best response trained
+                                           against the frozen human
+                                           (:func:`hri_games.agents.exploitability.
+                                           trained_exploitability`), one training per cell with
+                                           the cell's seed; only in suites with an
+                                           ``exploitability`` table (costly)
+``exploitability_trained_human``     s     the same for the human
+``exploitability_trained_status``          as the local status
+===================================  ====  ====================================================
+
+The tables aggregate them over seeds with bootstrap intervals like every metric; NaN (no
+number: a diverged episode, or the trained metric not requested) is left out and counted in no
+mean. The local metric uses the human's ``true_cost`` if it has one, else the paper's weights,
+and the designer's model ``M_d = 3 g`` on every backend (an approximation on kuka).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from hri_games.agents.exploitability import BestResponseBudget, trained_exploitability
+from hri_games.agents.local_best_response import (
+    episode_arrays,
+    fit_local_pair,
+    local_exploitability,
+)
+
+__all__ = ["game_metrics"]
+
+AGENTS = ("robot", "human")
+
+
+def _local(steps: list[dict], human, dt: float, diverged: bool) -> dict[str, Any]:
+    nan = math.nan
+    if diverged or len(steps) < 3:
+        status = "diverged" if diverged else "too_short"
+        return {"exploitability_local_status": status,
+                **{f"exploitability_local_{a}": nan for a in AGENTS}}  # fmt: skip
+    # The first step's starting state is the reset's: start the fit at the second step.
+    fit = fit_local_pair([episode_arrays(steps[0], steps[1:])])
+    out = local_exploitability(fit, dt=dt, cost=getattr(human, "true_cost", None), at="visited")
+    statuses = {status for status, _, _ in out.values()}
+    return {
+        "exploitability_local_status": "ok" if statuses == {"ok"} else "/".join(sorted(statuses)),
+        **{f"exploitability_local_{a}": out[a][1] for a in AGENTS},
+    }
+
+
+def _trained(cell, build_agents) -> dict[str, Any]:
+    spec = cell.exploitability
+    budget = BestResponseBudget(spec["timesteps"], (cell.seed,), spec["algo"],
+                                dict(spec.get("hyperparams", {})))  # fmt: skip
+    robot, human = build_agents(cell)
+    env_kwargs = {"backend": cell.backend, "scenario": cell.build_scenario(),
+                  "control_dt": cell.control_dt, **cell.env_kwargs}  # fmt: skip
+    out = trained_exploitability(robot, human, budget=budget, env_kwargs=env_kwargs,
+                                 episodes=[cell.seed], agents=spec["agents"])  # fmt: skip
+    statuses = {e.status for e in out.values()}
+    record = {"exploitability_trained_status": "/".join(sorted(statuses))}
+    for agent in AGENTS:
+        record[f"exploitability_trained_{agent}"] = out[agent].gain if agent in out else math.nan
+    return record
+
+
+def game_metrics(cell, robot, human, played: dict, build_agents) -> dict[str, Any]:
+    """The metrics of the module docstring for one cell's played episode."""
+    diverged = played["status"] != "ok" or bool(played["terminated"])
+    record = _local(played["steps"], human, cell.control_dt, diverged)
+    if cell.exploitability is not None:
+        record.update(_trained(cell, build_agents))
+    return record
