@@ -19,7 +19,19 @@ metric                               unit  definition
                                            ``exploitability`` table (costly)
 ``exploitability_trained_human``     s     the same for the human
 ``exploitability_trained_status``          as the local status
+``fast_loop_eigenvalue``             1/s   adaptive robots: the largest real part of the
+                                           linearised fast loop of update law (31) on X
+                                           (:func:`hri_games.agents.adaptive_law.
+                                           fast_loop_jacobian`, the designer's ``M_d = 3 g``),
+                                           at the step of the largest human force on X
 ===================================  ====  ====================================================
+
+The fast-loop operating point: the X error ``x - x_d`` and the measured human force at that
+step, the human's damping ``D_h`` (its ``damping``, else 0) and ``R1_hat = 1e-5 * 300 / K_x``
+from the robot's X stiffness there (eq. (42) with the critic weights at their initial sum, an
+approximation once they moved). Positive: the literal law's fast loop is unstable there (NOTES'
+known fragility); the plant, not the designer model, decides whether it shows: on kuka the
+arm's 3-9 kg replace the 3 g the eigenvalue assumes.
 
 The tables aggregate them over seeds with bootstrap intervals like every metric; NaN (no
 number: a diverged episode, or the trained metric not requested) is left out and counted in no
@@ -32,6 +44,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
+from hri_games.agents.adaptive_law import AdaptiveConfig, fast_loop_jacobian
 from hri_games.agents.exploitability import BestResponseBudget, trained_exploitability
 from hri_games.agents.local_best_response import (
     episode_arrays,
@@ -76,10 +91,31 @@ def _trained(cell, build_agents) -> dict[str, Any]:
     return record
 
 
+def _fast_loop(robot, human, played: dict) -> float:
+    config, steps = getattr(robot, "config", None), played["steps"]
+    if not isinstance(config, AdaptiveConfig) or not steps:
+        return math.nan
+    forces = np.array([abs(s["f_measured"][0]) for s in steps])
+    k = int(np.argmax(forces))
+    stiffness = float(np.asarray(played["internal_stiffness"][k])[0])
+    if not forces[k] > 0 or not math.isfinite(stiffness) or stiffness <= 0:
+        return math.nan
+    damping = np.asarray(getattr(human, "damping", 0.0), dtype=float).reshape(-1)[0]
+    J, _ = fast_loop_jacobian(
+        config,
+        error=float(steps[k]["x"][0] - steps[k]["x_d"][0]),
+        human_force=float(steps[k]["f_measured"][0]),
+        human_damping=float(damping),
+        R1=1e-5 * 300.0 / stiffness,
+    )
+    return float(np.max(np.linalg.eigvals(J).real))
+
+
 def game_metrics(cell, robot, human, played: dict, build_agents) -> dict[str, Any]:
     """The metrics of the module docstring for one cell's played episode."""
     diverged = played["status"] != "ok" or bool(played["terminated"])
     record = _local(played["steps"], human, cell.control_dt, diverged)
+    record["fast_loop_eigenvalue"] = _fast_loop(robot, human, played)
     if cell.exploitability is not None:
         record.update(_trained(cell, build_agents))
     return record
