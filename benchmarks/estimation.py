@@ -77,7 +77,8 @@ def _run(scenario, backend, robot_name, human_name, seed, control_dt) -> Estimat
         terminated = terminated or any(terms.values())
     env.close()
     hist = robot.history
-    return EstimationRun(scenario, backend, robot_name, human_name, hist["t"],
+    label = scenario if isinstance(scenario, str) else scenario.name
+    return EstimationRun(label, backend, robot_name, human_name, hist["t"],
                          hist["theta"] / human.theta, terminated)  # fmt: skip
 
 
