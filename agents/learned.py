@@ -26,8 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hri_games.agents.base import register_human, register_robot
-from hri_games.interface import STIFFNESS_RANGE, ObservationLayout, stiffness_to_action
+from hri_games.agents.base import Agent
+from hri_games.agents.hyperparams import sb3_algorithm
+from hri_games.interface import STIFFNESS_RANGE, stiffness_to_action
 
 __all__ = ["ACTION_TRANSFORMS", "SHIPPED", "LearnedAgent", "apply_action_transform", "load",
            "load_shipped"]  # fmt: skip
@@ -61,15 +62,6 @@ def apply_action_transform(action, transform: dict | None) -> np.ndarray:
     return stiffness_to_action(stiffness)
 
 
-def _algorithm(name: str):
-    import stable_baselines3 as sb3
-
-    table = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
-    if name not in table:
-        raise ValueError(f"checkpoint algo must be one of {sorted(table)}, got {name!r}")
-    return table[name]
-
-
 def _float64_layers(model, algo: str) -> dict:
     """Float64 copies of the actor's layers: ``latent``, ``mean`` and PPO's/SAC's ``log_std``."""
     import copy
@@ -98,7 +90,7 @@ def _float64_layers(model, algo: str) -> dict:
     return layers
 
 
-class LearnedAgent:
+class LearnedAgent(Agent):
     """An SB3 model as a robot or human agent.
 
     After each single-observation ``predict`` of a stiffness-mode robot, :attr:`stiffness` holds
@@ -107,7 +99,7 @@ class LearnedAgent:
 
     Args:
         model: a loaded SB3 ``BaseAlgorithm``.
-        config: the checkpoint's JSON config (see :mod:`hri_games.agents.training`).
+        config: the checkpoint's JSON config (see :mod:`hri_games.agents.checkpoint_config`).
         dt: control period in s; default: the period the policy was trained at.
         m: number of axes (the shipped policies are planar, m = 2).
     """
@@ -115,12 +107,12 @@ class LearnedAgent:
     batched = True
 
     def __init__(self, model, config: dict, *, dt: float | None = None, m: int = 2) -> None:
+        super().__init__(m=m)
         self.model = model
         self.config = config
         self.role = config["role"]
         self.action_mode = config["action_mode"]
         self.algo = config["algo"]
-        self.layout = ObservationLayout(m)
         self.m = m
         trained_dt = float(config["control_dt"])
         self.dt = trained_dt if dt is None else float(dt)
@@ -146,10 +138,6 @@ class LearnedAgent:
         self._rng = np.random.default_rng()
 
     @property
-    def observation_size(self) -> int:
-        return self.layout.robot_size if self.role == "robot" else self.layout.human_size
-
-    @property
     def action_space(self):
         """The policy's action space (the env's too: both are Box(-1, 1))."""
         return self.model.action_space
@@ -168,16 +156,15 @@ class LearnedAgent:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """SB3 protocol on one ``(n,)`` or a batch ``(N, n)`` of raw observations."""
-        obs = self._check(observation)
-        mean, log_std = self._distribution(obs)
+        batch, single = self._check_observation(observation)
+        mean, log_std = self._distribution(batch)
         if deterministic or log_std is None:  # TD3's policy is deterministic
             raw = mean
         else:  # sampled from the agent's own generator, not torch's global one
             raw = mean + np.exp(log_std) * self._rng.standard_normal(mean.shape)
         action = self._to_action_space(raw)
-        action = apply_action_transform(action[0] if obs.ndim == 1 else action,
-                                        self.action_transform)  # fmt: skip
-        if self.role == "robot" and self.action_mode == "stiffness" and obs.ndim == 1:
+        action = apply_action_transform(action[0] if single else action, self.action_transform)
+        if self.role == "robot" and self.action_mode == "stiffness" and single:
             low, high = STIFFNESS_RANGE  # the env's linear scale (hri_games.interface)
             self.stiffness = low + (np.clip(action, -1.0, 1.0) + 1.0) / 2.0 * (high - low)
         return action, state
@@ -190,6 +177,7 @@ class LearnedAgent:
         which the agents' protocol requires; the result agrees with SB3's float32 ``predict``.
         """
         import torch
+        from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
 
         net = self._net
         with torch.no_grad():
@@ -198,8 +186,8 @@ class LearnedAgent:
             mean = net["mean"](latent)
             if self.algo == "ppo":
                 log_std = net["log_std"].expand_as(mean)
-            elif self.algo == "sac":  # SB3's LOG_STD_MIN, LOG_STD_MAX
-                log_std = torch.clamp(net["log_std"](latent), -20.0, 2.0)
+            elif self.algo == "sac":
+                log_std = torch.clamp(net["log_std"](latent), LOG_STD_MIN, LOG_STD_MAX)
             else:
                 return mean.numpy(), None
         return mean.numpy(), log_std.numpy()
@@ -213,26 +201,8 @@ class LearnedAgent:
         squashed = np.tanh(raw) if self.algo == "sac" else raw
         return low + 0.5 * (squashed + 1.0) * (high - low)
 
-    def _check(self, observation) -> np.ndarray:
-        if (
-            isinstance(observation, tuple)
-            and len(observation) == 2
-            and isinstance(observation[1], dict)
-        ):
-            raise ValueError(
-                "LearnedAgent.predict got an (obs, info) tuple: pass only the observation "
-                "(did you forget to unpack env.reset()?)"
-            )
-        obs = np.asarray(observation, dtype=np.float64)
-        n = self.observation_size
-        if obs.shape[-1:] != (n,) or obs.ndim not in (1, 2):
-            raise ValueError(
-                f"{self.algo} {self.role} expects observations of shape ({n},) or (N, {n}), "
-                f"got {obs.shape}"
-            )
-        if not np.all(np.isfinite(obs)):
-            raise ValueError(f"{self.algo} {self.role} got a non-finite observation: {obs}")
-        return obs
+    def _who(self) -> str:
+        return f"LearnedAgent({self.algo})"
 
     def __repr__(self) -> str:
         return f"LearnedAgent({self.algo}, role={self.role!r}, action_mode={self.action_mode!r})"
@@ -247,7 +217,7 @@ def load(path: str | Path, *, dt: float | None = None, m: int = 2) -> LearnedAge
         if not p.is_file():
             raise FileNotFoundError(f"checkpoint file {p} not found")
     config = json.loads(config_path.read_text())
-    model = _algorithm(config["algo"]).load(model_path, device="cpu")
+    model = sb3_algorithm(config["algo"]).load(model_path, device="cpu")
     return LearnedAgent(model, config, dt=dt, m=m)
 
 
@@ -264,18 +234,14 @@ def load_shipped(name: str, *, dt: float | None = None, m: int = 2) -> LearnedAg
         if not model_path.is_file():
             raise FileNotFoundError(f"shipped checkpoint {stem}.zip is missing from the package")
         config = json.loads(Path(config_path).read_text())
-        model = _algorithm(config["algo"]).load(model_path, device="cpu")
+        model = sb3_algorithm(config["algo"]).load(model_path, device="cpu")
     return LearnedAgent(model, config, dt=dt, m=m)
 
 
-def _factory(name: str):
+def shipped_factory(name: str):
     def make(*, dt: float | None = None, m: int = 2) -> LearnedAgent:
         return load_shipped(name, dt=dt, m=m)
 
     make.__name__ = make.__qualname__ = f"make_{name}"
     make.__doc__ = f"The shipped {name!r} checkpoint as an agent (see load_shipped)."
     return make
-
-
-for _name, (_role, _stem) in SHIPPED.items():
-    (register_robot if _role == "robot" else register_human)(_name, _factory(_name))

@@ -6,14 +6,14 @@ equilibrium of the linear-quadratic game of Li et al. (IROS 2015), eqs (9)-(10),
 target, ``F = 0`` in eq (3)): ``u = -K e``. It is the benchmark's oracle, what the adaptive law
 (13)-(21) would converge to if it learnt the exact weights and value function.
 
-Sampled-data design (DESIGN.md, "Sampled-data caution"). The gain is designed for the SAMPLED
-system the agent acts on: the exact zero-order-hold game at the agent's ``dt``
+Sampled-data design (docs/paper_notes.md, "Sampled-data caution"). The gain is designed for the
+SAMPLED system the agent acts on: the exact zero-order-hold game at the agent's ``dt``
 (:func:`hri_games.games.discretize_lq_game`, cost integrated exactly), solved by
 :func:`~hri_games.games.discrete_lq_nash` or :func:`~hri_games.games.discrete_team_optimum`.
 This matters a great deal for the paper's model: the continuous-time team gain (about
-3111 N/m and 302 N s/m per axis with the paper's weights, NOTES item 9) places a closed-loop pole
-near -1.1e5 rad/s, and applied at 1 kHz it is violently unstable (spectral radius about 30).
-The sampled design keeps the slow closed-loop pole (about -10 rad/s) with a much smaller
+3111 N/m and 302 N s/m per axis with the paper's weights, docs/paper_notes.md, item 9) places a
+closed-loop pole near -1.1e5 rad/s, and applied at 1 kHz it is violently unstable (spectral radius
+about 30). The sampled design keeps the slow closed-loop pole (about -10 rad/s) with a much smaller
 position gain: about 116 N/m at 1 kHz and 94 N/m at 100 Hz. Its ``stiffness`` is therefore
 *not* the "far above 300 N/m" of the continuous design; the tests measure both.
 
@@ -39,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from hri_games._validation import check_positive_scalar
-from hri_games.agents.base import Agent, register_robot
+from hri_games.agents.base import Agent
 from hri_games.cost import QuadraticCost
 from hri_games.games import (
     coassembly_game,
@@ -53,16 +53,6 @@ from hri_games.model import ImpedanceModel
 __all__ = ["LQNashRobot"]
 
 SOLUTIONS = ("nash", "team")
-
-
-def _paper_model(m: int) -> ImpedanceModel:
-    """Section IV-A's ``M_d = 3e-3 I``, ``C_d = 10 I`` in ``m`` axes."""
-    return ImpedanceModel(mass=3e-3, damping=10.0, m=m)
-
-
-def _paper_cost(m: int) -> QuadraticCost:
-    """Section IV-A's weights ``Q1 = 100 I, Q2 = I, R1 = 1e-5 I, R2 = 3e-4 I`` in ``m`` axes."""
-    return QuadraticCost(Q1=100.0, Q2=1.0, R1=1e-5, R2=3e-4, m=m)
 
 
 class LQNashRobot(Agent):
@@ -114,10 +104,10 @@ class LQNashRobot(Agent):
                 "solution='team' optimises the human's cost (coordination): robot_cost must be "
                 "None; use solution='nash' for a general-sum game"
             )
-        self.model = _paper_model(m) if model is None else model
+        self.model = ImpedanceModel.paper(m) if model is None else model
         if getattr(self.model, "m", None) != m:
             raise ValueError(f"model must have m = {m} axes, got {getattr(self.model, 'm', None)}")
-        self.human_cost = _paper_cost(m) if human_cost is None else human_cost
+        self.human_cost = QuadraticCost.paper(m) if human_cost is None else human_cost
         self.robot_cost = robot_cost
         self.solution_kind = solution
         self.game = discretize_lq_game(
@@ -168,6 +158,3 @@ class LQNashRobot(Agent):
     def _act(self, obs: np.ndarray) -> np.ndarray:
         u = -self.error(obs) @ self._K.T
         return np.clip(u / MAX_ROBOT_FORCE, -1.0, 1.0)  # documented saturation at 100 N
-
-
-register_robot("lq_nash", LQNashRobot)

@@ -3,8 +3,8 @@
 An env control step is ``n = control_dt / physics_dt`` physics steps with one held
 :class:`PhysicsCommand`. Impedance-type commands (robot stiffness, human arm spring-damper) are
 rendered *inside* every physics step by the backend, because a stiff spring fed back only at the
-control rate is not the physics (DESIGN.md, sampled-data caution). The desired position ``x_d`` is
-sampled once per physics step (zero-order hold at the physics rate).
+control rate is not the physics (docs/paper_notes.md, "Sampled-data caution"). The desired position
+``x_d`` is sampled once per physics step (zero-order hold at the physics rate).
 
 Forces inside one physics step (per axis, m axes):
 
@@ -15,11 +15,11 @@ Forces inside one physics step (per axis, m axes):
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-__all__ = ["Backend", "PhysicsCommand", "StepTrace"]
+__all__ = ["COMMAND_FIELDS", "TRACE_FIELDS", "Backend", "PhysicsCommand", "StepTrace"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,11 @@ class StepTrace:
     robot_force: np.ndarray
     human_force: np.ndarray
     sensed_force: np.ndarray
+
+
+# The field names in order (positional construction, batch slicing, validation).
+COMMAND_FIELDS = tuple(f.name for f in fields(PhysicsCommand))
+TRACE_FIELDS = tuple(f.name for f in fields(StepTrace))
 
 
 class Backend(ABC):
