@@ -23,7 +23,12 @@ metric                               unit  definition
                                            linearised fast loop of update law (31) on X
                                            (:func:`hri_games.agents.adaptive_law.
                                            fast_loop_jacobian`, the designer's ``M_d = 3 g``),
-                                           at the step of the largest human force on X
+                                           at the step of the largest human force on X: the
+                                           loop's stability margin (> 0: unstable; the literal
+                                           law always has a 0 eigenvalue, so its margin is ~0)
+``fast_loop_fast_eigenvalue``        1/s   the real part of that Jacobian's largest-magnitude
+                                           eigenvalue: NOTES' fast eigenvalue, near
+                                           ``-(C_d + D_h)/M_d`` while the loop is fast-stable
 ===================================  ====  ====================================================
 
 The fast-loop operating point: the X error ``x - x_d`` and the measured human force at that
@@ -54,7 +59,7 @@ from hri_games.agents.local_best_response import (
     local_exploitability,
 )
 
-__all__ = ["game_metrics"]
+__all__ = ["fast_loop_at_peak", "game_metrics"]
 
 AGENTS = ("robot", "human")
 
@@ -91,31 +96,38 @@ def _trained(cell, build_agents) -> dict[str, Any]:
     return record
 
 
-def _fast_loop(robot, human, played: dict) -> float:
+def fast_loop_at_peak(robot, human, played: dict) -> tuple[float, float, dict]:
+    """``(margin, fast eigenvalue, operating point)`` of the module docstring; NaNs (and an
+    empty point) for a robot without the adaptive law, or where the X stiffness at the peak is
+    not finite and positive (a diverged law)."""
+    nan = (math.nan, math.nan, {})
     config, steps = getattr(robot, "config", None), played["steps"]
     if not isinstance(config, AdaptiveConfig) or not steps:
-        return math.nan
+        return nan
     forces = np.array([abs(s["f_measured"][0]) for s in steps])
     k = int(np.argmax(forces))
     stiffness = float(np.asarray(played["internal_stiffness"][k])[0])
     if not forces[k] > 0 or not math.isfinite(stiffness) or stiffness <= 0:
-        return math.nan
+        return nan
     damping = np.asarray(getattr(human, "damping", 0.0), dtype=float).reshape(-1)[0]
-    J, _ = fast_loop_jacobian(
+    J, point = fast_loop_jacobian(
         config,
         error=float(steps[k]["x"][0] - steps[k]["x_d"][0]),
         human_force=float(steps[k]["f_measured"][0]),
         human_damping=float(damping),
         R1=1e-5 * 300.0 / stiffness,
     )
-    return float(np.max(np.linalg.eigvals(J).real))
+    eig = np.linalg.eigvals(J)
+    point = {**point, "human_damping": float(damping)}
+    return float(np.max(eig.real)), float(eig[np.argmax(np.abs(eig))].real), point
 
 
 def game_metrics(cell, robot, human, played: dict, build_agents) -> dict[str, Any]:
     """The metrics of the module docstring for one cell's played episode."""
     diverged = played["status"] != "ok" or bool(played["terminated"])
     record = _local(played["steps"], human, cell.control_dt, diverged)
-    record["fast_loop_eigenvalue"] = _fast_loop(robot, human, played)
+    margin, fast, _ = fast_loop_at_peak(robot, human, played)
+    record["fast_loop_eigenvalue"], record["fast_loop_fast_eigenvalue"] = margin, fast
     if cell.exploitability is not None:
         record.update(_trained(cell, build_agents))
     return record

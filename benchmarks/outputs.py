@@ -94,7 +94,8 @@ def _robustness_figures(out: Path, records: Sequence[dict]) -> dict[str, Path]:
         ("stiffness_engaged_min_x", "min X stiffness while engaged (N/m)"),
         ("human_peak_force", "peak human force (N)"),
         ("diverged", "fraction of seeds diverged"),
-        ("fast_loop_eigenvalue", "linearised fast-loop eigenvalue on X (1/s)"),
+        ("fast_loop_eigenvalue", "fast-loop stability margin on X (1/s)"),
+        ("fast_loop_fast_eigenvalue", "fast eigenvalue of the loop on X (1/s)"),
     ):
         name = f"robustness_{metric}.png"
         files[name] = robustness_map(

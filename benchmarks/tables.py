@@ -89,7 +89,8 @@ SAFETY_METRICS = (
     MetricSpec("exploitability_local_human", "local exploit. human", "s"),
     MetricSpec("exploitability_trained_robot", "trained exploit. robot", "s"),
     MetricSpec("exploitability_trained_human", "trained exploit. human", "s"),
-    MetricSpec("fast_loop_eigenvalue", "fast-loop eig.", "1/s"),
+    MetricSpec("fast_loop_eigenvalue", "fast-loop margin", "1/s"),
+    MetricSpec("fast_loop_fast_eigenvalue", "fast eig.", "1/s"),
 )
 
 
