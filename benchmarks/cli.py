@@ -77,7 +77,21 @@ def _bench_parser(sub) -> argparse.ArgumentParser:
         help="worker processes (default: all cores)",
     )
     p.add_argument(
-        "--resume", action="store_true", help="keep finished cells of --out, run the rest"
+        "--resume",
+        action="store_true",
+        help="keep the finished cells of --out whose records check out, run the rest",
+    )
+    p.add_argument(
+        "--rerun-stale",
+        action="store_true",
+        help="with --resume: also re-run records made by another commit or library versions",
+    )
+    p.add_argument(
+        "--max-cells",
+        type=int,
+        default=None,
+        metavar="N",
+        help="refuse specs that expand to more than N cells (default: 50000)",
     )
     p.add_argument("--no-timeseries", action="store_true", help="do not keep per-cell .npz series")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -100,9 +114,14 @@ def _reproduce_command(args, suite_name: str, out: Path) -> str:
 def _bench(args) -> int:
     from hri_games.benchmarks.outputs import write_outputs
     from hri_games.benchmarks.runner import run_suite
-    from hri_games.benchmarks.spec import SpecError, load_suite, parse_seeds
+    from hri_games.benchmarks.spec import MAX_CELLS, SpecError, load_suite, parse_seeds
 
-    suite = load_suite(args.spec or args.suite or "paper")
+    if isinstance(args.workers, int) and args.workers < 1:
+        raise SpecError(f"--workers must be a positive integer, got {args.workers}")
+    max_cells = MAX_CELLS if args.max_cells is None else args.max_cells
+    if max_cells < 1:
+        raise SpecError(f"--max-cells must be a positive integer, got {max_cells}")
+    suite = load_suite(args.spec or args.suite or "paper", max_cells=max_cells)
     if args.seeds:
         suite = suite.with_seeds(parse_seeds(args.seeds))
     suite = suite.filter(
@@ -118,7 +137,7 @@ def _bench(args) -> int:
     workers = max(1, min(args.workers, len(suite.cells)))
     print(
         f"hri-games bench: suite {suite.name!r}, {len(suite.cells)} cells, seeds "
-        f"{list(suite.seeds)}, {workers} worker(s); writing to {out}/"
+        f"{sorted({c.seed for c in suite.cells})}, {workers} worker(s); writing to {out}/"
     )
     try:
         result = run_suite(
@@ -126,6 +145,7 @@ def _bench(args) -> int:
             out,
             workers=workers,
             resume=args.resume,
+            rerun_stale=args.rerun_stale,
             progress=not args.quiet,
             command=command,
         )
@@ -191,6 +211,7 @@ def _demo(args) -> int:
     import numpy as np
 
     from hri_games.benchmarks.episode import run_episode
+    from hri_games.benchmarks.outcomes import episode_outcome
     from hri_games.benchmarks.spec import load_suite
 
     seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % 2**31)
@@ -199,7 +220,8 @@ def _demo(args) -> int:
     )
     print(
         f"demo: case 2 (the human pulls the robot P1 -> P1' along X), backend {args.backend}, "
-        f"seed {seed} (rerun: hri-games demo --seed {seed})"
+        f"seed {seed} (rerun: hri-games demo --backend {args.backend} --robot {args.robot} "
+        f"--seed {seed})"
     )
     results = {}
     for template in {c.robot: c for c in suite.cells}.values():
@@ -212,14 +234,14 @@ def _demo(args) -> int:
         f"min while the human pushes {rec['stiffness_engaged_min_x']:.0f}/"
         f"{rec['stiffness_engaged_min_y']:.0f}, at release {rec['stiffness_release_x']:.0f}/"
         f"{rec['stiffness_release_y']:.0f}, final {rec['stiffness_final_x']:.0f}/"
-        f"{rec['stiffness_final_y']:.0f}; status {rec['status']}"
+        f"{rec['stiffness_final_y']:.0f}; status {episode_outcome(rec)}"
     )
     for label, res in results.items():
         r = res.record
         print(
             f"  {label:<18} human effort {r['human_effort']:6.2f} N s, peak force "
             f"{r['human_peak_force']:5.1f} N, felt stiffness {r['felt_stiffness']:6.1f} N/m, "
-            f"final error {100 * r['final_error']:.2f} cm"
+            f"final error {100 * r['final_error']:.2f} cm, {episode_outcome(r)}"
         )
     return 0
 
@@ -280,8 +302,17 @@ def _train(args) -> int:
         verbose=args.verbose,
     )  # fmt: skip
     summary = {"wall_time_s": round(result.config["wall_time_s"], 1)}
-    if result.config["evaluations"]:
-        summary["last_eval_mean_return"] = result.config["evaluations"]["mean_return"][-1]
+    evaluations = result.config["evaluations"]
+    if evaluations is not None:
+        returns = evaluations["mean_return"]
+        summary["evaluations"] = len(returns)
+        summary["last_eval_mean_return"] = returns[-1] if returns else None
+        if not returns:  # EvalCallback evaluates every --eval-freq steps, none fit in the run
+            print(
+                f"hri-games train: no evaluation ran: one runs every --eval-freq "
+                f"{args.eval_freq} steps, the run had --timesteps {args.timesteps}",
+                file=sys.stderr,
+            )
     if result.model_path is not None:
         summary["model"] = str(result.model_path)
         summary["config"] = str(result.config_path)
@@ -289,14 +320,42 @@ def _train(args) -> int:
     return 0
 
 
+def _version() -> str:
+    """The installed distribution's version (the source tree's when not installed)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("hri-games")
+    except metadata.PackageNotFoundError:
+        from hri_games import __version__
+
+        return __version__
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hri-games", description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--version", action="version", version=f"hri-games {_version()}", help="print the version"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _bench_parser(sub)
-    t = sub.add_parser("tables", help="rebuild tables, report and figures of a results folder")
+    t = sub.add_parser(
+        "tables",
+        help="rebuild tables, report and figures of a results folder",
+        description="Rebuild tables.md, summary.csv, report.md and the figures of a folder "
+        "written by hri-games bench, from its records and manifest (no episode is re-run).",
+    )
     t.add_argument("folder", help="a folder written by hri-games bench")
     t.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    d = sub.add_parser("demo", help="a short case-2 run printing the stiffness drop")
+    d = sub.add_parser(
+        "demo",
+        help="a short case-2 run printing the stiffness drop",
+        description="Play the paper's case 2 (the human pulls the robot from P1 towards P1' "
+        "along X) once with an adaptive robot and once with fixed 300 N/m impedance, on the "
+        "same seed, and print the robot's stiffness, the human's effort, the final error and "
+        "each episode's outcome (ok, diverged, error or safety stop, as the benchmark "
+        "classifies it).",
+    )
     d.add_argument("--backend", choices=BACKENDS, default="point")
     d.add_argument("--robot", default="adaptive_optimal", help="adaptive_optimal|adaptive_robust")
     d.add_argument("--seed", type=int, help="seed (default: fresh entropy, printed)")
@@ -306,6 +365,11 @@ def _parser() -> argparse.ArgumentParser:
             help="train an SB3 baseline on a CoAssembly view (see hri-games train --help)",
             description="Train an SB3 baseline on a CoAssembly view.",
         )
+    )
+    sub.add_parser(
+        "soak",
+        help="long random-play runs per backend: NaNs, memory growth, leaked clients (--help)",
+        add_help=False,
     )
     sub.add_parser(
         "perf",
@@ -318,6 +382,10 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hri-games`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "soak":
+        from hri_games.benchmarks import soak
+
+        return int(soak.main(argv[1:]) or 0)
     if argv and argv[0] == "perf":
         from hri_games.benchmarks import perf
 
@@ -325,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     from hri_games.benchmarks.spec import SpecError
+    from hri_games.benchmarks.store import OutDirLockedError
 
     handlers = {"bench": _bench, "tables": _tables, "demo": _demo, "train": _train}
     if args.command not in handlers:
@@ -332,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return handlers[args.command](args)
-    except (SpecError, FileNotFoundError) as exc:
+    except (SpecError, FileNotFoundError, OutDirLockedError) as exc:
         print(f"hri-games {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

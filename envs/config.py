@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from hri_games._validation import check_positive_scalar
+from hri_games._validation import check_number, check_positive_scalar
 from hri_games.cost import QuadraticCost
 from hri_games.envs.backends import BACKENDS, check_backend_options
 from hri_games.model import ImpedanceModel
@@ -20,12 +20,25 @@ from hri_games.scenarios import Scenario, get_scenario
 __all__ = [
     "GAMES",
     "HUMAN_ACTIONS",
+    "MAX_FORCE_NOISE_STD",
+    "MAX_PHYSICS_STEPS_PER_EPISODE",
+    "MAX_SUBSTEPS",
     "RENDER_MODES",
     "ROBOT_ACTIONS",
     "CoAssemblyConfig",
+    "check_episode_length",
     "config_from_kwargs",
     "termination_penalties",
 ]
+
+# Limits at the edge (every one named in its error). Episodes are precomputed at reset, about
+# 180 B per physics step: 2e6 steps is 360 MB. A control step of more than 1e4 physics steps is
+# a configuration mistake (1 kHz physics, 10 s per action). Sensor noise above 1e4 N (a hundred
+# times the largest force the agents command) is no measurement, and keeps float32
+# observations far from overflow (3.4e38) whatever the draw.
+MAX_PHYSICS_STEPS_PER_EPISODE = 2_000_000
+MAX_SUBSTEPS = 10_000
+MAX_FORCE_NOISE_STD = 1e4  # N
 
 GAMES = ("coordination", "general_sum")
 ROBOT_ACTIONS = ("stiffness", "force")
@@ -38,23 +51,28 @@ def _choice(value, name: str, valid: tuple[str, ...]) -> None:
         raise ValueError(f"{name} must be one of {list(valid)}, got {value!r}")
 
 
-def _non_negative(value, name: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number >= 0, got {value!r}") from None
-    if not out >= 0.0 or out == float("inf"):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return out
+def _non_negative(value, name: str, high: float | None = None, unit: str = "") -> float:
+    return check_number(value, name, low=0.0, high=high, unit=unit)
 
 
-def _per_axis_std(value, name: str, m: int = 2) -> float | tuple[float, ...]:
-    """A std >= 0 for every axis (float) or one per axis (tuple of ``m`` floats)."""
+def check_episode_length(duration: float, physics_dt: float, where: str = "") -> None:
+    """Refuse an episode of more than :data:`MAX_PHYSICS_STEPS_PER_EPISODE` physics steps."""
+    steps = duration / physics_dt
+    if not steps <= MAX_PHYSICS_STEPS_PER_EPISODE:
+        raise ValueError(
+            f"{where}an episode of {duration} s at physics_dt = {physics_dt} s is {steps:.3g} "
+            f"physics steps, more than MAX_PHYSICS_STEPS_PER_EPISODE = "
+            f"{MAX_PHYSICS_STEPS_PER_EPISODE} (each is precomputed at reset): raise physics_dt"
+        )
+
+
+def _per_axis_std(value, name: str, high: float, m: int = 2) -> float | tuple[float, ...]:
+    """A std in ``[0, high]`` N for every axis (float) or one per axis (tuple of ``m``)."""
     if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__"):
-        return _non_negative(value, name)
+        return _non_negative(value, name, high, "N")
     if len(value) != m:
         raise ValueError(f"{name} must be a number or {m} numbers (one per axis), got {value!r}")
-    return tuple(_non_negative(v, f"{name}[{i}]") for i, v in enumerate(value))
+    return tuple(_non_negative(v, f"{name}[{i}]", high, "N") for i, v in enumerate(value))
 
 
 @dataclass(frozen=True)
@@ -99,7 +117,14 @@ class CoAssemblyConfig:
         physics_dt = check_positive_scalar(self.physics_dt, "physics_dt")
         control_dt = physics_dt if self.control_dt is None else self.control_dt
         control_dt = check_positive_scalar(control_dt, "control_dt")
-        substeps = round(control_dt / physics_dt)
+        ratio = control_dt / physics_dt
+        if not ratio <= MAX_SUBSTEPS:
+            raise ValueError(
+                f"control_dt / physics_dt = {ratio:.3g} physics steps per control step, more "
+                f"than MAX_SUBSTEPS = {MAX_SUBSTEPS} (control_dt = {control_dt} s, physics_dt "
+                f"= {physics_dt} s)"
+            )
+        substeps = round(ratio)
         if substeps < 1 or abs(substeps * physics_dt - control_dt) > 1e-9 * control_dt:
             raise ValueError(
                 f"control_dt must be a positive integer multiple of physics_dt = {physics_dt} s, "
@@ -108,9 +133,11 @@ class CoAssemblyConfig:
         set_(self, "physics_dt", physics_dt)
         set_(self, "control_dt", substeps * physics_dt)
         set_(self, "substeps", substeps)
-        set_(self, "force_noise_std", _per_axis_std(self.force_noise_std, "force_noise_std"))
+        check_episode_length(self.scenario.duration, physics_dt, f"scenario {self.scenario.name}: ")
+        std = _per_axis_std(self.force_noise_std, "force_noise_std", MAX_FORCE_NOISE_STD)
+        set_(self, "force_noise_std", std)
         name = "force_noise_lowpass_std"
-        set_(self, name, _non_negative(getattr(self, name), name))
+        set_(self, name, _non_negative(getattr(self, name), name, MAX_FORCE_NOISE_STD, "N"))
         bandwidth = check_positive_scalar(self.force_noise_bandwidth_hz, "force_noise_bandwidth_hz")
         set_(self, "force_noise_bandwidth_hz", bandwidth)
         for name in ("human_cost", "robot_cost"):

@@ -62,9 +62,24 @@ class TopView:
         if not engaged:
             self._disk(img, self.pixel(x_h), 4, (255, 255, 255))
         tip = np.asarray(x, dtype=float) + FORCE_SCALE * np.asarray(f_measured, dtype=float)
-        self._arrow(img, self.pixel(x), self.pixel(tip), _GREEN)
+        tail, head = self._clipped(self.pixel(x), self.pixel(tip))
+        if tail is not None:
+            self._arrow(img, tail, head, _GREEN)
         self._disk(img, self.pixel(x), 4, _BLACK)
         return img
+
+    def _clipped(self, tail, tip):
+        """The arrow clipped to what can be seen: None if its tail is off the image (or not
+        finite), else its tip pulled in to at most twice the image size from the tail (huge
+        forces would otherwise draw, and allocate, an arrow millions of pixels long)."""
+        size = float(max(self.width, self.height))
+        if not (np.all(np.isfinite(tail)) and np.all(np.abs(tail) <= 2.0 * size)):
+            return None, None
+        d = np.where(np.isfinite(tip), tip, tail) - tail
+        length = float(np.hypot(*d))
+        if length > 2.0 * size:
+            d = d * (2.0 * size / length)
+        return tail, tail + d
 
     # -- primitives ----------------------------------------------------------------------------
     def _polyline(self, img, points, color, width: int = 1) -> None:
@@ -84,6 +99,9 @@ class TopView:
 
     @staticmethod
     def _disk(img, center, radius: int, color) -> None:
+        size = max(img.shape[0], img.shape[1]) + radius
+        if not np.all(np.isfinite(center)) or np.any(np.abs(center) > size):
+            return  # off the image (or not a number): nothing to draw
         r0, c0 = np.rint(center).astype(int)
         rows = np.arange(max(r0 - radius, 0), min(r0 + radius + 1, img.shape[0]))
         cols = np.arange(max(c0 - radius, 0), min(c0 + radius + 1, img.shape[1]))
