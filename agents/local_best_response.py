@@ -83,7 +83,7 @@ def _fit(e: np.ndarray, r: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float
     return -coef[: e.shape[1]].T, r2
 
 
-def fit_local_pair(episodes: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> LocalFit:
+def fit_local_pair(episodes: list[tuple[np.ndarray, ...]]) -> LocalFit:
     """The fit of the module docstring over ``episodes`` of :func:`episode_arrays`."""
     if not episodes:
         raise ValueError("fit_local_pair needs at least one episode, got none")
@@ -120,7 +120,7 @@ def local_exploitability(
         raise ValueError(f"at must be one of {AT}, got {at!r}")
     m = fit.K1.shape[0]
     cost = QuadraticCost.paper() if cost is None else cost
-    model = ImpedanceModel(mass=3e-3, damping=10.0, m=m) if model is None else model
+    model = ImpedanceModel.paper(m) if model is None else model
     game = games.discretize_lq_game(games.coassembly_game(model, cost), dt)
     sigma = fit.sigma_start if at == "start" else fit.sigma_visited
     nan = math.nan

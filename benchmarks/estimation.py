@@ -35,7 +35,8 @@ __all__ = ["EstimationRun", "estimation_runs", "estimation_table", "plot_estimat
 LAWS = {"adaptive_optimal": "literal", "adaptive_robust": "stabilised"}
 HUMANS = {
     "lq_paper": {},
-    "lq_shifted": {"cost": QuadraticCost(Q1=300.0, Q2=1.0, R1=1e-5, R2=1e-4, m=2)},
+    # Remark 1's theta = [diag Q1, diag Q2, diag R1, diag R2]: Q1 x 3 and R2 / 3 of the paper's.
+    "lq_shifted": {"cost": QuadraticCost.from_theta([300, 300, 1, 1, 1e-5, 1e-5, 1e-4, 1e-4])},
 }
 WEIGHTS = ("Q1_x", "Q1_y", "Q2_x", "Q2_y", "R1_x", "R1_y", "R2_x", "R2_y")
 TIMES = (0.0, 2.0, 4.5, 7.0, 12.0)  # s: start, engagement, P1' reached, release, end (case 2)
@@ -90,7 +91,7 @@ def estimation_runs(
     from tqdm.auto import tqdm
 
     combos = [(s, b, r, h) for s in scenarios for b in backends for r in robots for h in humans]
-    return [_run(*c, seed, control_dt) for c in tqdm(combos, disable=not progress)]
+    return [_run(s, b, r, h, seed, control_dt) for s, b, r, h in tqdm(combos, disable=not progress)]
 
 
 def estimation_table(runs: list[EstimationRun], times=TIMES) -> str:

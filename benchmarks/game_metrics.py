@@ -90,7 +90,7 @@ def _trained(cell, build_agents) -> dict[str, Any]:
     out = trained_exploitability(robot, human, budget=budget, env_kwargs=env_kwargs,
                                  episodes=[cell.seed], agents=spec["agents"])  # fmt: skip
     statuses = {e.status for e in out.values()}
-    record = {"exploitability_trained_status": "/".join(sorted(statuses))}
+    record: dict[str, Any] = {"exploitability_trained_status": "/".join(sorted(statuses))}
     for agent in AGENTS:
         record[f"exploitability_trained_{agent}"] = out[agent].gain if agent in out else math.nan
     return record
@@ -100,7 +100,7 @@ def fast_loop_at_peak(robot, human, played: dict) -> tuple[float, float, dict]:
     """``(margin, fast eigenvalue, operating point)`` of the module docstring; NaNs (and an
     empty point) for a robot without the adaptive law, or where the X stiffness at the peak is
     not finite and positive (a diverged law)."""
-    nan = (math.nan, math.nan, {})
+    nan: tuple[float, float, dict] = (math.nan, math.nan, {})
     config, steps = getattr(robot, "config", None), played["steps"]
     if not isinstance(config, AdaptiveConfig) or not steps:
         return nan
