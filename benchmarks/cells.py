@@ -61,11 +61,14 @@ class Cell:
     seed: int
     swept: tuple[str, ...] = ()  # grid keys, e.g. "env.force_noise_std"
     timeseries: bool = True
+    exploitability: Mapping[str, Any] | None = None  # the suite's trained best response, if any
 
     def config(self) -> dict[str, Any]:
         """Everything that determines the episode (not the suite's name, not the storage)."""
+        extra = {} if self.exploitability is None else {"exploitability": self.exploitability}
         return canonical(
             {
+                **extra,
                 "scenario": self.scenario_base,
                 "scenario_changes": dict(self.scenario_changes),
                 "backend": self.backend,

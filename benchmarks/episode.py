@@ -33,6 +33,7 @@ import numpy as np
 from hri_games.agents.adaptive import divergence
 from hri_games.agents.registry import make_human, make_robot
 from hri_games.benchmarks.agent_metrics import agent_metrics
+from hri_games.benchmarks.game_metrics import game_metrics
 from hri_games.benchmarks.metrics import episode_metrics
 from hri_games.benchmarks.outcomes import episode_outcome
 from hri_games.benchmarks.series import TimeSeries
@@ -184,6 +185,7 @@ def run_episode(cell: Cell, env_factory: Callable[..., Any] | None = None) -> Ep
     metrics.update(agent_metrics(robot, human, cell.control_dt, m))
     if not played["steps"]:  # nothing was played: no metric has a value (never a 0)
         metrics = {k: (0.0 if k == "steps" else float("nan")) for k in metrics}
+    metrics.update(game_metrics(cell, robot, human, played, build_agents))
     why = _divergence(played, robot)
     if why:
         metrics["diverged"] = 1.0

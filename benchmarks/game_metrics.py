@@ -1,0 +1,133 @@
+"""Game metrics of any policy pair, per cell: local LQ and (opt-in) trained exploitability.
+
+===================================  ====  ====================================================
+metric                               unit  definition
+===================================  ====  ====================================================
+``exploitability_local_robot``       s     the robot's cost gain from its local LQ best
+                                           response around the played episode
+                                           (:mod:`hri_games.agents.local_best_response`,
+                                           ``at="visited"``: over the errors the episode
+                                           visited); cheap, always computed
+``exploitability_local_human``       s     the same for the human
+``exploitability_local_status``            ``ok``, ``diverged`` (the episode terminated or
+                                           failed), ``unstable_fit``, ``no_best_response``
+``exploitability_trained_robot``     s     the robot's cost gain from a best response trained
+                                           against the frozen human
+                                           (:func:`hri_games.agents.exploitability.
+                                           trained_exploitability`), one training per cell with
+                                           the cell's seed; only in suites with an
+                                           ``exploitability`` table (costly)
+``exploitability_trained_human``     s     the same for the human
+``exploitability_trained_status``          as the local status
+``fast_loop_eigenvalue``             1/s   adaptive robots: the largest real part of the
+                                           linearised fast loop of update law (31) on X
+                                           (:func:`hri_games.agents.adaptive_law.
+                                           fast_loop_jacobian`, the designer's ``M_d = 3 g``),
+                                           at the step of the largest human force on X: the
+                                           loop's stability margin (> 0: unstable; the literal
+                                           law always has a 0 eigenvalue, so its margin is ~0)
+``fast_loop_fast_eigenvalue``        1/s   the real part of that Jacobian's largest-magnitude
+                                           eigenvalue: NOTES' fast eigenvalue, near
+                                           ``-(C_d + D_h)/M_d`` while the loop is fast-stable
+===================================  ====  ====================================================
+
+The fast-loop operating point: the X error ``x - x_d`` and the measured human force at that
+step, the human's damping ``D_h`` (its ``damping``, else 0) and ``R1_hat = 1e-5 * 300 / K_x``
+from the robot's X stiffness there (eq. (42) with the critic weights at their initial sum, an
+approximation once they moved). Positive: the literal law's fast loop is unstable there (NOTES'
+known fragility); the plant, not the designer model, decides whether it shows: on kuka the
+arm's 3-9 kg replace the 3 g the eigenvalue assumes.
+
+The tables aggregate them over seeds with bootstrap intervals like every metric; NaN (no
+number: a diverged episode, or the trained metric not requested) is left out and counted in no
+mean. The local metric uses the human's ``true_cost`` if it has one, else the paper's weights,
+and the designer's model ``M_d = 3 g`` on every backend (an approximation on kuka).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from hri_games.agents.adaptive_law import AdaptiveConfig, fast_loop_jacobian
+from hri_games.agents.exploitability import BestResponseBudget, trained_exploitability
+from hri_games.agents.local_best_response import (
+    episode_arrays,
+    fit_local_pair,
+    local_exploitability,
+)
+
+__all__ = ["fast_loop_at_peak", "game_metrics"]
+
+AGENTS = ("robot", "human")
+
+
+def _local(steps: list[dict], human, dt: float, diverged: bool) -> dict[str, Any]:
+    nan = math.nan
+    if diverged or len(steps) < 3:
+        status = "diverged" if diverged else "too_short"
+        return {"exploitability_local_status": status,
+                **{f"exploitability_local_{a}": nan for a in AGENTS}}  # fmt: skip
+    # The first step's starting state is the reset's: start the fit at the second step.
+    fit = fit_local_pair([episode_arrays(steps[0], steps[1:])])
+    out = local_exploitability(fit, dt=dt, cost=getattr(human, "true_cost", None), at="visited")
+    statuses = {status for status, _, _ in out.values()}
+    return {
+        "exploitability_local_status": "ok" if statuses == {"ok"} else "/".join(sorted(statuses)),
+        **{f"exploitability_local_{a}": out[a][1] for a in AGENTS},
+    }
+
+
+def _trained(cell, build_agents) -> dict[str, Any]:
+    spec = cell.exploitability
+    budget = BestResponseBudget(spec["timesteps"], (cell.seed,), spec["algo"],
+                                dict(spec.get("hyperparams", {})))  # fmt: skip
+    robot, human = build_agents(cell)
+    env_kwargs = {"backend": cell.backend, "scenario": cell.build_scenario(),
+                  "control_dt": cell.control_dt, **cell.env_kwargs}  # fmt: skip
+    out = trained_exploitability(robot, human, budget=budget, env_kwargs=env_kwargs,
+                                 episodes=[cell.seed], agents=spec["agents"])  # fmt: skip
+    statuses = {e.status for e in out.values()}
+    record: dict[str, Any] = {"exploitability_trained_status": "/".join(sorted(statuses))}
+    for agent in AGENTS:
+        record[f"exploitability_trained_{agent}"] = out[agent].gain if agent in out else math.nan
+    return record
+
+
+def fast_loop_at_peak(robot, human, played: dict) -> tuple[float, float, dict]:
+    """``(margin, fast eigenvalue, operating point)`` of the module docstring; NaNs (and an
+    empty point) for a robot without the adaptive law, or where the X stiffness at the peak is
+    not finite and positive (a diverged law)."""
+    nan: tuple[float, float, dict] = (math.nan, math.nan, {})
+    config, steps = getattr(robot, "config", None), played["steps"]
+    if not isinstance(config, AdaptiveConfig) or not steps:
+        return nan
+    forces = np.array([abs(s["f_measured"][0]) for s in steps])
+    k = int(np.argmax(forces))
+    stiffness = float(np.asarray(played["internal_stiffness"][k])[0])
+    if not forces[k] > 0 or not math.isfinite(stiffness) or stiffness <= 0:
+        return nan
+    damping = np.asarray(getattr(human, "damping", 0.0), dtype=float).reshape(-1)[0]
+    J, point = fast_loop_jacobian(
+        config,
+        error=float(steps[k]["x"][0] - steps[k]["x_d"][0]),
+        human_force=float(steps[k]["f_measured"][0]),
+        human_damping=float(damping),
+        R1=1e-5 * 300.0 / stiffness,
+    )
+    eig = np.linalg.eigvals(J)
+    point = {**point, "human_damping": float(damping)}
+    return float(np.max(eig.real)), float(eig[np.argmax(np.abs(eig))].real), point
+
+
+def game_metrics(cell, robot, human, played: dict, build_agents) -> dict[str, Any]:
+    """The metrics of the module docstring for one cell's played episode."""
+    diverged = played["status"] != "ok" or bool(played["terminated"])
+    record = _local(played["steps"], human, cell.control_dt, diverged)
+    margin, fast, _ = fast_loop_at_peak(robot, human, played)
+    record["fast_loop_eigenvalue"], record["fast_loop_fast_eigenvalue"] = margin, fast
+    if cell.exploitability is not None:
+        record.update(_trained(cell, build_agents))
+    return record
