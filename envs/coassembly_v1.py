@@ -32,6 +32,7 @@ wrong shape, a missing or an unknown agent raise ValueError naming the agent. Sc
 agent  mode       index                   physical value                   unit    min    max
 =====  =========  ======================  ===============================  ======  =====  ======
 robot  stiffness  0, 1: ``a``             ``K = 1500 (a + 1)``, u = K (x_d - x)  N/m  0  3000
+robot  log_stiff  0, 1: ``a``             ``K = 10 * 300^((a + 1)/2)``     N/m     10     3000
 robot  force      0, 1: ``a``             ``u = 100 a``                    N       -100   100
 human  impedance  0, 1: offset ``a_p``    virtual point ``p = x + 0.1 a_p``  m     -0.1   0.1
 human  impedance  2, 3: stiffness ``a_k`` ``K_h = 500 (a_k + 1)``,
@@ -127,7 +128,8 @@ name                        type              default         meaning
                                                               ``"kuka"`` (PyBullet LBR iiwa)
 ``scenario``                str | Scenario    ``"case2"``     ``"case1"``, ``"case2"`` or a Scenario
 ``game``                    str               coordination    ``"coordination"``, ``"general_sum"``
-``robot_action``            str               ``"stiffness"`` ``"stiffness"`` or ``"force"``
+``robot_action``            str               ``"stiffness"`` ``"stiffness"``, ``"log_stiffness"``
+                                                              or ``"force"``
 ``human_action``            str               ``"impedance"`` ``"impedance"`` or ``"force"``
 ``physics_dt``              float             ``1e-3``        physics step (s)
 ``control_dt``              float | None      physics_dt      control step (s), a multiple of it
@@ -177,7 +179,8 @@ Version History
   uniformly random play tripped the force limit within two steps; median random episode now
   the whole scenario); ``max_cycles``; numeric infos (``safety`` an integer code, the cost
   terms as flat ``cost_*`` keys, ``termination_penalty``); the native vector env seeds sub-env
-  ``i`` with ``seed + i`` like Gymnasium's vector envs. Results differ from v0.
+  ``i`` with ``seed + i`` like Gymnasium's vector envs; a ``"log_stiffness"`` robot action mode
+  (10-3000 N/m on a log scale, for learners). Results differ from v0.
 - v0: initial release (point and kuka backends, coordination and general-sum games).
 """
 

@@ -41,7 +41,7 @@ MAX_SUBSTEPS = 10_000
 MAX_FORCE_NOISE_STD = 1e4  # N
 
 GAMES = ("coordination", "general_sum")
-ROBOT_ACTIONS = ("stiffness", "force")
+ROBOT_ACTIONS = ("stiffness", "log_stiffness", "force")
 HUMAN_ACTIONS = ("impedance", "force")
 RENDER_MODES = ("human", "rgb_array")
 

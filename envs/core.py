@@ -40,6 +40,7 @@ from hri_games.interface import (
     HUMAN_DAMPING_TIME,
     HUMAN_OFFSET_SCALE,
     HUMAN_STIFFNESS_RANGE,
+    LOG_STIFFNESS_RANGE,
     MAX_HUMAN_FORCE,
     MAX_ROBOT_FORCE,
     SAFETY,
@@ -107,7 +108,12 @@ def _action_scales(config: CoAssemblyConfig) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = bounds
         return 0.5 * (hi - lo), lo + 0.5 * (hi - lo)
 
-    blocks = [(MAX_ROBOT_FORCE, 0.0) if config.robot_action == "force" else span(STIFFNESS_RANGE)]
+    robot = {
+        "force": (MAX_ROBOT_FORCE, 0.0),
+        "stiffness": span(STIFFNESS_RANGE),
+        "log_stiffness": span(np.log(LOG_STIFFNESS_RANGE)),  # exponentiated in _command
+    }
+    blocks = [robot[config.robot_action]]
     if config.human_action == "force":
         blocks.append((MAX_HUMAN_FORCE, 0.0))
     else:
@@ -160,6 +166,7 @@ class Simulation:
         self.state = np.zeros((num_envs, self.state_size))  # rebuilt every step
         self._zeros = np.zeros(shape)
         self._robot_force = c.robot_action == "force"
+        self._log_stiffness = c.robot_action == "log_stiffness"
         scale, offset = _action_scales(c)
         self.robot_dim, self.human_dim = self.m, len(scale) - self.m
         # Full (N, width) arrays: a (width,) vector broadcast along N would be slower.
@@ -305,6 +312,8 @@ class Simulation:
         if N >= _LARGE:  # contiguous blocks: ops on strided column views are slower
             blocks = blocks.copy()
         zeros = self._zeros
+        if self._log_stiffness:
+            blocks[0] = np.exp(blocks[0])
         robot_force, stiffness = (blocks[0], zeros) if self._robot_force else (zeros, blocks[0])
         if self.config.human_action == "force":
             return PhysicsCommand(robot_force, stiffness, blocks[1], self.x, zeros, zeros)

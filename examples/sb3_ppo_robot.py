@@ -25,12 +25,15 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecNormalize
 
 ENV_ID = "hri_games:hri_games/CoAssemblyRobot-v1"
+# The one env keyword: stiffness on a log scale (10-3000 N/m), so that PPO's Gaussian explores
+# stiffness ratios; on the linear 0-3000 N/m scale PPO's defaults learn nothing in 100k steps.
+ENV_KWARGS = {"robot_action": "log_stiffness"}
 HELD_OUT = 10_000  # evaluation seeds start here; training uses seed + i, i < n_envs
 
 
-def held_out_returns(policy, episodes: int, normalizer=None) -> np.ndarray:
+def held_out_returns(policy, episodes: int, env_kwargs: dict, normalizer=None) -> np.ndarray:
     """Episode returns on held-out seeds, through ``normalizer``'s frozen statistics if given."""
-    env = make_vec_env(ENV_ID, n_envs=1, seed=HELD_OUT)
+    env = make_vec_env(ENV_ID, n_envs=1, seed=HELD_OUT, env_kwargs=env_kwargs)
     if normalizer is not None:
         env = VecNormalize(env, training=False, norm_reward=False)
         env.obs_rms = normalizer.obs_rms
@@ -59,17 +62,21 @@ def main(argv=None) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # small MLPs: threads only contend on 2 cores
 
-    venv = VecNormalize(make_vec_env(ENV_ID, n_envs=4, seed=args.seed), gamma=0.95)
-    eval_env = VecNormalize(make_vec_env(ENV_ID, n_envs=1, seed=args.seed + 1000),
-                            training=False, norm_reward=False)  # fmt: skip
+    venv = VecNormalize(
+        make_vec_env(ENV_ID, n_envs=4, seed=args.seed, env_kwargs=ENV_KWARGS), gamma=0.95
+    )
+    eval_env = VecNormalize(
+        make_vec_env(ENV_ID, n_envs=1, seed=args.seed + 1000, env_kwargs=ENV_KWARGS),
+        training=False, norm_reward=False,
+    )  # fmt: skip
     eval_env.obs_rms = venv.obs_rms  # the same statistics object: follows training
     callback = EvalCallback(eval_env, eval_freq=max(args.timesteps // 40, 1), n_eval_episodes=4,
                             log_path=str(args.out), verbose=0)  # fmt: skip
     model = PPO("MlpPolicy", venv, gamma=0.95, seed=args.seed, device="cpu")
     model.learn(args.timesteps, callback=callback, progress_bar=True)
 
-    learned = held_out_returns(model, args.episodes, venv)
-    fixed = held_out_returns(Fixed300(), args.episodes)
+    learned = held_out_returns(model, args.episodes, ENV_KWARGS, venv)
+    fixed = held_out_returns(Fixed300(), args.episodes, {"robot_action": "stiffness"})
     summary = {
         "timesteps": args.timesteps,
         "learned_mean_return": float(learned.mean()),

@@ -24,6 +24,8 @@ hand holds the end-effector, else 0), ``(7m + 1,)`` in all.
 Actions are ``Box(-1, 1)`` float32; out-of-range values are clipped (documented). Scales:
 
 - robot ``force``: ``u = MAX_ROBOT_FORCE * a`` (N).
+- robot ``log_stiffness``: as ``stiffness`` with ``K = K_min (K_max / K_min)^((a + 1)/2)`` over
+  ``LOG_STIFFNESS_RANGE`` (N/m): a scale on which learners explore stiffness ratios.
 - robot ``stiffness``: per axis ``K = K_min + (a + 1)/2 (K_max - K_min)`` over ``STIFFNESS_RANGE``
   (N/m), rendered inside the physics step as ``u = K (x_d - x)``, the variable stiffness of (42).
 - human ``force``: ``f = MAX_HUMAN_FORCE * a`` (N).
@@ -41,6 +43,7 @@ __all__ = [
     "HUMAN_DAMPING_TIME",
     "HUMAN_OFFSET_SCALE",
     "HUMAN_STIFFNESS_RANGE",
+    "LOG_STIFFNESS_RANGE",
     "MAX_HUMAN_FORCE",
     "MAX_ROBOT_FORCE",
     "SAFETY",
@@ -55,6 +58,9 @@ __all__ = [
 
 MAX_ROBOT_FORCE = 100.0  # N, robot force-mode scale
 STIFFNESS_RANGE = (0.0, 3000.0)  # N/m, robot stiffness-mode range
+# N/m, robot log_stiffness-mode range: K = K_min (K_max / K_min)^((a + 1) / 2), so a = 0 is the
+# geometric mean (173 N/m) and equal action steps are equal stiffness ratios (for learners).
+LOG_STIFFNESS_RANGE = (10.0, 3000.0)
 MAX_HUMAN_FORCE = 100.0  # N, human force-mode scale
 # The human's arm reaches 10 cm from the hand with up to 1000 N/m, so its spring pulls with at
 # most 100 N (MAX_HUMAN_FORCE, as in force mode): uniformly random play stays below the 150 N

@@ -205,3 +205,17 @@ def test_random_play_scores_below_every_shipped_baseline():
     baselines["ppo_human"] = play(env, make_robot("fixed_impedance", dt=DT), human, 0)[0]["human"]
     env.close()
     assert random_returns.mean() < min(baselines.values()), (random_returns.mean(), baselines)
+
+
+def test_log_stiffness_action_renders_the_documented_scale():
+    """K = K_min (K_max / K_min)^((a + 1)/2) per axis, clipped like every action."""
+    from hri_games.interface import LOG_STIFFNESS_RANGE
+
+    low, high = LOG_STIFFNESS_RANGE
+    env = coassembly_v1.parallel_env(control_dt=DT, robot_action="log_stiffness")
+    env.reset(seed=0)
+    for a in ([-1.0, 1.0], [0.0, 0.5], [-3.0, 7.0]):
+        robot = np.array(a, np.float32)
+        _, _, _, _, infos = env.step({"robot": robot, "human": np.zeros(4, np.float32)})
+        expected = low * (high / low) ** ((np.clip(robot, -1, 1).astype(float) + 1) / 2)
+        np.testing.assert_allclose(infos["robot"]["robot_stiffness"], expected, rtol=1e-12)
