@@ -2,8 +2,8 @@
 
 The recipe of the README: the registered robot view (a corrective human inside, a random case-2
 variant per episode), SB3's ``make_vec_env`` and ``VecNormalize`` (positions in m, forces in N and
-rewards of about 1e-3 per step need scaling), PPO with ``gamma=0.95`` (the task's horizon is a
-few seconds at 10 ms control) and SB3's defaults otherwise. It evaluates the policy and the
+rewards of about 1e-3 per step need scaling), PPO with four SB3 arguments (``PPO_KWARGS``) and its
+defaults otherwise. It evaluates the policy and the
 paper's fixed 300 N/m impedance on held-out seeds, prints both, and plots the learning curve.
 
     python examples/sb3_ppo_robot.py --timesteps 100000 --out results/recipe
@@ -28,6 +28,11 @@ ENV_ID = "hri_games:hri_games/CoAssemblyRobot-v1"
 # The one env keyword: stiffness on a log scale (10-3000 N/m), so that PPO's Gaussian explores
 # stiffness ratios; on the linear 0-3000 N/m scale PPO's defaults learn nothing in 100k steps.
 ENV_KWARGS = {"robot_action": "log_stiffness"}
+# SB3 arguments: a short discount (the task's horizon is seconds at 10 ms control), updates of
+# 4 x 512 steps (nearly two 12-s episodes, a whole intervention), and an initial Gaussian of
+# sigma 0.37 instead of 1, whose samples mostly land on the clipping bounds.
+PPO_KWARGS = {"gamma": 0.95, "n_steps": 512, "batch_size": 256,
+              "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 HELD_OUT = 10_000  # evaluation seeds start here; training uses seed + i, i < n_envs
 
 
@@ -72,7 +77,7 @@ def main(argv=None) -> None:
     eval_env.obs_rms = venv.obs_rms  # the same statistics object: follows training
     callback = EvalCallback(eval_env, eval_freq=max(args.timesteps // 40, 1), n_eval_episodes=4,
                             log_path=str(args.out), verbose=0)  # fmt: skip
-    model = PPO("MlpPolicy", venv, gamma=0.95, seed=args.seed, device="cpu")
+    model = PPO("MlpPolicy", venv, **PPO_KWARGS, seed=args.seed, device="cpu")
     model.learn(args.timesteps, callback=callback, progress_bar=True)
 
     learned = held_out_returns(model, args.episodes, ENV_KWARGS, venv)
