@@ -1,6 +1,8 @@
 # Two commands do everything from a fresh clone:
 #   make bench   set up .venv (the package installed as a user would) and run the default benchmark
-#   make test    set up .venv the same way and run lint + the test suite against that install
+#   make test    set up .venv the same way and run lint + the test suite against that install, then
+#                the Ray/RLlib tests in a second venv, .venv-rllib (ray[rllib] pins an older
+#                gymnasium than the newest the base install gets, so they cannot share one)
 # Small dense algebra (2x2 Riccati solves, 4x4 expm) is slower with threaded BLAS on 2 cores,
 # hence OPENBLAS_NUM_THREADS=1.
 # `make dev` gives an editable install for working on the code.
@@ -9,8 +11,12 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 # torch==2.13.0 (CPU build) is pinned here: a looser pin pulls a multi-gigabyte CUDA build.
 PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt
+RLLIB_VENV ?= .venv-rllib
+RLLIB_BIN := $(RLLIB_VENV)/bin
+RLLIB_PIP := $(RLLIB_BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt
+TEST_ENV := HRI_GAMES_TEST_INSTALLED=1 MPLBACKEND=Agg OPENBLAS_NUM_THREADS=1
 
-.PHONY: bench test install dev lint perf clean
+.PHONY: bench test install install-rllib dev lint perf clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +25,17 @@ $(BIN)/python:
 install: $(BIN)/python
 	$(PIP_INSTALL) ".[dev]"
 	$(PIP_INSTALL) --no-deps --force-reinstall --no-build-isolation .
+
+# The second venv's dependencies (about 3.5 minutes fresh) are redone only when pyproject.toml or
+# constraints.txt change (the stamp); the package itself is reinstalled every time (seconds).
+$(RLLIB_VENV)/.deps-stamp: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(RLLIB_VENV)
+	$(RLLIB_BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade pip setuptools wheel
+	$(RLLIB_PIP) ".[dev,rllib,ray]"
+	touch $@
+
+install-rllib: $(RLLIB_VENV)/.deps-stamp
+	$(RLLIB_PIP) --no-deps --force-reinstall --no-build-isolation .
 
 dev: $(BIN)/python
 	$(PIP_INSTALL) -e ".[dev]"
@@ -30,8 +47,9 @@ lint: $(BIN)/python
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: install lint
-	HRI_GAMES_TEST_INSTALLED=1 MPLBACKEND=Agg OPENBLAS_NUM_THREADS=1 $(BIN)/pytest -n 2 --dist loadfile
+test: install lint install-rllib
+	$(TEST_ENV) $(BIN)/pytest -n 2 --dist loadfile -m "not (rllib or ray)"
+	$(TEST_ENV) $(RLLIB_BIN)/pytest -m "rllib or ray"
 
 perf: install
 	OPENBLAS_NUM_THREADS=1 $(BIN)/hri-games perf

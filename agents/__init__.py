@@ -5,7 +5,14 @@ and ``make_human("corrective")`` work, as do the names in the benchmark's keywor
 command line.
 """
 
-from hri_games.agents import adaptive, humans, impedance, learned, lq_nash  # noqa: F401 - registers
+from hri_games.agents import (  # noqa: F401 - registers
+    adaptive,
+    cotrained,
+    humans,
+    impedance,
+    learned,
+    lq_nash,
+)
 from hri_games.agents.base import (
     HUMANS,
     ROBOTS,

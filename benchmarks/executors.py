@@ -1,10 +1,11 @@
-"""Executors: how the runner's cells are spread over processes (or, later, machines).
+"""Executors: how the runner's cells are spread over processes or machines.
 
 The runner only needs :class:`Executor`: ``map_unordered(fn, items)`` applies a picklable
 top-level ``fn`` to every item and yields the results as they finish, in any order. Each
 result carries its cell's id, so order does not matter, and the runner saves every result as
 soon as it arrives: an executor that stops half-way loses only the cells in flight. A
-distributed executor (Dask, Ray, a batch queue) implements the same one method.
+distributed executor implements the same one method: :mod:`hri_games.benchmarks.ray_executor`
+runs the cells as Ray tasks (``make_executor(..., kind="ray")``).
 """
 
 from __future__ import annotations
@@ -16,11 +17,18 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Protocol, TypeVar, runtime_checkable
 
-__all__ = ["Executor", "ProcessExecutor", "SerialExecutor", "make_executor"]
+__all__ = ["EXECUTORS", "Executor", "ExecutorError", "ProcessExecutor", "SerialExecutor",
+           "make_executor"]  # fmt: skip
+
+EXECUTORS = ("process", "ray")
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 T = TypeVar("T")
 R = TypeVar("R")
+
+
+class ExecutorError(RuntimeError):
+    """An executor cannot start: a missing optional dependency, a cluster that does not answer."""
 
 
 @runtime_checkable
@@ -91,8 +99,25 @@ class ProcessExecutor:
             pool.shutdown(wait=True, cancel_futures=True)
 
 
-def make_executor(workers: int, preload: Sequence[str] = ()) -> Executor:
-    """Serial for ``workers == 1``, else a process pool."""
+def make_executor(
+    workers: int,
+    preload: Sequence[str] = (),
+    *,
+    kind: str = "process",
+    address: str | None = None,
+    temp_dir: str | None = None,
+) -> Executor:
+    """``kind="process"``: serial for ``workers == 1``, else a process pool; ``kind="ray"``: a
+    :class:`~hri_games.benchmarks.ray_executor.RayExecutor` (local, or the cluster at
+    ``address``)."""
+    if kind not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}, got {kind!r}")
+    if kind == "ray":
+        from hri_games.benchmarks.ray_executor import RayExecutor
+
+        return RayExecutor(workers, address=address, preload=preload, temp_dir=temp_dir)
+    if address is not None:
+        raise ValueError(f"address {address!r} needs the ray executor (kind='ray')")
     return SerialExecutor() if workers == 1 else ProcessExecutor(workers, preload)
 
 

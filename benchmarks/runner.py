@@ -23,9 +23,9 @@ from hri_games.benchmarks.episode import build_agents, run_episode
 from hri_games.benchmarks.executors import Executor, make_executor
 from hri_games.benchmarks.spec import Cell, SpecError, Suite
 
-__all__ = ["RunResult", "cell_columns", "run_cell", "run_suite"]
+__all__ = ["PRELOAD", "RunResult", "cell_columns", "run_cell", "run_suite"]
 
-_PRELOAD = ("hri_games.benchmarks.episode", "hri_games.agents", "hri_games.envs")
+PRELOAD = ("hri_games.benchmarks.episode", "hri_games.agents", "hri_games.envs")
 
 
 @dataclass
@@ -145,7 +145,7 @@ def run_suite(
     todo = [c for c in cells if c.cell_id not in done]
     todo.sort(key=lambda c: c.backend != "kuka")  # slowest first: better load balance
     store.atomic_write_text(out / "manifest.json", _manifest(suite, command))
-    executor = executor or make_executor(workers, _PRELOAD)
+    executor = executor or make_executor(workers, PRELOAD)
     by_id = {c.cell_id: c for c in cells}
     tasks = [_Task(c, str(out), env_factory) for c in todo]
     bar = tqdm(

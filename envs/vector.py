@@ -146,7 +146,10 @@ class CoAssemblyVectorEnv(VectorEnv):
         return self._observations(), rewards, terminations, truncations, self._infos()
 
     def close_extras(self, **kwargs) -> None:
-        self._sim.backend.close()
+        # Gymnasium < 1.3 calls close() from __del__ even when __init__ raised before _sim.
+        sim = getattr(self, "_sim", None)
+        if sim is not None:
+            sim.backend.close()
 
     def _check(self, actions, agent: str, shape) -> np.ndarray:
         a = np.asarray(actions, dtype=np.float64)

@@ -71,6 +71,18 @@ def _bench_parser(sub) -> argparse.ArgumentParser:
         help="worker processes (default: all cores)",
     )
     p.add_argument(
+        "--executor",
+        choices=("process", "ray"),
+        default="process",
+        help="process: a local process pool (default); ray: Ray tasks, on a local Ray started "
+        "for the run (needs hri-games[ray]) or on the cluster at --address",
+    )
+    p.add_argument(
+        "--address",
+        metavar="auto|HOST:PORT",
+        help="a running Ray cluster (started with `ray start --head`); implies --executor ray",
+    )
+    p.add_argument(
         "--resume", action="store_true", help="keep finished cells of --out, run the rest"
     )
     p.add_argument("--no-timeseries", action="store_true", help="do not keep per-cell .npz series")
@@ -92,8 +104,9 @@ def _reproduce_command(args, suite_name: str, out: Path) -> str:
 
 
 def _bench(args) -> int:
+    from hri_games.benchmarks.executors import make_executor
     from hri_games.benchmarks.outputs import write_outputs
-    from hri_games.benchmarks.runner import run_suite
+    from hri_games.benchmarks.runner import PRELOAD, run_suite
     from hri_games.benchmarks.spec import SpecError, load_suite, parse_seeds
 
     suite = load_suite(args.spec or args.suite or "paper")
@@ -110,15 +123,18 @@ def _bench(args) -> int:
     out = Path(args.out) if args.out else Path("results") / suite.name
     command = _reproduce_command(args, suite.name, out)
     workers = max(1, min(args.workers, len(suite.cells)))
+    kind = "ray" if args.address else args.executor
+    executor = make_executor(workers, PRELOAD, kind=kind, address=args.address)
+    where = f"Ray at {args.address}" if args.address else f"{workers} {kind} worker(s)"
     print(
         f"hri-games bench: suite {suite.name!r}, {len(suite.cells)} cells, seeds "
-        f"{list(suite.seeds)}, {workers} worker(s); writing to {out}/"
+        f"{list(suite.seeds)}, {where}; writing to {out}/"
     )
     try:
         result = run_suite(
             suite,
             out,
-            workers=workers,
+            executor=executor,
             resume=args.resume,
             progress=not args.quiet,
             command=command,
@@ -269,6 +285,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(perf.main(argv[1:]) or 0)
     parser = _parser()
     args = parser.parse_args(argv)
+    from hri_games.benchmarks.executors import ExecutorError
     from hri_games.benchmarks.spec import SpecError
 
     handlers = {"bench": _bench, "tables": _tables, "demo": _demo}
@@ -277,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return handlers[args.command](args)
-    except (SpecError, FileNotFoundError) as exc:
+    except (SpecError, FileNotFoundError, ExecutorError) as exc:
         print(f"hri-games {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

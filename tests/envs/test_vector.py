@@ -116,3 +116,15 @@ def test_batched_partner_is_required():
     with pytest.raises(ValueError, match="batched = False"):
         gym.make_vec(hri_games.HUMAN_VIEW_ID, num_envs=2, vectorization_mode="vector_entry_point",
                      robot="hand_guiding")  # fmt: skip
+
+
+def test_a_constructor_error_leaves_nothing_to_fail_on_close():
+    # Gymnasium < 1.3's VectorEnv.__del__ calls close() on the half-built object.
+    from hri_games.envs.vector import CoAssemblyVectorEnv
+
+    partner = hri_games.agents.make_human("passive")
+    with pytest.raises(ValueError, match="backend: the native vector env runs 'point' only"):
+        CoAssemblyVectorEnv(2, "robot", partner, backend="kuka")
+    half_built = CoAssemblyVectorEnv.__new__(CoAssemblyVectorEnv)  # what __del__ sees
+    half_built.close()
+    assert half_built.closed

@@ -1,0 +1,185 @@
+"""Co-trained policies (RLlib, :mod:`hri_games.agents.rllib_training`) behind the agents' protocol.
+
+A co-training run exports each trained policy as ``<out>/<role>.pt`` (a TorchScript float64 map
+from the scaled observation to the action distribution's inputs, needing only torch to run) and
+``<out>/<role>.json`` (role, action mode, control period, the spaces it was trained on, the
+observation scale, the action transform, the distribution, the run's config and provenance).
+:func:`load` reads the pair by path; ``make_robot("ppo_cotrained")`` / ``make_human(
+"ppo_cotrained")`` load the small shipped pair of ``hri_games/agents/checkpoints/``;
+``make_robot("cotrained", path=...)`` any exported one by path (so suites can name them).
+
+A checkpoint whose spaces differ from those of the env the agent is built for (another ``m``,
+another action mode) refuses to load, naming the spaces it expected and found.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from hri_games.agents.base import register_human, register_robot
+from hri_games.agents.learned import apply_action_transform
+from hri_games.interface import STIFFNESS_RANGE
+
+__all__ = ["DISTRIBUTIONS", "SHIPPED", "CoTrainedAgent", "describe_space", "load", "load_shipped"]
+
+DISTRIBUTIONS = ("TorchDiagGaussian", "TorchSquashedGaussian")
+SHIPPED = {"ppo_cotrained": "ppo_cotrained"}  # name -> stem: <stem>_<role>.{pt,json}
+
+
+def describe_space(space) -> dict:
+    """A JSON-clean description of a Box: shape, low, high (compared on load)."""
+    return {
+        "shape": list(space.shape),
+        "low": np.asarray(space.low, dtype=float).tolist(),
+        "high": np.asarray(space.high, dtype=float).tolist(),
+    }
+
+
+def _expected_spaces(role: str, action_mode: str, m: int) -> dict:
+    from hri_games.envs.spaces import action_space, observation_space
+
+    return {
+        "observation": describe_space(observation_space(role, m)),
+        "action": describe_space(action_space(role, action_mode, m)),
+    }
+
+
+def _same(a: dict, b: dict) -> bool:
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+class CoTrainedAgent:
+    """An exported RLlib policy as a robot or human agent (module doc).
+
+    Args:
+        actor: the TorchScript module (float64 ``(N, n) -> (N, 2 * action_dim)``).
+        config: the checkpoint's JSON config.
+        dt: control period in s (default: the one it was trained at).
+        m: number of axes; the checkpoint's spaces must be those of this ``m``.
+    """
+
+    batched = True
+
+    def __init__(self, actor, config: dict, *, dt: float | None = None, m: int = 2) -> None:
+        self.actor, self.config = actor, config
+        self.role, self.action_mode = config["role"], config["action_mode"]
+        if config.get("distribution") not in DISTRIBUTIONS:
+            raise ValueError(
+                f"co-trained {self.role}: distribution must be one of {DISTRIBUTIONS}, got "
+                f"{config.get('distribution')!r}"
+            )
+        expected = _expected_spaces(self.role, self.action_mode, m)
+        found = config.get("spaces")
+        if found is None or not _same(expected, found):
+            raise ValueError(
+                f"co-trained {self.role} checkpoint was trained on other spaces: a {self.role} "
+                f"with m = {m} and action_mode {self.action_mode!r} expects {expected}, the "
+                f"checkpoint has {found}"
+            )
+        trained_dt = float(config["control_dt"])
+        self.dt = trained_dt if dt is None else float(dt)
+        self.m = m
+        self.scale = np.asarray(config["observation_scale"], dtype=np.float64)
+        self.action_transform = config.get("action_transform")
+        self.observation_size = len(self.scale)
+        self.stiffness = None  # N/m per axis, last commanded (stiffness-mode robots)
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None) -> None:
+        """New episode (the policy is feed-forward); ``seed`` seeds stochastic actions."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """SB3 protocol on one ``(n,)`` or a batch ``(N, n)`` of raw observations."""
+        import torch
+
+        obs = np.asarray(observation, dtype=np.float64)
+        n = self.observation_size
+        if obs.shape[-1:] != (n,) or obs.ndim not in (1, 2):
+            raise ValueError(
+                f"co-trained {self.role} expects observations of shape ({n},) or (N, {n}), "
+                f"got {obs.shape}"
+            )
+        if not np.all(np.isfinite(obs)):
+            raise ValueError(f"co-trained {self.role} got a non-finite observation: {obs}")
+        with torch.no_grad():
+            x = torch.as_tensor(np.atleast_2d(obs / self.scale), dtype=torch.float64)
+            inputs = self.actor(x).numpy()
+        mean, log_std = np.split(inputs, 2, axis=-1)
+        raw = (
+            mean
+            if deterministic
+            else mean + np.exp(log_std) * self._rng.standard_normal(mean.shape)
+        )
+        if self.config["distribution"] == "TorchSquashedGaussian":
+            raw = np.tanh(raw)  # the action space is Box(-1, 1): no rescaling
+        action = np.clip(raw, -1.0, 1.0)
+        action = action[0] if obs.ndim == 1 else action
+        action = apply_action_transform(action, self.action_transform)
+        if self.role == "robot" and self.action_mode == "stiffness" and obs.ndim == 1:
+            low, high = STIFFNESS_RANGE
+            self.stiffness = low + (np.clip(action, -1.0, 1.0) + 1.0) / 2.0 * (high - low)
+        return action, state
+
+    def __repr__(self) -> str:
+        return f"CoTrainedAgent({self.config.get('algo')}, role={self.role!r})"
+
+
+def _read(pt: Path, js: Path, role: str | None, dt, m) -> CoTrainedAgent:
+    import torch
+
+    for p in (pt, js):
+        if not p.is_file():
+            raise FileNotFoundError(f"co-trained checkpoint file {p} not found")
+    config = json.loads(js.read_text())
+    if role is not None and config.get("role") != role:
+        raise ValueError(f"checkpoint {js} is a {config.get('role')!r} policy, not a {role!r}")
+    actor = torch.jit.load(str(pt), map_location="cpu").eval()
+    return CoTrainedAgent(actor, config, dt=dt, m=m)
+
+
+def load(path: str | Path, role: str | None = None, *, dt: float | None = None, m: int = 2):
+    """An exported policy: ``path`` is a run folder (with ``role``) or ``<stem>[.pt|.json]``."""
+    path = Path(path)
+    if path.is_dir():
+        if role not in ("robot", "human"):
+            raise ValueError(f"{path} is a run folder: give role 'robot' or 'human', got {role!r}")
+        path = path / role
+    stem = path.with_suffix("") if path.suffix in (".pt", ".json") else path
+    return _read(stem.with_suffix(".pt"), stem.with_suffix(".json"), role, dt, m)
+
+
+def load_shipped(name: str, role: str, *, dt: float | None = None, m: int = 2):
+    """A shipped co-trained policy by registered name and role."""
+    if name not in SHIPPED:
+        raise ValueError(f"unknown shipped co-trained policy {name!r}; valid: {sorted(SHIPPED)}")
+    root = resources.files("hri_games.agents.checkpoints")
+    stem = f"{SHIPPED[name]}_{role}"
+    with (
+        resources.as_file(root / f"{stem}.pt") as pt,
+        resources.as_file(root / f"{stem}.json") as js,
+    ):
+        return _read(Path(pt), Path(js), role, dt, m)
+
+
+def _factory(role: str, name: str | None):
+    def make(*, path: str | None = None, dt: float | None = None, m: int = 2):
+        if name is None:
+            if path is None:
+                raise ValueError(f"cotrained {role}: give path= (an exported run folder or file)")
+            return load(path, role, dt=dt, m=m)
+        return load_shipped(name, role, dt=dt, m=m)
+
+    make.__name__ = f"make_{name or 'cotrained'}_{role}"
+    return make
+
+
+for _register, _role in ((register_robot, "robot"), (register_human, "human")):
+    _register("cotrained", _factory(_role, None))
+    for _name in SHIPPED:
+        _register(_name, _factory(_role, _name))
