@@ -15,6 +15,7 @@ another action mode) refuses to load, naming the spaces it expected and found.
 from __future__ import annotations
 
 import json
+import warnings
 from importlib import resources
 from pathlib import Path
 
@@ -139,7 +140,9 @@ def _read(pt: Path, js: Path, role: str | None, dt, m) -> CoTrainedAgent:
     config = json.loads(js.read_text())
     if role is not None and config.get("role") != role:
         raise ValueError(f"checkpoint {js} is a {config.get('role')!r} policy, not a {role!r}")
-    actor = torch.jit.load(str(pt), map_location="cpu").eval()
+    with warnings.catch_warnings():  # torch 2.13 deprecates TorchScript for torch.export, which
+        warnings.simplefilter("ignore", DeprecationWarning)  # cannot trace RLlib's RLModules yet
+        actor = torch.jit.load(str(pt), map_location="cpu").eval()
     return CoTrainedAgent(actor, config, dt=dt, m=m)
 
 

@@ -33,6 +33,7 @@ import copy
 import json
 import shlex
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -73,6 +74,11 @@ DEFAULT_HYPERPARAMS = {
         "critic_lr": 3e-4,
         "alpha_lr": 3e-4,
         "num_steps_sampled_before_learning_starts": 1000,
+        # The multi-agent buffer: the default single-agent one fails on multi-agent episodes.
+        "replay_buffer_config": {
+            "type": "MultiAgentEpisodeReplayBuffer",
+            "capacity": 100_000,
+        },
     },
 }
 
@@ -166,7 +172,8 @@ class _Actor:
                 return self.inner.forward_inference({"obs": obs})["action_dist_inputs"]
 
         actor = Actor(copy.deepcopy(module)).double().eval()
-        with torch.no_grad():
+        with torch.no_grad(), warnings.catch_warnings():  # see cotrained._read
+            warnings.simplefilter("ignore", DeprecationWarning)
             return torch.jit.trace(actor, torch.zeros(2, size, dtype=torch.float64))
 
 
@@ -196,7 +203,9 @@ def export_policy(algo_obj, role: str, run: dict, env: CoTrainingEnv, out: Path 
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         files[f"{role}.pt"] = out / f"{role}.pt"
-        torch.jit.save(actor, str(files[f"{role}.pt"]))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            torch.jit.save(actor, str(files[f"{role}.pt"]))
         files[f"{role}.json"] = out / f"{role}.json"
         files[f"{role}.json"].write_text(json.dumps(config, indent=2, sort_keys=True) + "\n")
     return CoTrainedAgent(actor, config), files
@@ -289,15 +298,18 @@ def train_ma(
     command: str = "",
 ) -> TrainMAResult:
     """Train ``learners`` with RLlib ``algo`` for ``iterations``; see the module docstring."""
+    import torch
     from tqdm.auto import tqdm
 
     from hri_games import _ray
 
+    # One torch thread: the networks are tiny, and threads on shared cores only contend
+    # (measured: a SAC update 10x slower with the default threads on a loaded 2-core machine).
+    torch.set_num_threads(1)
     learners = tuple(learners)
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
         raise ValueError(f"iterations must be a positive integer, got {iterations!r}")
-    _algo_config_check = algo in ALGORITHMS
-    if not _algo_config_check:
+    if algo not in ALGORITHMS:
         raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
     partner, population = _partner_spec(learners, partner, population)
     seed = int(np.random.SeedSequence().entropy % 2**31) if seed is None else int(seed)
@@ -348,6 +360,10 @@ def train_ma(
         files: dict[str, Path] = {}
         if out_path is not None:
             files["rllib"] = Path(algo_obj.save_to_path(str((out_path / "rllib").resolve())))
+        # The env runner's inference copies lag the learner by one update (off-policy SAC): sync.
+        algo_obj.env_runner_group.sync_weights(
+            from_worker_or_learner_group=algo_obj.learner_group, inference_only=True
+        )
         agents = {}
         for role in learners:
             agents[role], role_files = export_policy(algo_obj, role, run, probe, out_path)
@@ -413,7 +429,17 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=10, help="RLlib training iterations")
     p.add_argument("--seed", type=int, help="seed (default: fresh entropy, recorded)")
     p.add_argument("--termination-penalty", type=float, default=10.0)
-    p.add_argument("--eval-population", default="test", help="held-out humans for evaluation")
+    p.add_argument(
+        "--hyperparams",
+        default="{}",
+        metavar="JSON",
+        help='RLlib training() overrides, e.g. {"lr": 1e-4}',
+    )
+    p.add_argument(
+        "--eval-population",
+        default="test",
+        help="held-out humans the robot is evaluated with (none: no evaluation)",
+    )
     p.add_argument("--eval-episodes", type=int, default=3)
     p.add_argument("--out", metavar="DIR", help="output folder (default ./runs/train-ma-<seed>)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -421,6 +447,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 def _population_arg(value: str | None):
+    if value == "none":
+        return None
     if value is None or value in ("train", "test", "all"):
         return value
     return [v for v in value.split(",") if v]
@@ -430,8 +458,9 @@ def run(args: argparse.Namespace) -> int:
     """``hri-games train-ma``: train, print where the files are and the evaluation."""
     try:
         partner_kwargs = json.loads(args.partner_kwargs)
+        hyperparams = json.loads(args.hyperparams)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"--partner-kwargs must be a JSON object: {exc}") from exc
+        raise ValueError(f"--partner-kwargs and --hyperparams must be JSON objects: {exc}") from exc
     partner = None if args.partner is None else {"name": args.partner, "kwargs": partner_kwargs}
     seed = int(np.random.SeedSequence().entropy % 2**31) if args.seed is None else args.seed
     out = Path(args.out) if args.out else Path("runs") / f"train-ma-{seed}"
@@ -473,6 +502,7 @@ def run(args: argparse.Namespace) -> int:
         seed=seed,
         out=out,
         termination_penalty=args.termination_penalty,
+        hyperparams=hyperparams,
         eval_population=_population_arg(args.eval_population),
         eval_episodes=args.eval_episodes,
         progress=not args.quiet,

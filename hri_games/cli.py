@@ -1,4 +1,4 @@
-"""The ``hri-games`` command line: ``bench``, ``tables``, ``demo``, ``train`` and ``perf``.
+"""The ``hri-games`` command line: ``bench``, ``tables``, ``demo``, ``train(-ma)``, ``perf``.
 
 ``hri-games bench`` with no arguments runs the ``paper`` suite into ``./results/paper`` and
 prints the comparison tables, the paper-reproduction report's location and the figures'.
@@ -250,6 +250,16 @@ def _train(argv: list[str]) -> int:
     return int(entry(argv) or 0)
 
 
+def _train_ma(args) -> int:
+    from hri_games.agents import rllib_training
+
+    try:
+        return rllib_training.run(args)
+    except ValueError as exc:  # bad names, spaces, checkpoints: the message names them
+        print(f"hri-games train-ma: error: {exc}", file=sys.stderr)
+        return 2
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hri-games", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -265,6 +275,15 @@ def _parser() -> argparse.ArgumentParser:
         "train",
         help="train a learned agent (hri_games.agents.training; see hri-games train --help)",
         add_help=False,
+    )
+    from hri_games.agents import rllib_training
+
+    rllib_training.add_arguments(
+        sub.add_parser(
+            "train-ma",
+            help="co-train robot and human with RLlib (needs hri-games[rllib]; see --help)",
+            description=rllib_training.__doc__.split("\n")[0],
+        )
     )
     sub.add_parser(
         "perf",
@@ -285,16 +304,17 @@ def main(argv: list[str] | None = None) -> int:
         return int(perf.main(argv[1:]) or 0)
     parser = _parser()
     args = parser.parse_args(argv)
+    from hri_games._ray import RayMissingError
     from hri_games.benchmarks.executors import ExecutorError
     from hri_games.benchmarks.spec import SpecError
 
-    handlers = {"bench": _bench, "tables": _tables, "demo": _demo}
+    handlers = {"bench": _bench, "tables": _tables, "demo": _demo, "train-ma": _train_ma}
     if args.command not in handlers:
         parser.print_help()
         return 2
     try:
         return handlers[args.command](args)
-    except (SpecError, FileNotFoundError, ExecutorError) as exc:
+    except (SpecError, FileNotFoundError, ExecutorError, RayMissingError) as exc:
         print(f"hri-games {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

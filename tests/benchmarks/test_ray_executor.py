@@ -88,7 +88,7 @@ def ray_head(ray_tmp):
         ray.shutdown()
         os.killpg(head.pid, signal.SIGTERM)  # the head's own session: only what it started
         try:
-            head.wait(60)
+            head.wait(10)  # a graceful stop waits on idle workers for ~30 s
         except subprocess.TimeoutExpired:
             os.killpg(head.pid, signal.SIGKILL)
             head.wait(10)
