@@ -7,7 +7,8 @@ DIR`` on an existing folder). Files, under the run's folder:
   condition x metric with n, mean, IQM and their 95% intervals);
 - ``report.md``: the paper-reproduction report (suites with ``report = "paper"``);
 - ``figures/``: Fig. 2 and Fig. 3 layouts per backend (paper suite, first seed), bar charts of
-  headline metrics, and the robustness map (suites with ``report = "robustness"``).
+  headline metrics, the robustness map (suites with ``report = "robustness"``), the cross-play
+  heatmap (``report = "crossplay"``, with ``crossplay.md``: :mod:`hri_games.benchmarks.crossplay`).
 """
 
 from __future__ import annotations
@@ -116,6 +117,11 @@ def write_outputs(
     if report == "paper":
         files["report.md"] = out / "report.md"
         store.atomic_write_text(files["report.md"], paper_report(records, command=command))
+    if report == "crossplay":
+        from hri_games.benchmarks.crossplay import crossplay_markdown
+
+        files["crossplay.md"] = out / "crossplay.md"
+        store.atomic_write_text(files["crossplay.md"], crossplay_markdown(records, command=command))
     if figures and records:
         from hri_games.benchmarks.plots import metric_bars
 
@@ -133,6 +139,11 @@ def write_outputs(
             files.update(_paper_figures(out, records))
         if report == "robustness":
             files.update(_robustness_figures(out, records))
+        if report == "crossplay":
+            from hri_games.benchmarks.crossplay import heatmap
+
+            name = "crossplay_coordination_cost.png"
+            files[name] = heatmap(records, out / "figures" / name)
     return markdown, files
 
 

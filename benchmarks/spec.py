@@ -7,7 +7,7 @@ A spec (``benchmarks/suites/*.toml`` or any file given to ``hri-games bench --sp
     seeds = [0, 1, 2]          # required: every seed explicitly (a block may list its own)
     control_dt = 0.001         # s, the agents' control period (env control_dt)
     timeseries = true          # keep each cell's time series (.npz) for plots
-    report = "paper"           # optional: "paper" (reproduction report) or "robustness"
+    report = "paper"           # optional: "paper" (reproduction report), "robustness", "crossplay"
 
     [[cells]]                  # one block = the product of its lists
     scenario = ["case1", {base = "case2", label = "far", "intervention.target" = [0.7, 0.0]}]
@@ -67,7 +67,7 @@ _BLOCK_KEYS = {
     "control_dt",
     "seeds",
 }
-_REPORTS = ("paper", "robustness")
+_REPORTS = ("paper", "robustness", "crossplay")
 _GRID_PREFIXES = ("env", "robot", "human", "scenario")
 
 
