@@ -10,9 +10,10 @@ learners see and get, each a documented choice saved in the checkpoint's config:
   so that every entry is O(1) (positions in m and velocities in m/s already are);
 - the robot acts through ``action_transform`` (default: the log-stiffness scale of
   :func:`hri_games.agents.learned.apply_action_transform`, 10-3000 N/m);
-- rewards ``reward_scale * (-cost)``, and ``-termination_penalty`` on the step a safety limit
-  ends the episode: rewards are negative costs, so without the penalty ending the episode early
-  is the cheapest policy (measured: RLlib then collapses to 2-step episodes).
+- rewards ``reward_scale *`` the env's rewards, which include the env's ``termination_penalty``
+  on the step a safety limit ends the episode (rewards are negative costs: without the penalty
+  ending the episode early is the cheapest policy; measured: RLlib then collapses to 2-step
+  episodes).
 
 Seeding: ``reset(seed=s)`` reseeds the generator that draws the population member, the
 partner's seed and the env's seed; ``reset()`` continues it. Nothing here imports Ray.
@@ -38,12 +39,10 @@ DEFAULT_ACTION_TRANSFORM = {"name": "log_stiffness", "low": 10.0, "high": 3000.0
 
 
 def make_game(**kwargs) -> ParallelEnv:
-    """The project's CoAssembly ParallelEnv (the newest version this install has)."""
-    try:
-        from hri_games.envs import coassembly_v1 as coassembly
-    except ImportError:
-        from hri_games.envs import coassembly_v0 as coassembly
-    return coassembly.parallel_env(**kwargs)
+    """The project's CoAssembly ParallelEnv."""
+    from hri_games.envs import coassembly_v1
+
+    return coassembly_v1.parallel_env(**kwargs)
 
 
 def observation_scale(role: str, m: int = 2) -> np.ndarray:
@@ -70,7 +69,7 @@ class CoTrainingEnv(ParallelEnv):
             drawn per episode (:func:`hri_games.agents.zoo.zoo_members` builds them).
         env_kwargs: CoAssembly keyword arguments (backend, scenario, game, control_dt, ...).
         action_transform: the robot learner's action parametrisation (None: the env's).
-        reward_scale, termination_penalty: reward shaping (module doc).
+        reward_scale: rewards are the env's times this (module doc).
     """
 
     metadata: ClassVar[dict] = {"name": "hri_games_cotraining", "render_modes": [],
@@ -85,7 +84,6 @@ class CoTrainingEnv(ParallelEnv):
         env_kwargs: dict | None = None,
         action_transform: dict | None = DEFAULT_ACTION_TRANSFORM,
         reward_scale: float = 1.0,
-        termination_penalty: float = 0.0,
     ) -> None:
         learners = tuple(learners)
         if not learners or set(learners) - set(AGENTS) or len(set(learners)) != len(learners):
@@ -99,11 +97,8 @@ class CoTrainingEnv(ParallelEnv):
             raise ValueError("both agents learn (self-play): partner and population must be None")
         if not float(reward_scale) > 0:
             raise ValueError(f"reward_scale must be > 0, got {reward_scale!r}")
-        if not float(termination_penalty) >= 0:
-            raise ValueError(f"termination_penalty must be >= 0, got {termination_penalty!r}")
         self.learners, self.other = learners, (others[0] if others else None)
         self.reward_scale = float(reward_scale)
-        self.termination_penalty = float(termination_penalty)
         self.action_transform = action_transform if "robot" in learners else None
         kwargs = dict(env_kwargs or {})
         dt = kwargs.get("control_dt") or kwargs.get("physics_dt") or 1e-3
@@ -169,12 +164,7 @@ class CoTrainingEnv(ParallelEnv):
         if self.other is not None:
             joint[self.other], _ = self._partner.predict(self._partner_obs, deterministic=True)
         observations, rewards, terminations, truncations, infos = self.game.step(joint)
-        out_rewards = {}
-        for a in self.learners:
-            reward = self.reward_scale * rewards[a]
-            if terminations[a]:
-                reward -= self.termination_penalty
-            out_rewards[a] = reward
+        out_rewards = {a: self.reward_scale * rewards[a] for a in self.learners}
         if not self.game.agents:
             self.agents = []
         pick = lambda d: {a: d[a] for a in self.learners}  # noqa: E731

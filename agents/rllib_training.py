@@ -215,7 +215,12 @@ def play(robot, human, env_kwargs: dict, seed: int) -> dict[str, float]:
     """One deterministic episode of two project agents; both costs (integrated), steps, end."""
     from hri_games.agents.cotraining_env import make_game
 
-    kwargs = {**env_kwargs, "robot_action": robot.action_mode, "human_action": human.action_mode}
+    kwargs = {
+        **env_kwargs,
+        "robot_action": robot.action_mode,
+        "human_action": human.action_mode,
+        "termination_penalty": 0.0,
+    }  # the paper's cost; terminations are counted apart
     env = make_game(**kwargs)
     try:
         seeds = np.random.SeedSequence(seed).generate_state(3)
@@ -288,7 +293,7 @@ def train_ma(
     out: str | Path | None = None,
     hyperparams: dict | None = None,
     hidden=(64, 64),
-    termination_penalty: float = 10.0,
+    termination_penalty: float | str = "auto",
     reward_scale: float = 1.0,
     action_transform: dict | None = DEFAULT_ACTION_TRANSFORM,
     eval_population: str | list | None = "test",
@@ -313,7 +318,13 @@ def train_ma(
         raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
     partner, population = _partner_spec(learners, partner, population)
     seed = int(np.random.SeedSequence().entropy % 2**31) if seed is None else int(seed)
-    env_kwargs = {"control_dt": 0.01, "scenario": "case2", "randomize": True, **(env_kwargs or {})}
+    env_kwargs = {
+        "control_dt": 0.01,
+        "scenario": "case2",
+        "randomize": True,
+        "termination_penalty": termination_penalty,
+        **(env_kwargs or {}),
+    }
     hp = {**DEFAULT_HYPERPARAMS[algo], **(hyperparams or {})}
     env_config = {
         "learners": learners,
@@ -322,7 +333,6 @@ def train_ma(
         "env_kwargs": env_kwargs,
         "action_transform": action_transform,
         "reward_scale": reward_scale,
-        "termination_penalty": termination_penalty,
     }
     probe = CoTrainingEnv(**env_config)  # fails here, in the driver, on bad input
     eval_humans = None
@@ -428,7 +438,11 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--control-dt", type=float, default=0.01, help="control period (s)")
     p.add_argument("--iterations", type=int, default=10, help="RLlib training iterations")
     p.add_argument("--seed", type=int, help="seed (default: fresh entropy, recorded)")
-    p.add_argument("--termination-penalty", type=float, default=10.0)
+    p.add_argument(
+        "--termination-penalty",
+        default="auto",
+        help="the env's penalty of a safety stop: auto (its default) or a number",
+    )
     p.add_argument(
         "--hyperparams",
         default="{}",
@@ -444,6 +458,13 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output folder (default ./runs/train-ma-<seed>)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
+
+
+def _penalty(value: str) -> float | str:
+    try:
+        return value if value == "auto" else float(value)
+    except ValueError:
+        raise ValueError(f"--termination-penalty: 'auto' or a number, got {value!r}") from None
 
 
 def _population_arg(value: str | None):
@@ -501,7 +522,7 @@ def run(args: argparse.Namespace) -> int:
         iterations=args.iterations,
         seed=seed,
         out=out,
-        termination_penalty=args.termination_penalty,
+        termination_penalty=_penalty(args.termination_penalty),
         hyperparams=hyperparams,
         eval_population=_population_arg(args.eval_population),
         eval_episodes=args.eval_episodes,

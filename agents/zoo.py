@@ -20,13 +20,13 @@ HUMAN_ZOO: dict[str, tuple[str, dict]] = {
     "corrective_800": ("corrective", {"stiffness": 800.0}),
     "passive": ("passive", {"action_mode": "impedance"}),
     "corrective_150_noisy": ("corrective", {"stiffness": 150.0, "force_noise_std": 2.0}),
-    "corrective_1200": ("corrective", {"stiffness": 1200.0}),
+    "corrective_1000": ("corrective", {"stiffness": 1000.0}),
     "corrective_integral": ("corrective", {"stiffness": 400.0, "integral_gain": 200.0}),
 }
 
 SPLITS: dict[str, tuple[str, ...]] = {
     "train": ("corrective_300", "corrective_800", "passive"),
-    "test": ("corrective_150_noisy", "corrective_1200", "corrective_integral"),
+    "test": ("corrective_150_noisy", "corrective_1000", "corrective_integral"),
     "all": tuple(HUMAN_ZOO),
 }
 

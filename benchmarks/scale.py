@@ -65,9 +65,9 @@ def rllib_rates(steps: int = 2000) -> dict:
     from hri_games.agents.cotraining_env import CoTrainingEnv
     from hri_games.agents.zoo import zoo_members
 
+    env_kwargs = {"control_dt": 0.01, "scenario": "case2", "randomize": True}
     env_config = {"learners": ("robot",), "partner": None, "population": zoo_members("train"),
-                  "env_kwargs": {"control_dt": 0.01, "scenario": "case2", "randomize": True},
-                  "termination_penalty": 10.0}  # fmt: skip
+                  "env_kwargs": env_kwargs}  # fmt: skip
     env = CoTrainingEnv(**env_config)
     env.reset(seed=0)
     action = {"robot": np.zeros(2, np.float32)}

@@ -54,21 +54,6 @@ def test_population_draws_are_seeded_and_cover_the_split():
     assert set(SPLITS["train"]) | set(SPLITS["test"]) == set(HUMAN_ZOO)
 
 
-def test_termination_penalty_is_charged_on_the_terminating_step():
-    # A stiff robot held off its path by a stiff human: the force limit ends the episode.
-    env = CoTrainingEnv(learners=("robot", "human"), env_kwargs=ENV, termination_penalty=7.0,
-                        action_transform=None)  # fmt: skip
-    game = make_game(**ENV)
-    env.reset(seed=0)
-    game.reset(seed=int(np.random.default_rng(0).integers(2**31 - 1)))
-    act = {"robot": np.ones(2, np.float32), "human": np.ones(4, np.float32)}
-    while env.agents:
-        _, rewards, terms, _, _ = env.step(act)
-        _, ref, _, _, _ = game.step(act)
-    assert terms["robot"]
-    assert rewards["robot"] == pytest.approx(ref["robot"] - 7.0, abs=1e-12)
-
-
 def test_bad_input_names_the_argument():
     with pytest.raises(ValueError, match="unknown population member 'grandma'"):
         zoo_members(["corrective_300", "grandma"])

@@ -16,7 +16,7 @@ def _records():
     rng = np.random.default_rng(0)
     records = []
     for robot in ("stiff", "learned"):
-        for human in ("corrective_300", "passive", "corrective_1200"):
+        for human in ("corrective_300", "passive", "corrective_1000"):
             for seed in range(4):
                 records.append({"cell_id": f"{robot}-{human}-{seed}", "robot": robot,
                                 "human": human, "seed": seed,
@@ -27,16 +27,16 @@ def _records():
 def test_matrix_entries_are_the_means_and_held_out_is_the_test_split():
     records = _records()
     m = crossplay_matrix(records, METRICS[0])
-    assert m["held_out"] == ["corrective_1200"]
+    assert m["held_out"] == ["corrective_1000"]
     for (robot, human), row in m["cells"].items():
         values = [r["coordination_cost"] for r in records if (r["robot"], r["human"]) ==
                   (robot, human)]  # fmt: skip
         assert row["mean"] == np.mean(values) and row["mean_lo"] <= row["mean"] <= row["mean_hi"]
     train = [r["coordination_cost"] for r in records if r["robot"] == "stiff"
-             and r["human"] != "corrective_1200"]  # fmt: skip
+             and r["human"] != "corrective_1000"]  # fmt: skip
     assert m["pooled"][("stiff", "train humans")]["mean"] == np.mean(train)
     text = crossplay_markdown(records)
-    assert "corrective_1200 †" in text and "held-out humans" in text
+    assert "corrective_1000 †" in text and "held-out humans" in text
 
 
 def test_suite_humans_are_the_zoos(tmp_path):
@@ -49,7 +49,7 @@ def test_suite_humans_are_the_zoos(tmp_path):
 
 def test_crossplay_slice_writes_matrix_and_heatmap(tmp_path):
     suite = load_suite("crossplay").with_seeds([0, 1]).filter(
-        robots=["stiff", "compliant"], humans=["corrective_300", "corrective_1200"])  # fmt: skip
+        robots=["stiff", "compliant"], humans=["corrective_300", "corrective_1000"])  # fmt: skip
     result = run_suite(suite, tmp_path, progress=False)
     _, files = write_outputs(tmp_path, result.records, command="test", report="crossplay")
     text = files["crossplay.md"].read_text()
