@@ -444,6 +444,12 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="the env's penalty of a safety stop: auto (its default) or a number",
     )
     p.add_argument(
+        "--action-transform",
+        metavar="JSON",
+        default=json.dumps(DEFAULT_ACTION_TRANSFORM, sort_keys=True),
+        help="the robot's action parametrisation (null: the env's linear scale)",
+    )
+    p.add_argument(
         "--hyperparams",
         default="{}",
         metavar="JSON",
@@ -480,6 +486,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         partner_kwargs = json.loads(args.partner_kwargs)
         hyperparams = json.loads(args.hyperparams)
+        action_transform = json.loads(args.action_transform)
+        action_transform = json.loads(args.action_transform)
     except json.JSONDecodeError as exc:
         raise ValueError(f"--partner-kwargs and --hyperparams must be JSON objects: {exc}") from exc
     partner = None if args.partner is None else {"name": args.partner, "kwargs": partner_kwargs}
@@ -505,6 +513,14 @@ def run(args: argparse.Namespace) -> int:
         str(seed),
         "--termination-penalty",
         str(args.termination_penalty),
+        "--hyperparams",
+        args.hyperparams,
+        "--action-transform",
+        args.action_transform,
+        "--eval-population",
+        args.eval_population,
+        "--eval-episodes",
+        str(args.eval_episodes),
         "--out",
         str(out),
     ]
@@ -524,6 +540,7 @@ def run(args: argparse.Namespace) -> int:
         out=out,
         termination_penalty=_penalty(args.termination_penalty),
         hyperparams=hyperparams,
+        action_transform=action_transform,
         eval_population=_population_arg(args.eval_population),
         eval_episodes=args.eval_episodes,
         progress=not args.quiet,

@@ -5,7 +5,8 @@ A robot trained against a population (``hri-games train-ma --population train``)
 with humans it never met?), which the ``crossplay`` benchmark suite answers. The members differ
 in the parameters the corrective model exposes (arm stiffness ``K_h``, motor noise, integral
 action), all in impedance mode, the env's default human action, so one robot policy sees one
-action interface. ``passive`` never pulls (the robot alone tracks ``x_d``).
+action interface. (No passive human: in case 2 its intent moves while it never pulls, so its
+cost is the same for every robot and teaches nothing.)
 """
 
 from __future__ import annotations
@@ -18,14 +19,14 @@ __all__ = ["HUMAN_ZOO", "SPLITS", "zoo_members"]
 HUMAN_ZOO: dict[str, tuple[str, dict]] = {
     "corrective_300": ("corrective", {"stiffness": 300.0}),
     "corrective_800": ("corrective", {"stiffness": 800.0}),
-    "passive": ("passive", {"action_mode": "impedance"}),
+    "corrective_500_noisy": ("corrective", {"stiffness": 500.0, "force_noise_std": 1.0}),
     "corrective_150_noisy": ("corrective", {"stiffness": 150.0, "force_noise_std": 2.0}),
     "corrective_1000": ("corrective", {"stiffness": 1000.0}),
     "corrective_integral": ("corrective", {"stiffness": 400.0, "integral_gain": 200.0}),
 }
 
 SPLITS: dict[str, tuple[str, ...]] = {
-    "train": ("corrective_300", "corrective_800", "passive"),
+    "train": ("corrective_300", "corrective_800", "corrective_500_noisy"),
     "test": ("corrective_150_noisy", "corrective_1000", "corrective_integral"),
     "all": tuple(HUMAN_ZOO),
 }

@@ -137,3 +137,22 @@ def test_kuka_backend_steps_through_the_wrapper():
         assert np.isfinite(obs["robot"]).all() and rewards["robot"] <= 0
     finally:
         env.close()
+
+
+def test_shipped_cotrained_robot_beats_fixed_300_on_held_out_humans():
+    # The acceptance claim, re-checked on the shipped policy: mean bare coordination cost
+    # over the same 3 episodes (seeds) with each of the zoo's held-out humans. (Per episode it
+    # loses some: 3 of 5 won per human in the closing note's evaluation.)
+    from hri_games.agents.rllib_training import evaluate
+
+    robot = make_robot("ppo_cotrained")
+    assert robot.role == "robot" and robot.config["run"]["env_config"]["population"] == [
+        m for m in zoo_members("train")
+    ]
+    env_kwargs = {**ENV, "randomize": True}
+    ours = evaluate(robot, zoo_members("test"), env_kwargs, episodes=3, seed=0)
+    fixed = evaluate(make_robot("fixed_impedance", stiffness=300.0, dt=0.01),
+                     zoo_members("test"), env_kwargs, episodes=3, seed=0)  # fmt: skip
+    for label in SPLITS["test"]:
+        assert ours[label]["terminated"] == 0
+        assert ours[label]["robot_cost"] < fixed[label]["robot_cost"]
