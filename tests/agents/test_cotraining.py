@@ -142,13 +142,14 @@ def test_kuka_backend_steps_through_the_wrapper():
 def test_shipped_cotrained_robot_beats_fixed_300_on_held_out_humans():
     # The acceptance claim, re-checked on the shipped policy: mean bare coordination cost
     # over the same 3 episodes (seeds) with each of the zoo's held-out humans. (Per episode it
-    # loses some: 3 of 5 won per human in the closing note's evaluation.)
+    # may lose some.) The robot never met these humans: it was co-trained with a learning human.
     from hri_games.agents.rllib_training import evaluate
 
     robot = make_robot("ppo_cotrained")
-    assert robot.role == "robot" and robot.config["run"]["env_config"]["population"] == [
-        m for m in zoo_members("train")
-    ]
+    human = make_human("ppo_cotrained")
+    assert (robot.role, human.role) == ("robot", "human")
+    assert robot.config["run"] == human.config["run"]  # one co-training run, both learning
+    assert robot.config["run"]["env_config"]["learners"] == ["robot", "human"]
     env_kwargs = {**ENV, "randomize": True}
     ours = evaluate(robot, zoo_members("test"), env_kwargs, episodes=3, seed=0)
     fixed = evaluate(make_robot("fixed_impedance", stiffness=300.0, dt=0.01),

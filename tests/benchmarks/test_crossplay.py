@@ -42,9 +42,10 @@ def test_matrix_entries_are_the_means_and_held_out_is_the_test_split():
 def test_suite_humans_are_the_zoos(tmp_path):
     suite = load_suite("crossplay")
     for cell in suite.cells:
-        name, kwargs = HUMAN_ZOO[cell.human]
-        assert (cell.human_name, cell.human_kwargs) == (name, kwargs)
-    assert {c.human for c in suite.cells} == set(SPLITS["all"])
+        if cell.human in HUMAN_ZOO:
+            name, kwargs = HUMAN_ZOO[cell.human]
+            assert (cell.human_name, cell.human_kwargs) == (name, kwargs)
+    assert {c.human for c in suite.cells} == {*SPLITS["all"], "ppo_human", "ppo_cotrained"}
 
 
 def test_crossplay_slice_writes_matrix_and_heatmap(tmp_path):
