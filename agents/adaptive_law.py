@@ -2,56 +2,75 @@
 
 :class:`AdaptiveLaw` holds the controller's memory (critic weights ``W`` and cost weights
 ``theta``) and runs one control step in plain Python floats, one axis at a time: with m = 2 and
-l = 10 the arrays are so small that numpy's per-call overhead would dominate (DESIGN.md target:
-<= 20 us per step). :class:`AdaptiveConfig` names every reading of the paper that NOTES.md lists
-as ambiguous; its defaults are the literal reading, :meth:`AdaptiveConfig.robust` the stabilised
-variant. The equations, line by line, are mapped in :mod:`hri_games.agents.adaptive`.
+l = 10 the arrays are so small that numpy's per-call overhead would dominate (the perf suite's
+target: <= 20 us per step, :mod:`hri_games.benchmarks.perf`). :class:`AdaptiveConfig` names every
+reading of the paper that docs/paper_notes.md lists as ambiguous; its defaults are the literal
+reading, :meth:`AdaptiveConfig.robust` the stabilised variant. The equations, line by line, are
+mapped in :mod:`hri_games.agents.adaptive`.
 
 :func:`fast_loop_jacobian` linearises the fast loop (cost weight ``R1_hat`` <-> velocity) of one
 axis about a quasi-static operating point, through this very code, and
-:func:`literal_fast_eigenvalue` is the closed form of NOTES.md ("Known fragility").
+:func:`literal_fast_eigenvalue` is the closed form of docs/paper_notes.md ("Known fragility").
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from hri_games._validation import check_positive_scalar
+from hri_games.cost import QuadraticCost
+from hri_games.model import ImpedanceModel
 
-__all__ = ["AdaptiveConfig", "AdaptiveLaw", "fast_loop_jacobian", "literal_fast_eigenvalue"]
+# One axis of the paper's Section IV-A model and weights (the defaults of the analyses below).
+_PAPER_MODEL = ImpedanceModel.paper(1)
+_PAPER_COST = QuadraticCost.paper(1)
+_PAPER_MASS = float(_PAPER_MODEL.mass[0, 0])
+_PAPER_DAMPING = float(_PAPER_MODEL.damping[0, 0])
+_PAPER_R1 = float(_PAPER_COST.R1[0, 0])
+
+__all__ = [
+    "RENAMED_OPTIONS",
+    "AdaptiveConfig",
+    "AdaptiveLaw",
+    "fast_loop_jacobian",
+    "literal_fast_eigenvalue",
+    "renamed_options",
+]
 
 _CHOICES = {
     "theta_update": ("b2_pinv", "grad_pinv"),
     "coupling": ("summed", "per_axis"),
-    "parametrisation": ("linear", "log"),
+    "parametrization": ("linear", "log"),
     "projection": ("none", "box"),
     "driver": ("acceleration", "force_error"),
-    "critic_normalisation": ("none", "vamvoudakis"),
+    "critic_normalization": ("none", "vamvoudakis"),
 }
 
 
 @dataclass(frozen=True)
 class AdaptiveConfig:
-    """Parameters (Section IV-A) and the named readings of NOTES.md; defaults are literal.
+    """Parameters (Section IV-A) and the named readings of docs/paper_notes.md; defaults are
+    literal.
 
     Args:
-        nodes: ``l``, number of Gaussian nodes (10). All centres coincide (NOTES item 3), so only
-            ``sum(W)`` acts; l is kept for fidelity.
+        nodes: ``l``, number of Gaussian nodes (10). All centres coincide (docs/paper_notes.md, item
+            3), so only ``sum(W)`` acts; l is kept for fidelity.
         width: ``eta``, Gaussian width (100).
         gain: ``k`` of the centres ``mu_i`` and of (42) (10).
         initial_critic: ``W(0)``, a scalar (times ``1_l``) or ``l`` values (9e-4).
         alpha, beta: learning rate of (21)/(31) and leakage of (31) (1e-3, 1e-5).
-        theta_update: (31) form, NOTES item 4: ``"b2_pinv"`` (second form, ``B2^+ z'``, default)
-            or ``"grad_pinv"`` (first form, ``(grad S B2)^+ sigma``).
-        coupling: NOTES item 5: ``"summed"`` (literal: one scalar over all axes drives every
-            weight) or ``"per_axis"`` (axis j's scalar drives only axis j's weights).
-        parametrisation: NOTES item 6: ``"linear"`` (literal) or ``"log"`` (Euler on
+        theta_update: (31) form, docs/paper_notes.md, item 4: ``"b2_pinv"`` (second form, ``B2^+
+            z'``, default) or ``"grad_pinv"`` (first form, ``(grad S B2)^+ sigma``).
+        coupling: docs/paper_notes.md, item 5: ``"summed"`` (literal: one scalar over all axes
+            drives every weight) or ``"per_axis"`` (axis j's scalar drives only axis j's weights).
+        parametrization: docs/paper_notes.md, item 6: ``"linear"`` (literal) or ``"log"`` (Euler on
             ``ln theta``, keeps every weight positive; the same ODE).
-        projection: NOTES item 6: ``"none"`` (literal) or ``"box"``: ``theta`` and ``W`` clipped
-            to ``[w0 / box_ratio, w0 * box_ratio]`` of their initial values.
+        projection: docs/paper_notes.md, item 6: ``"none"`` (literal) or ``"box"``: ``theta`` and
+            ``W`` clipped to ``[w0 / box_ratio, w0 * box_ratio]`` of their initial values.
         box_ratio: half-width of the box, a factor > 1 (10).
         driver: the scalar that multiplies ``Y`` in (31): ``"acceleration"`` (literal,
             ``(R2_hat f_tilde)' B2^+ z'``) or ``"force_error"`` (robust deviation: minus the
@@ -60,7 +79,7 @@ class AdaptiveConfig:
             :mod:`hri_games.agents.adaptive`).
         error_filter_hz: cut-off of the first-order low-pass on ``f_tilde`` (force_error driver).
         force_error_scale: ``F`` in N, where the force_error driver saturates.
-        critic_normalisation: ``"none"`` (literal (21)) or ``"vamvoudakis"``: (21) divided by
+        critic_normalization: ``"none"`` (literal (21)) or ``"vamvoudakis"``: (21) divided by
             ``(1 + sigma' sigma)^2`` as in the paper's reference [18].
     """
 
@@ -72,13 +91,13 @@ class AdaptiveConfig:
     beta: float = 1e-5
     theta_update: str = "b2_pinv"
     coupling: str = "summed"
-    parametrisation: str = "linear"
+    parametrization: str = "linear"
     projection: str = "none"
     box_ratio: float = 10.0
     driver: str = "acceleration"
     error_filter_hz: float = 2.0
     force_error_scale: float = 0.4
-    critic_normalisation: str = "none"
+    critic_normalization: str = "none"
 
     def __post_init__(self) -> None:
         for name, valid in _CHOICES.items():
@@ -108,18 +127,56 @@ class AdaptiveConfig:
     @classmethod
     def literal(cls, **changes) -> AdaptiveConfig:
         """Exactly Sections III-B and IV (the defaults)."""
-        return cls(**changes)
+        return cls(**renamed_options(changes))
 
     @classmethod
     def robust(cls, **changes) -> AdaptiveConfig:
         """The stabilised variant: force-error driver, log weights in a box, normalised critic."""
         preset = dict(
             driver="force_error",
-            parametrisation="log",
+            parametrization="log",
             projection="box",
-            critic_normalisation="vamvoudakis",
+            critic_normalization="vamvoudakis",
         )
-        return cls(**{**preset, **changes})
+        return cls(**{**preset, **renamed_options(changes)})
+
+    @property
+    def parametrisation(self) -> str:
+        """Deprecated spelling of :attr:`parametrization`."""
+        _warn_renamed("parametrisation")
+        return self.parametrization
+
+    @property
+    def critic_normalisation(self) -> str:
+        """Deprecated spelling of :attr:`critic_normalization`."""
+        _warn_renamed("critic_normalisation")
+        return self.critic_normalization
+
+
+# Old (British) spelling -> the option's name; the old names still work, with a warning.
+RENAMED_OPTIONS = {
+    "parametrisation": "parametrization",
+    "critic_normalisation": "critic_normalization",
+}
+
+
+def _warn_renamed(old: str) -> None:
+    warnings.warn(
+        f"option {old!r} is deprecated: use {RENAMED_OPTIONS[old]!r}",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+
+
+def renamed_options(options: dict) -> dict:
+    """``options`` with deprecated names replaced by the current ones (DeprecationWarning)."""
+    out = {}
+    for name, value in options.items():
+        if name in RENAMED_OPTIONS:
+            _warn_renamed(name)
+            name = RENAMED_OPTIONS[name]
+        out[name] = value
+    return out
 
 
 class AdaptiveLaw:
@@ -143,8 +200,8 @@ class AdaptiveLaw:
         self._theta0 = [float(v) for v in theta0]
         if len(self._theta0) != 4 * m or len(self._damping) != m:
             raise ValueError(f"theta0 must have 4m = {4 * m} and damping m = {m} entries")
-        if config.parametrisation == "log" and min(self._theta0) <= 0.0:
-            raise ValueError(f"parametrisation='log' needs positive cost weights, got {theta0}")
+        if config.parametrization == "log" and min(self._theta0) <= 0.0:
+            raise ValueError(f"parametrization='log' needs positive cost weights, got {theta0}")
         self._W0 = config.critic_init_vector()
         self._dt = float(dt)
         self._spread = (1.0 + config.gain**2) / config.width**2  # |z - mu|^2 = (1 + k^2)|e|^2
@@ -165,9 +222,9 @@ class AdaptiveLaw:
         self._force_error = config.driver == "force_error"
         self._b2_form = config.theta_update == "b2_pinv"
         self._summed = config.coupling == "summed"
-        self._log = config.parametrisation == "log"
+        self._log = config.parametrization == "log"
         self._use_box = config.projection == "box"
-        self._normalise = config.critic_normalisation == "vamvoudakis"
+        self._normalise = config.critic_normalization == "vamvoudakis"
         self.reset()
 
     def reset(self) -> None:
@@ -281,9 +338,10 @@ def _ratio(num: float, den: float) -> float:
 
 
 def literal_fast_eigenvalue(
-    *, u, f_tilde, R1, R2, alpha=1e-3, mass=3e-3, damping=10.0, human_damping=0.0
+    *, u, f_tilde, R1, R2, alpha=1e-3, mass=_PAPER_MASS, damping=_PAPER_DAMPING, human_damping=0.0
 ) -> float:
-    """NOTES.md's fast eigenvalue of one axis of the literal law (b2_pinv, quasi-static point).
+    """The fast eigenvalue (docs/paper_notes.md, "Known fragility") of one axis of the literal law
+    (b2_pinv, quasi-static point).
 
     Linearising ``R1_hat' = -2 alpha u^2 R2_hat f_tilde a`` (31) with ``a = u + f - C_d x'`` and
     ``M_d x'' = a``, ``u = K(R1_hat) (x_d - x)``, ``f = f_0 - D_h x'`` about ``a = 0``, the
@@ -300,9 +358,9 @@ def fast_loop_jacobian(
     error: float,
     human_force: float,
     human_damping: float = 0.0,
-    R1: float = 1e-5,
-    mass: float = 3e-3,
-    damping: float = 10.0,
+    R1: float = _PAPER_R1,
+    mass: float = _PAPER_MASS,
+    damping: float = _PAPER_DAMPING,
     h: float = 1e-7,
 ) -> tuple[np.ndarray, dict]:
     """Jacobian of one axis's fast loop at its quasi-static point, through :class:`AdaptiveLaw`.
@@ -320,14 +378,15 @@ def fast_loop_jacobian(
     Returns:
         ``(J, point)``: the Jacobian and the operating point (u, f_tilde, x', ...).
     """
-    theta0 = [100.0, 1.0, R1, 3e-4]
+    Q1, Q2, _, R2 = _PAPER_COST.to_theta()  # the paper's weights, R1 at the operating point
+    theta0 = [Q1, Q2, R1, R2]
     law = AdaptiveLaw(config, [mass], [damping], theta0, h, ("force", math.inf))
     x, xd = float(error), 0.0
     c = law._c_eta * math.exp(-law._spread * error * error) * sum(law.W)
     u = -c / (R1 * mass) * error
     v_star = (u + human_force) / (damping + human_damping)
     f_star = human_force - human_damping * v_star
-    f_tilde = -c / (3e-4 * mass) * error - f_star
+    f_tilde = -c / (R2 * mass) * error - f_star
     filtered = config.driver == "force_error"
     state0 = np.array([math.log(R1), v_star] + ([f_tilde] if filtered else []))
 

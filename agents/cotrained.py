@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from hri_games.agents.base import register_human, register_robot
 from hri_games.agents.learned import apply_action_transform
 from hri_games.interface import STIFFNESS_RANGE
 
-__all__ = ["DISTRIBUTIONS", "SHIPPED", "CoTrainedAgent", "describe_space", "load", "load_shipped"]
+__all__ = ["DISTRIBUTIONS", "SHIPPED", "CoTrainedAgent", "cotrained_factory", "describe_space",
+           "load", "load_shipped"]  # fmt: skip
 
 DISTRIBUTIONS = ("TorchDiagGaussian", "TorchSquashedGaussian")
 SHIPPED = {"ppo_cotrained": "ppo_cotrained"}  # name -> stem: <stem>_<role>.{pt,json}
@@ -170,19 +170,18 @@ def load_shipped(name: str, role: str, *, dt: float | None = None, m: int = 2):
         return _read(Path(pt), Path(js), role, dt, m)
 
 
-def _factory(role: str, name: str | None):
+def cotrained_factory(role: str, name: str | None = None):
+    """The registry's factory: ``name`` a shipped policy, ``None`` any by ``path=``."""
+
     def make(*, path: str | None = None, dt: float | None = None, m: int = 2):
         if name is None:
             if path is None:
                 raise ValueError(f"cotrained {role}: give path= (an exported run folder or file)")
             return load(path, role, dt=dt, m=m)
+        if path is not None:
+            raise ValueError(f"{name} {role} is a shipped policy: it takes no path, got {path!r}")
         return load_shipped(name, role, dt=dt, m=m)
 
-    make.__name__ = f"make_{name or 'cotrained'}_{role}"
+    make.__name__ = make.__qualname__ = f"make_{name or 'cotrained'}_{role}"
+    make.__doc__ = f"The co-trained {role} ({name or 'by path'}) as an agent (see load)."
     return make
-
-
-for _register, _role in ((register_robot, "robot"), (register_human, "human")):
-    _register("cotrained", _factory(_role, None))
-    for _name in SHIPPED:
-        _register(_name, _factory(_role, _name))

@@ -27,8 +27,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from hri_games.agents.base import make_human, make_robot
 from hri_games.agents.learned import apply_action_transform
+from hri_games.agents.registry import make_human, make_robot
 from hri_games.interface import MAX_HUMAN_FORCE, ObservationLayout
 
 __all__ = ["AGENTS", "DEFAULT_ACTION_TRANSFORM", "CoTrainingEnv", "make_game", "observation_scale"]

@@ -2,8 +2,8 @@
 
 The human plays around its own target ``x_h`` on the error state ``s = [x - x_h; x']`` of
 :func:`hri_games.games.coassembly_game` with its TRUE weights (cost (5) with ``e = x - x_h``).
-Its gain is designed for the SAMPLED system it acts on (DESIGN.md, sampled-data caution): the
-exact discretisation of the game at the agent's ``dt`` (:func:`hri_games.games.
+Its gain is designed for the SAMPLED system it acts on (docs/paper_notes.md, "Sampled-data
+caution"): the exact discretisation of the game at the agent's ``dt`` (:func:`hri_games.games.
 discretize_lq_game`: ZOH dynamics, cost integrated exactly). A continuous-time gain fed back
 every 1 ms is unstable here (the robot-human Nash pair of the paper's weights: spectral radius
 about 30; see the tests).
@@ -33,7 +33,8 @@ import numpy as np
 from scipy.linalg import block_diag
 
 from hri_games import games
-from hri_games.agents.humans import HumanModel, _axis_values
+from hri_games._validation import per_axis
+from hri_games.agents.humans import HumanModel
 from hri_games.cost import QuadraticCost
 from hri_games.model import ImpedanceModel
 
@@ -45,7 +46,7 @@ _SOLUTIONS = ("nash", "best_response")
 def _check_cost(cost, name: str, m: int) -> QuadraticCost:
     """A QuadraticCost for ``m`` axes; ``None`` is the paper's (per axis, Section IV-A)."""
     if cost is None:
-        return QuadraticCost(Q1=100.0, Q2=1.0, R1=1e-5, R2=3e-4, m=m)
+        return QuadraticCost.paper(m)
     if not isinstance(cost, QuadraticCost):
         raise TypeError(f"{name} must be a QuadraticCost, got {type(cost).__name__}")
     if cost.m != m:
@@ -94,10 +95,10 @@ class LQOptimalHuman(HumanModel):
         if solution not in _SOLUTIONS:
             raise ValueError(f"solution must be one of {_SOLUTIONS}, got {solution!r}")
         self.solution = solution
-        self.model = ImpedanceModel(mass=3e-3, damping=10.0, m=self.m) if model is None else model
+        self.model = ImpedanceModel.paper(self.m) if model is None else model
         if not isinstance(self.model, ImpedanceModel) or self.model.m != self.m:
             raise ValueError(f"model must be an ImpedanceModel with m = {self.m}, got {model!r}")
-        self.force_noise_std = _axis_values(force_noise_std, "force_noise_std", self.m)
+        self.force_noise_std = per_axis(force_noise_std, "force_noise_std", self.m)
         if solution == "nash":
             self.robot_stiffness = None
             self._design_nash(
@@ -109,7 +110,7 @@ class LQOptimalHuman(HumanModel):
                     "robot_cost is used by solution='nash' only; got one with "
                     "solution='best_response'"
                 )
-            self.robot_stiffness = _axis_values(robot_stiffness, "robot_stiffness", self.m)
+            self.robot_stiffness = per_axis(robot_stiffness, "robot_stiffness", self.m)
             self._design_best_response()
 
     @property

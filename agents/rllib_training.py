@@ -249,7 +249,7 @@ def play(robot, human, env_kwargs: dict, seed: int) -> dict[str, float]:
 
 def evaluate(robot, humans: list[dict], env_kwargs: dict, episodes: int, seed: int) -> dict:
     """Mean costs of ``robot`` with each human member over ``episodes`` seeded episodes."""
-    from hri_games.agents.base import make_human
+    from hri_games.agents.registry import make_human
 
     dt = env_kwargs.get("control_dt", 1e-3)
     out = {}
@@ -383,7 +383,7 @@ def train_ma(
         probe.close()
         if started:
             ray.shutdown()
-    from hri_games.agents.training import provenance
+    from hri_games.provenance import provenance
 
     evaluations = {}
     if eval_humans is not None:

@@ -1,6 +1,6 @@
 """The benchmark: a grid of episodes, tidy records, metrics, comparison tables, report, figures.
 
-``hri-games bench`` (:mod:`hri_games.cli`) is the front door; in Python::
+``hri-games bench`` (:mod:`hri_games.benchmarks.cli`) is the front door; in Python::
 
     from hri_games.benchmarks.spec import load_suite
     from hri_games.benchmarks.runner import run_suite
@@ -18,5 +18,5 @@ Modules:
   resumable; :mod:`.store`: atomic files and provenance.
 - :mod:`.series`, :mod:`.metrics`, :mod:`.agent_metrics`: time series and per-episode metrics.
 - :mod:`.tables`, :mod:`.report`, :mod:`.plots`, :mod:`.outputs`: aggregation and presentation.
-- :mod:`.perf`: the performance suite (DESIGN.md targets).
+- :mod:`.perf`: the performance suite (speed and memory against same-run references).
 """

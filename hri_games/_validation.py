@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hri_games.errors import NonFiniteError
+
 __all__ = [
     "as_matrix",
     "as_vector",
@@ -31,8 +33,18 @@ def as_vector(value, name: str, size: int | None = None) -> np.ndarray:
     if size is not None and arr.shape[0] != size:
         raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr}")
+        raise NonFiniteError(f"{name} must be finite, got {arr}")
     return arr
+
+
+def per_axis(value, name: str, m: int, *, low: float = 0.0, high: float = np.inf) -> np.ndarray:
+    """A per-axis parameter: a scalar (every axis) or ``(m,)``, as a fresh finite ``(m,)`` float
+    array within ``[low, high]``."""
+    arr = np.asarray(value, dtype=float)
+    arr = as_vector(np.full(m, float(arr)) if arr.ndim == 0 else arr, name, m)
+    if np.any(arr < low) or np.any(arr > high):
+        raise ValueError(f"{name} must lie in [{low}, {high}] on every axis, got {value!r}")
+    return arr.copy()
 
 
 def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
@@ -50,7 +62,7 @@ def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = No
                     f"{name} must have shape {expected}, got {arr.shape} (axis {axis})"
                 )
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite (no NaN or inf)")
+        raise NonFiniteError(f"{name} must be finite (no NaN or inf)")
     return arr
 
 

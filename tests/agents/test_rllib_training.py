@@ -49,7 +49,7 @@ def ray_session():
 @pytest.fixture(scope="module")
 def selfplay_run(ray_session, tmp_path_factory):
     """``hri-games train-ma`` co-training both agents for one iteration."""
-    from hri_games.cli import main
+    from hri_games.benchmarks.cli import main
 
     out = tmp_path_factory.mktemp("selfplay")
     argv = ["train-ma", "--train", "robot", "human", "--iterations", "1", "--seed", "5",

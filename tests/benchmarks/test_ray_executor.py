@@ -204,7 +204,7 @@ def test_an_unreachable_cluster_is_a_clear_error(tmp_path):
 
 @needs_ray
 def test_the_cli_reports_an_unreachable_cluster(tmp_path, capsys):
-    from hri_games.cli import main
+    from hri_games.benchmarks.cli import main
 
     port = _closed_port()
     argv = ["bench", "--suite", "smoke", "--address", f"127.0.0.1:{port}", "--out",
