@@ -5,7 +5,7 @@ adds ``crossplay.md`` and ``figures/crossplay_<metric>.png``: rows are robots, c
 each entry the metric's mean over seeds with its 95% percentile-bootstrap interval
 (:func:`hri_games.benchmarks.tables.summarize`, ``scipy.stats.bootstrap``). Humans of the zoo's
 ``test`` split (:mod:`hri_games.agents.zoo`) are marked held out; two pooled columns give each
-robot's mean over the training humans and over the held-out ones (bootstrap stratified by
+robot's mean over the other humans and over the held-out ones (bootstrap stratified by
 human), the zero-shot question. Where both policies are linear the records carry the exact
 exploitability, tabulated next to the cost.
 """
@@ -36,7 +36,7 @@ def crossplay_matrix(records: Sequence[dict], metric: MetricSpec) -> dict:
     rows = summarize(records, [metric], ["robot", "human"])
     held_out = [h for h in _ordered(records, "human") if h in SPLITS["test"]]
     pooled = {}
-    for split, keep in (("train humans", False), ("held-out humans", True)):
+    for split, keep in (("not held out", False), ("held-out humans", True)):
         members = [r for r in records if (str(r["human"]) in held_out) == keep]
         if members:
             for row in summarize(members, [metric], ["robot"], strata=["human"]):
@@ -73,7 +73,7 @@ def crossplay_markdown(records: Sequence[dict], *, command: str = "") -> str:
         if not any(math.isfinite(r["mean"]) for r in m["cells"].values()):
             continue
         heads = [f"{h} †" if h in m["held_out"] else h for h in m["humans"]]
-        pooled = [s for s in ("train humans", "held-out humans") if any(
+        pooled = [s for s in ("not held out", "held-out humans") if any(
             k[1] == s for k in m["pooled"])]  # fmt: skip
         out += [f"## {metric.label}", ""]
         out.append("| robot | " + " | ".join(heads + pooled) + " |")
@@ -115,7 +115,9 @@ def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METR
                 label = f"{row['mean']:.3g}"
                 if math.isfinite(row["mean_lo"]) and row["n"] > 1:
                     label += f"\n[{row['mean_lo']:.3g}, {row['mean_hi']:.3g}]"
-                ax.text(j, i, label, ha="center", va="center", fontsize=7, color="w")
+                light = image.norm(row["mean"]) < 0.5  # viridis_r: low values are light
+                ax.text(j, i, label, ha="center", va="center", fontsize=7,
+                        color="k" if light else "w")  # fmt: skip
     ax.set_title(f"Cross-play: {metric.label}; † held-out humans; 95% bootstrap intervals")
     fig.tight_layout()
     path = Path(path)

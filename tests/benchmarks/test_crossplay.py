@@ -34,7 +34,7 @@ def test_matrix_entries_are_the_means_and_held_out_is_the_test_split():
         assert row["mean"] == np.mean(values) and row["mean_lo"] <= row["mean"] <= row["mean_hi"]
     train = [r["coordination_cost"] for r in records if r["robot"] == "stiff"
              and r["human"] != "corrective_1000"]  # fmt: skip
-    assert m["pooled"][("stiff", "train humans")]["mean"] == np.mean(train)
+    assert m["pooled"][("stiff", "not held out")]["mean"] == np.mean(train)
     text = crossplay_markdown(records)
     assert "corrective_1000 †" in text and "held-out humans" in text
 
