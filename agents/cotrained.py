@@ -6,7 +6,8 @@ from the scaled observation to the action distribution's inputs, needing only to
 observation scale, the action transform, the distribution, the run's config and provenance).
 :func:`load` reads the pair by path; ``make_robot("ppo_cotrained")`` / ``make_human(
 "ppo_cotrained")`` load the small shipped pair of ``hri_games/agents/checkpoints/``;
-``make_robot("cotrained", path=...)`` any exported one by path (so suites can name them).
+:func:`load` (or ``{"name": "cotrained", "kwargs": {"path": ...}}`` as a co-training partner)
+any exported one by path.
 
 A checkpoint whose spaces differ from those of the env the agent is built for (another ``m``,
 another action mode) refuses to load, naming the spaces it expected and found.
@@ -21,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hri_games.agents.base import Agent
 from hri_games.agents.learned import apply_action_transform
 from hri_games.interface import STIFFNESS_RANGE
 
@@ -53,7 +55,7 @@ def _same(a: dict, b: dict) -> bool:
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
-class CoTrainedAgent:
+class CoTrainedAgent(Agent):
     """An exported RLlib policy as a robot or human agent (module doc).
 
     Args:
@@ -66,6 +68,7 @@ class CoTrainedAgent:
     batched = True
 
     def __init__(self, actor, config: dict, *, dt: float | None = None, m: int = 2) -> None:
+        super().__init__(m=m)
         self.actor, self.config = actor, config
         self.role, self.action_mode = config["role"], config["action_mode"]
         if config.get("distribution") not in DISTRIBUTIONS:
@@ -86,7 +89,6 @@ class CoTrainedAgent:
         self.m = m
         self.scale = np.asarray(config["observation_scale"], dtype=np.float64)
         self.action_transform = config.get("action_transform")
-        self.observation_size = len(self.scale)
         self.stiffness = None  # N/m per axis, last commanded (stiffness-mode robots)
         self._rng = np.random.default_rng()
 
@@ -96,36 +98,29 @@ class CoTrainedAgent:
             self._rng = np.random.default_rng(seed)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        """SB3 protocol on one ``(n,)`` or a batch ``(N, n)`` of raw observations."""
+        """SB3 protocol on one ``(n,)`` or a batch ``(N, n)`` of raw observations (validated by
+        :class:`~hri_games.agents.base.Agent`)."""
         import torch
 
-        obs = np.asarray(observation, dtype=np.float64)
-        n = self.observation_size
-        if obs.shape[-1:] != (n,) or obs.ndim not in (1, 2):
-            raise ValueError(
-                f"co-trained {self.role} expects observations of shape ({n},) or (N, {n}), "
-                f"got {obs.shape}"
-            )
-        if not np.all(np.isfinite(obs)):
-            raise ValueError(f"co-trained {self.role} got a non-finite observation: {obs}")
+        batch, single = self._check_observation(observation)
         with torch.no_grad():
-            x = torch.as_tensor(np.atleast_2d(obs / self.scale), dtype=torch.float64)
+            x = torch.as_tensor(batch / self.scale, dtype=torch.float64)
             inputs = self.actor(x).numpy()
         mean, log_std = np.split(inputs, 2, axis=-1)
-        raw = (
-            mean
-            if deterministic
-            else mean + np.exp(log_std) * self._rng.standard_normal(mean.shape)
-        )
+        raw = mean
+        if not deterministic:  # sampled from the agent's own generator, not torch's global one
+            raw = mean + np.exp(log_std) * self._rng.standard_normal(mean.shape)
         if self.config["distribution"] == "TorchSquashedGaussian":
             raw = np.tanh(raw)  # the action space is Box(-1, 1): no rescaling
         action = np.clip(raw, -1.0, 1.0)
-        action = action[0] if obs.ndim == 1 else action
-        action = apply_action_transform(action, self.action_transform)
-        if self.role == "robot" and self.action_mode == "stiffness" and obs.ndim == 1:
+        action = apply_action_transform(action[0] if single else action, self.action_transform)
+        if self.role == "robot" and self.action_mode == "stiffness" and single:
             low, high = STIFFNESS_RANGE
             self.stiffness = low + (np.clip(action, -1.0, 1.0) + 1.0) / 2.0 * (high - low)
         return action, state
+
+    def _who(self) -> str:
+        return f"co-trained {self.role}"
 
     def __repr__(self) -> str:
         return f"CoTrainedAgent({self.config.get('algo')}, role={self.role!r})"
@@ -170,18 +165,12 @@ def load_shipped(name: str, role: str, *, dt: float | None = None, m: int = 2):
         return _read(Path(pt), Path(js), role, dt, m)
 
 
-def cotrained_factory(role: str, name: str | None = None):
-    """The registry's factory: ``name`` a shipped policy, ``None`` any by ``path=``."""
+def cotrained_factory(role: str, name: str):
+    """The registry's factory of the shipped co-trained ``role`` policy ``name``."""
 
-    def make(*, path: str | None = None, dt: float | None = None, m: int = 2):
-        if name is None:
-            if path is None:
-                raise ValueError(f"cotrained {role}: give path= (an exported run folder or file)")
-            return load(path, role, dt=dt, m=m)
-        if path is not None:
-            raise ValueError(f"{name} {role} is a shipped policy: it takes no path, got {path!r}")
+    def make(*, dt: float | None = None, m: int = 2):
         return load_shipped(name, role, dt=dt, m=m)
 
-    make.__name__ = make.__qualname__ = f"make_{name or 'cotrained'}_{role}"
-    make.__doc__ = f"The co-trained {role} ({name or 'by path'}) as an agent (see load)."
+    make.__name__ = make.__qualname__ = f"make_{name}_{role}"
+    make.__doc__ = f"The shipped co-trained {role} {name!r} as an agent (see load_shipped)."
     return make

@@ -55,6 +55,13 @@ def observation_scale(role: str, m: int = 2) -> np.ndarray:
 
 
 def _build(role: str, name: str, kwargs: dict, dt: float):
+    """A partner by registered name, or ``"cotrained"`` with ``path``: an exported policy."""
+    if name == "cotrained":
+        from hri_games.agents.cotrained import load
+
+        if set(kwargs) != {"path"}:
+            raise ValueError(f"partner 'cotrained' takes exactly path=..., got {sorted(kwargs)}")
+        return load(kwargs["path"], role)
     make = make_robot if role == "robot" else make_human
     return make(name, dt=dt, **kwargs)
 

@@ -30,7 +30,6 @@ ROBOTS: dict[str, Callable[..., Any]] = {
     "lq_nash": LQNashRobot,
     "ppo": shipped_factory("ppo"),
     "sac": shipped_factory("sac"),
-    "cotrained": cotrained_factory("robot"),
     "ppo_cotrained": cotrained_factory("robot", "ppo_cotrained"),
 }
 HUMANS: dict[str, Callable[..., Any]] = {
@@ -39,7 +38,6 @@ HUMANS: dict[str, Callable[..., Any]] = {
     "lq_optimal": LQOptimalHuman,
     "noisy_rational": NoisyRationalHuman,
     "ppo_human": shipped_factory("ppo_human"),
-    "cotrained": cotrained_factory("human"),
     "ppo_cotrained": cotrained_factory("human", "ppo_cotrained"),
 }
 

@@ -99,7 +99,9 @@ def test_loader_runs_the_exported_map(tmp_path):
 
     net, _ = _fake_export(tmp_path)
     agent = load(tmp_path, "robot")
-    assert make_robot("cotrained", path=str(tmp_path)).role == "robot"
+    partner = {"name": "cotrained", "kwargs": {"path": str(tmp_path)}}
+    env = CoTrainingEnv(learners=("human",), partner=partner, env_kwargs=ENV)
+    assert env.partners[0].role == "robot"
     obs = np.random.default_rng(0).normal(size=(5, 10))
     action, state = agent.predict(obs)
     with torch.no_grad():
