@@ -36,7 +36,7 @@ install: $(BIN)/python
 $(RLLIB_VENV)/.deps-stamp: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(RLLIB_VENV)
 	$(RLLIB_BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade pip setuptools wheel
-	$(RLLIB_PIP) ".[dev,rllib,ray]"
+	$(RLLIB_PIP) ".[dev,clients,rllib,ray]"
 	touch $@
 
 install-rllib: $(RLLIB_VENV)/.deps-stamp

@@ -36,6 +36,7 @@ the code here uses only the generators it is given.
 from __future__ import annotations
 
 import copy
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -198,6 +199,17 @@ def _callbacks(eval_env, eval_freq: int, n_envs: int, n_eval_episodes: int, prog
     return callbacks, history
 
 
+def _console_logger(verbose: int):
+    """An SB3 logger that writes no files (stdout at ``verbose >= 1``, else nothing).
+
+    Without a logger of its own, ``learn`` calls SB3's ``configure``, which creates an empty
+    folder ``SB3-<date>`` in the system temp folder on every call, even when it logs nothing.
+    """
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+    return Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)] if verbose else [])
+
+
 def _check_tensorboard(tensorboard_log) -> None:
     if tensorboard_log is None:
         return
@@ -302,6 +314,8 @@ def train(
         "MlpPolicy", env, seed=seed, device="cpu", verbose=verbose,
         tensorboard_log=tensorboard_log, **kwargs,
     )  # fmt: skip
+    if tensorboard_log is None:  # else SB3 logs there
+        model.set_logger(_console_logger(verbose))
     callbacks, history = _callbacks(eval_env, eval_freq, n_envs, n_eval_episodes, progress_bar)
     start = time.perf_counter()
     model.learn(total_timesteps=total_timesteps, callback=callbacks or None)

@@ -26,6 +26,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.core import COST_TERM_KEYS, Simulation
 from hri_games.envs.spaces import action_space, observation_space, state_slices
@@ -122,6 +123,7 @@ class CoAssemblyVectorEnv(VectorEnv):
                 )
             if len(seed) != N:
                 raise ValueError(f"seed: a list needs {N} seeds (one per sub-env), got {len(seed)}")
+            seed = [check_seed(s, f"seed[{i}]", sequence=False) for i, s in enumerate(seed)]
             children = [np.random.SeedSequence(int(s)) for s in seed]
             root = np.random.SeedSequence([int(s) for s in seed])
         _, partner_seed = split_seed(root.spawn(1)[0])
