@@ -39,7 +39,7 @@ def bench_rates(workers=(1, 2), out: str | Path | None = None) -> list[dict]:
     suite = _slice()
     root = Path(out or tempfile.mkdtemp(prefix="hri-scale-"))
     rows, reference = [], None
-    timing = ("wall_time", "time_env", "time_agents")
+    timing = ("wall_time", "time_env", "time_agents", "checksum")  # checksum covers timings
     for kind in ("process", "ray"):
         for n in workers:
             temp = tempfile.mkdtemp(prefix="hri-ray-", dir="/tmp") if kind == "ray" else None

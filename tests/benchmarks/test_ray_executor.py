@@ -38,7 +38,7 @@ def needs_ray(test):
     return pytest.mark.ray(_skip(test))
 
 
-TIMING = ("wall_time", "time_env", "time_agents")
+TIMING = ("wall_time", "time_env", "time_agents", "checksum")  # the checksum covers the timings
 
 
 def _without_timing(records):
