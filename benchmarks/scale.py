@@ -17,6 +17,7 @@ It prints a Markdown table; timings are wall-clock on a shared machine, so read 
 from __future__ import annotations
 
 import argparse
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -43,10 +44,14 @@ def bench_rates(workers=(1, 2), out: str | Path | None = None) -> list[dict]:
     for kind in ("process", "ray"):
         for n in workers:
             temp = tempfile.mkdtemp(prefix="hri-ray-", dir="/tmp") if kind == "ray" else None
-            executor = make_executor(n, PRELOAD, kind=kind, temp_dir=temp)
-            start = time.perf_counter()
-            result = run_suite(suite, root / f"{kind}{n}", executor=executor, progress=False)
-            wall = time.perf_counter() - start
+            try:
+                executor = make_executor(n, PRELOAD, kind=kind, temp_dir=temp)
+                start = time.perf_counter()
+                result = run_suite(suite, root / f"{kind}{n}", executor=executor, progress=False)
+                wall = time.perf_counter() - start
+            finally:
+                if temp is not None:
+                    shutil.rmtree(temp, ignore_errors=True)
             same = [store.to_json({k: v for k, v in r.items() if k not in timing})
                     for r in result.records]  # fmt: skip
             reference = reference or same
@@ -94,6 +99,7 @@ def rllib_rates(steps: int = 2000) -> dict:
         algo.stop()
     finally:
         ray.shutdown()
+        shutil.rmtree(folder, ignore_errors=True)
     return {"bare_steps_per_s": bare, "rllib_steps_per_s": sampled, "overhead": bare / sampled}
 
 
