@@ -13,7 +13,7 @@ from typing import Any
 from hri_games.agents.adaptive import adaptive_optimal, adaptive_robust
 from hri_games.agents.cotrained import cotrained_factory
 from hri_games.agents.human_lq import LQOptimalHuman, NoisyRationalHuman
-from hri_games.agents.humans import CorrectiveHuman, PassiveHuman
+from hri_games.agents.humans import CorrectiveHuman, PassiveHuman, corrective_x
 from hri_games.agents.impedance import FixedImpedance, HandGuiding, compliant, stiff
 from hri_games.agents.learned import shipped_factory
 from hri_games.agents.lq_nash import LQNashRobot
@@ -35,6 +35,7 @@ ROBOTS: dict[str, Callable[..., Any]] = {
 HUMANS: dict[str, Callable[..., Any]] = {
     "passive": PassiveHuman,
     "corrective": CorrectiveHuman,
+    "corrective_x": corrective_x,  # Sec. IV-B: pulls along X only, compliant along Y
     "lq_optimal": LQOptimalHuman,
     "noisy_rational": NoisyRationalHuman,
     "ppo_human": shipped_factory("ppo_human"),

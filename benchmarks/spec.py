@@ -8,6 +8,8 @@ A spec (``benchmarks/suites/*.toml`` or any file given to ``hri-games bench --sp
     control_dt = 0.001         # s, the agents' control period (env control_dt)
     timeseries = true          # keep each cell's time series (.npz) for plots
     report = "paper"           # optional: "paper" (reproduction report), "robustness", "crossplay"
+    exploitability = {algo = "ppo", timesteps = 20000, agents = ["robot", "human"]}
+                               # optional, costly: a trained best response per cell and agent
 
     [[cells]]                  # one block = the product of its lists
     scenario = ["case1", {base = "case2", label = "far", "intervention.target" = [0.7, 0.0]}]
@@ -65,7 +67,11 @@ __all__ = [
 # a few lists of a few kB already multiply into 10^6 cells (about 1.6 kB of memory each).
 MAX_CELLS = 50_000
 
-_TOP_KEYS = {"name", "description", "seeds", "control_dt", "timeseries", "report", "cells"}
+_TOP_KEYS = {
+    "name", "description", "seeds", "control_dt", "timeseries", "report", "cells",
+    "exploitability",
+}  # fmt: skip
+_EXPLOITABILITY_KEYS = {"algo", "timesteps", "agents", "hyperparams"}
 _BLOCK_KEYS = {
     "scenario",
     "backend",
@@ -225,6 +231,33 @@ def _check_dt(value, where: str) -> float:
     return float(value)
 
 
+def _check_exploitability(value, where: str) -> dict[str, Any] | None:
+    """The optional ``exploitability`` table: algo, timesteps, agents (validated here, so a bad
+    budget fails before any cell runs)."""
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise SpecError(f"{where}: exploitability must be a table, got {value!r}")
+    bad = sorted(set(value) - _EXPLOITABILITY_KEYS)
+    if bad:
+        raise SpecError(f"{where}: exploitability: unknown key(s) {bad}; valid: "
+                        f"{sorted(_EXPLOITABILITY_KEYS)}")  # fmt: skip
+    from hri_games.agents.exploitability import AGENTS, BestResponseBudget
+
+    out = {"algo": "ppo", "agents": list(AGENTS), "hyperparams": {}, **dict(value)}
+    if "timesteps" not in value:
+        raise SpecError(f"{where}: exploitability needs timesteps (the training budget)")
+    try:
+        BestResponseBudget(out["timesteps"], (0,), out["algo"], dict(out["hyperparams"]))
+    except (TypeError, ValueError) as err:
+        raise SpecError(f"{where}: exploitability: {err}") from None
+    agents = out["agents"]
+    if not isinstance(agents, list) or not agents or any(a not in AGENTS for a in agents):
+        raise SpecError(f"{where}: exploitability.agents must be a non-empty subset of "
+                        f"{list(AGENTS)}, got {agents!r}")  # fmt: skip
+    return canonical(out)
+
+
 def parse_spec(
     data: Mapping[str, Any], *, source: str = "<spec>", max_cells: int = MAX_CELLS
 ) -> Suite:
@@ -253,6 +286,7 @@ def parse_spec(
     timeseries = data.get("timeseries", True)
     if not isinstance(timeseries, bool):
         raise SpecError(f"{where}: timeseries must be true or false, got {timeseries!r}")
+    exploitability = _check_exploitability(data.get("exploitability"), where)
     cells: list[Cell] = []
     total = 0
     for i, block in enumerate(blocks):
@@ -282,6 +316,7 @@ def parse_spec(
                         control_dt=block_dt,
                         seed=seed,
                         timeseries=timeseries,
+                        exploitability=exploitability,
                         **template,
                     )
                 )

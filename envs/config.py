@@ -66,6 +66,15 @@ def check_episode_length(duration: float, physics_dt: float, where: str = "") ->
         )
 
 
+def _per_axis_std(value, name: str, high: float, m: int = 2) -> float | tuple[float, ...]:
+    """A std in ``[0, high]`` N for every axis (float) or one per axis (tuple of ``m``)."""
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__"):
+        return _non_negative(value, name, high, "N")
+    if len(value) != m:
+        raise ValueError(f"{name} must be a number or {m} numbers (one per axis), got {value!r}")
+    return tuple(_non_negative(v, f"{name}[{i}]", high, "N") for i, v in enumerate(value))
+
+
 @dataclass(frozen=True)
 class CoAssemblyConfig:
     """Everything that defines a CoAssembly env instance (the Arguments table of the spec page).
@@ -82,7 +91,7 @@ class CoAssemblyConfig:
     human_action: str = "impedance"
     physics_dt: float = 1e-3
     control_dt: float = None  # type: ignore[assignment]  # None: physics_dt
-    force_noise_std: float = 0.0
+    force_noise_std: float | tuple[float, ...] = 0.0  # N: every axis, or one value per axis
     force_noise_lowpass_std: float = 0.0
     force_noise_bandwidth_hz: float = 2.0
     randomize: bool = False
@@ -126,9 +135,10 @@ class CoAssemblyConfig:
         set_(self, "control_dt", substeps * physics_dt)
         set_(self, "substeps", substeps)
         check_episode_length(self.scenario.duration, physics_dt, f"scenario {self.scenario.name}: ")
-        for name in ("force_noise_std", "force_noise_lowpass_std"):
-            value = _non_negative(getattr(self, name), name, MAX_FORCE_NOISE_STD, "N")
-            set_(self, name, value)
+        std = _per_axis_std(self.force_noise_std, "force_noise_std", MAX_FORCE_NOISE_STD)
+        set_(self, "force_noise_std", std)
+        name = "force_noise_lowpass_std"
+        set_(self, name, _non_negative(getattr(self, name), name, MAX_FORCE_NOISE_STD, "N"))
         bandwidth = check_positive_scalar(self.force_noise_bandwidth_hz, "force_noise_bandwidth_hz")
         set_(self, "force_noise_bandwidth_hz", bandwidth)
         for name in ("human_cost", "robot_cost"):
