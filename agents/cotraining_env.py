@@ -109,9 +109,12 @@ class CoTrainingEnv(ParallelEnv):
         self.action_transform = action_transform if "robot" in learners else None
         kwargs = dict(env_kwargs or {})
         dt = kwargs.get("control_dt") or kwargs.get("physics_dt") or 1e-3
-        members = [] if self.other is None else (population or [{**partner, "label": "partner"}])
-        self.labels = [m.get("label", m["name"]) for m in members]
-        self.partners = [_build(self.other, m["name"], m.get("kwargs", {}), dt) for m in members]
+        members: list[dict] = []
+        if self.other is not None:
+            members = population or [{**(partner or {}), "label": "partner"}]
+        self.labels: list[str] = [str(m.get("label", m["name"])) for m in members]
+        other = self.other or ""  # no members when both learn
+        self.partners = [_build(other, m["name"], m.get("kwargs", {}), dt) for m in members]
         weights = np.array([float(m.get("weight", 1.0)) for m in members])
         self._p = weights / weights.sum() if members else None
         if self.partners:
@@ -133,7 +136,7 @@ class CoTrainingEnv(ParallelEnv):
         }
         self._action_spaces = {a: self.game.action_space(a) for a in learners}
         self._rng = np.random.default_rng()
-        self._partner = None
+        self._partner: Any = None
         self._partner_obs = None
         self.member: int | None = None
 

@@ -56,7 +56,7 @@ ENV_NAME = "hri_games_cotraining"
 EVAL_SEED_OFFSET = 1_000_000  # evaluation episodes never share a seed with training's
 
 # Small and fast on 2 cores: one env runner in the driver, ~3 episodes of 10 ms control/iteration.
-DEFAULT_HYPERPARAMS = {
+DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
     "ppo": {
         "train_batch_size_per_learner": 4000,
         "minibatch_size": 500,
@@ -91,6 +91,11 @@ class TrainMAResult:
     agents: dict[str, CoTrainedAgent]
     out: Path | None
     files: dict[str, Path] = field(default_factory=dict)
+
+
+def _fresh_seed() -> int:
+    """A seed from fresh entropy (recorded in the run; no fixed default seed)."""
+    return int(np.random.SeedSequence().generate_state(1)[0] % 2**31)
 
 
 def _policy_for(agent_id, *args, **kwargs):
@@ -317,7 +322,7 @@ def train_ma(
     if algo not in ALGORITHMS:
         raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
     partner, population = _partner_spec(learners, partner, population)
-    seed = int(np.random.SeedSequence().entropy % 2**31) if seed is None else int(seed)
+    seed = _fresh_seed() if seed is None else int(seed)
     env_kwargs = {
         "control_dt": 0.01,
         "scenario": "case2",
@@ -325,7 +330,7 @@ def train_ma(
         "termination_penalty": termination_penalty,
         **(env_kwargs or {}),
     }
-    hp = {**DEFAULT_HYPERPARAMS[algo], **(hyperparams or {})}
+    hp: dict[str, Any] = {**DEFAULT_HYPERPARAMS[algo], **(hyperparams or {})}
     env_config = {
         "learners": learners,
         "partner": partner,
@@ -491,7 +496,7 @@ def run(args: argparse.Namespace) -> int:
     except json.JSONDecodeError as exc:
         raise ValueError(f"--partner-kwargs and --hyperparams must be JSON objects: {exc}") from exc
     partner = None if args.partner is None else {"name": args.partner, "kwargs": partner_kwargs}
-    seed = int(np.random.SeedSequence().entropy % 2**31) if args.seed is None else args.seed
+    seed = _fresh_seed() if args.seed is None else args.seed
     out = Path(args.out) if args.out else Path("runs") / f"train-ma-{seed}"
     argv = ["hri-games", "train-ma", "--algo", args.algo, "--train", *args.train]
     if args.partner:

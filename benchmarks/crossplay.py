@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from hri_games.agents.zoo import SPLITS
 from hri_games.benchmarks.tables import MetricSpec, summarize
@@ -31,7 +32,7 @@ def _ordered(records: Sequence[dict], key: str) -> list[str]:
     return list(dict.fromkeys(str(r[key]) for r in records))
 
 
-def crossplay_matrix(records: Sequence[dict], metric: MetricSpec) -> dict:
+def crossplay_matrix(records: Sequence[dict], metric: MetricSpec) -> dict[str, Any]:
     """``{"robots", "humans", "held_out", "cells": {(robot, human): row}, "pooled": {...}}``."""
     rows = summarize(records, [metric], ["robot", "human"])
     held_out = [h for h in _ordered(records, "human") if h in SPLITS["test"]]
@@ -50,7 +51,7 @@ def crossplay_matrix(records: Sequence[dict], metric: MetricSpec) -> dict:
     }
 
 
-def _text(row: dict | None) -> str:
+def _text(row: Any) -> str:
     if row is None or row["n"] == 0 or not math.isfinite(row["mean"]):
         return "–"
     if math.isfinite(row["mean_lo"]) and row["n"] > 1:
@@ -69,7 +70,7 @@ def crossplay_markdown(records: Sequence[dict], *, command: str = "") -> str:
         "",
     ]
     for metric in METRICS:
-        m = crossplay_matrix(records, metric)
+        m: Any = crossplay_matrix(records, metric)
         if not any(math.isfinite(r["mean"]) for r in m["cells"].values()):
             continue
         heads = [f"{h} †" if h in m["held_out"] else h for h in m["humans"]]
@@ -94,7 +95,7 @@ def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METR
     import matplotlib.pyplot as plt
     import numpy as np
 
-    m = crossplay_matrix(records, metric)
+    m: Any = crossplay_matrix(records, metric)
     robots, humans = m["robots"], m["humans"]
     grid = np.full((len(robots), len(humans)), np.nan)
     for i, robot in enumerate(robots):
@@ -104,6 +105,8 @@ def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METR
                 grid[i, j] = row["mean"]
     fig, ax = plt.subplots(figsize=(1.9 * len(humans) + 2.5, 0.75 * len(robots) + 2.0))
     image = ax.imshow(grid, cmap="viridis_r", aspect="auto")
+    low = float(np.nanmin(grid)) if np.isfinite(grid).any() else 0.0
+    span = float(np.nanmax(grid)) - low if np.isfinite(grid).any() else 1.0
     fig.colorbar(image, ax=ax, label=f"{metric.label} (mean over seeds)")
     ax.set_xticks(range(len(humans)), [f"{h} †" if h in m["held_out"] else h for h in humans],
                   rotation=30, ha="right")  # fmt: skip
@@ -115,7 +118,7 @@ def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METR
                 label = f"{row['mean']:.3g}"
                 if math.isfinite(row["mean_lo"]) and row["n"] > 1:
                     label += f"\n[{row['mean_lo']:.3g}, {row['mean_hi']:.3g}]"
-                light = image.norm(row["mean"]) < 0.5  # viridis_r: low values are light
+                light = (row["mean"] - low) < 0.5 * span  # viridis_r: low values are light
                 ax.text(j, i, label, ha="center", va="center", fontsize=7,
                         color="k" if light else "w")  # fmt: skip
     ax.set_title(f"Cross-play: {metric.label}; † held-out humans; 95% bootstrap intervals")

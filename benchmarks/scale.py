@@ -21,6 +21,7 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 __all__ = ["bench_rates", "main", "rllib_rates"]
 
@@ -71,8 +72,12 @@ def rllib_rates(steps: int = 2000) -> dict:
     from hri_games.agents.zoo import zoo_members
 
     env_kwargs = {"control_dt": 0.01, "scenario": "case2", "randomize": True}
-    env_config = {"learners": ("robot",), "partner": None, "population": zoo_members("train"),
-                  "env_kwargs": env_kwargs}  # fmt: skip
+    env_config: dict[str, Any] = {
+        "learners": ("robot",),
+        "partner": None,
+        "population": zoo_members("train"),
+        "env_kwargs": env_kwargs,
+    }
     env = CoTrainingEnv(**env_config)
     env.reset(seed=0)
     action = {"robot": np.zeros(2, np.float32)}
