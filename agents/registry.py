@@ -11,6 +11,7 @@ from collections.abc import Callable
 from typing import Any
 
 from hri_games.agents.adaptive import adaptive_optimal, adaptive_robust
+from hri_games.agents.cotrained import cotrained_factory
 from hri_games.agents.human_lq import LQOptimalHuman, NoisyRationalHuman
 from hri_games.agents.humans import CorrectiveHuman, PassiveHuman, corrective_x
 from hri_games.agents.impedance import FixedImpedance, HandGuiding, compliant, stiff
@@ -29,6 +30,7 @@ ROBOTS: dict[str, Callable[..., Any]] = {
     "lq_nash": LQNashRobot,
     "ppo": shipped_factory("ppo"),
     "sac": shipped_factory("sac"),
+    "ppo_cotrained": cotrained_factory("robot", "ppo_cotrained"),
 }
 HUMANS: dict[str, Callable[..., Any]] = {
     "passive": PassiveHuman,
@@ -37,6 +39,7 @@ HUMANS: dict[str, Callable[..., Any]] = {
     "lq_optimal": LQOptimalHuman,
     "noisy_rational": NoisyRationalHuman,
     "ppo_human": shipped_factory("ppo_human"),
+    "ppo_cotrained": cotrained_factory("human", "ppo_cotrained"),
 }
 
 

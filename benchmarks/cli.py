@@ -1,4 +1,4 @@
-"""The ``hri-games`` command line: ``bench``, ``tables``, ``demo``, ``train`` and ``perf``.
+"""The ``hri-games`` command line: ``bench``, ``tables``, ``demo``, ``train(-ma)``, ``perf``.
 
 ``hri-games bench`` with no arguments runs the ``paper`` suite into ``./results/paper`` and
 prints the comparison tables, the paper-reproduction report's location and the figures'.
@@ -78,6 +78,18 @@ def _bench_parser(sub) -> argparse.ArgumentParser:
         help="worker processes (default: all cores)",
     )
     p.add_argument(
+        "--executor",
+        choices=("process", "ray"),
+        default="process",
+        help="process: a local process pool (default); ray: Ray tasks, on a local Ray started "
+        "for the run (needs hri-games[ray]) or on the cluster at --address",
+    )
+    p.add_argument(
+        "--address",
+        metavar="auto|HOST:PORT",
+        help="a running Ray cluster (started with `ray start --head`); implies --executor ray",
+    )
+    p.add_argument(
         "--resume",
         action="store_true",
         help="keep the finished cells of --out whose records check out, run the rest",
@@ -113,8 +125,9 @@ def _reproduce_command(args, suite_name: str, out: Path) -> str:
 
 
 def _bench(args) -> int:
+    from hri_games.benchmarks.executors import make_executor
     from hri_games.benchmarks.outputs import write_outputs
-    from hri_games.benchmarks.runner import run_suite
+    from hri_games.benchmarks.runner import PRELOAD, run_suite
     from hri_games.benchmarks.spec import MAX_CELLS, SpecError, load_suite, parse_seeds
 
     if isinstance(args.workers, int) and args.workers < 1:
@@ -136,15 +149,18 @@ def _bench(args) -> int:
     out = Path(args.out) if args.out else Path("results") / suite.name
     command = _reproduce_command(args, suite.name, out)
     workers = max(1, min(args.workers, len(suite.cells)))
+    kind = "ray" if args.address else args.executor
+    executor = make_executor(workers, PRELOAD, kind=kind, address=args.address)
+    where = f"Ray at {args.address}" if args.address else f"{workers} {kind} worker(s)"
     print(
         f"hri-games bench: suite {suite.name!r}, {len(suite.cells)} cells, seeds "
-        f"{sorted({c.seed for c in suite.cells})}, {workers} worker(s); writing to {out}/"
+        f"{sorted({c.seed for c in suite.cells})}, {where}; writing to {out}/"
     )
     try:
         result = run_suite(
             suite,
             out,
-            workers=workers,
+            executor=executor,
             resume=args.resume,
             rerun_stale=args.rerun_stale,
             progress=not args.quiet,
@@ -324,6 +340,16 @@ def _train(args) -> int:
     return 0
 
 
+def _train_ma(args) -> int:
+    from hri_games.agents import rllib_training
+
+    try:
+        return rllib_training.run(args)
+    except ValueError as exc:  # bad names, spaces, checkpoints: the message names them
+        print(f"hri-games train-ma: error: {exc}", file=sys.stderr)
+        return 2
+
+
 def _version() -> str:
     """The installed distribution's version (the source tree's when not installed)."""
     from importlib import metadata
@@ -370,6 +396,15 @@ def _parser() -> argparse.ArgumentParser:
             description="Train an SB3 baseline on a CoAssembly view.",
         )
     )
+    from hri_games.agents import rllib_training
+
+    rllib_training.add_arguments(
+        sub.add_parser(
+            "train-ma",
+            help="co-train robot and human with RLlib (needs hri-games[rllib]; see --help)",
+            description=rllib_training.__doc__.split("\n")[0],
+        )
+    )
     sub.add_parser(
         "soak",
         help="long random-play runs per backend: NaNs, memory growth, leaked clients (--help)",
@@ -396,16 +431,24 @@ def main(argv: list[str] | None = None) -> int:
         return int(perf.main(argv[1:]) or 0)
     parser = _parser()
     args = parser.parse_args(argv)
+    from hri_games._ray import RayMissingError
+    from hri_games.benchmarks.executors import ExecutorError
     from hri_games.benchmarks.spec import SpecError
     from hri_games.benchmarks.store import OutDirLockedError
 
-    handlers = {"bench": _bench, "tables": _tables, "demo": _demo, "train": _train}
+    handlers = {
+        "bench": _bench,
+        "tables": _tables,
+        "demo": _demo,
+        "train": _train,
+        "train-ma": _train_ma,
+    }
     if args.command not in handlers:
         parser.print_help()
         return 2
     try:
         return handlers[args.command](args)
-    except (SpecError, FileNotFoundError, OutDirLockedError) as exc:
+    except (SpecError, FileNotFoundError, OutDirLockedError, ExecutorError, RayMissingError) as exc:
         print(f"hri-games {args.command}: error: {exc}", file=sys.stderr)
         return 2
 
