@@ -95,6 +95,7 @@ class CoAssemblyVectorEnv(VectorEnv):
     def reset(self, *, seed=None, options=None):
         """Reset every sub-env (seeding: module docstring); ``options`` apply to all."""
         seeds, partner_seed = self._seeds(seed)
+        self._started = False  # until every sub-env is reset: a failed reset refuses to step
         for i, sub_seed in enumerate(seeds):
             self._sim.reset_env(i, sub_seed, options)
         reset_partner = getattr(self.partner_policy, "reset", None)
@@ -131,7 +132,10 @@ class CoAssemblyVectorEnv(VectorEnv):
     def step(self, actions):
         """One control step of every sub-env (next-step autoreset: module docstring)."""
         if not self._started:
-            raise RuntimeError("step() called before reset()")
+            raise RuntimeError(
+                "step() called without a successful reset() (never called, or the last reset "
+                "or autoreset of a sub-env failed): call reset()"
+            )
         learner = self._check(actions, self.agent, self.single_action_space.shape)
         partner_obs = np.ascontiguousarray(self._sim.state[:, : self._partner_obs_size], np.float32)
         partner_action, self._partner_state = self.partner_policy.predict(
@@ -142,8 +146,12 @@ class CoAssemblyVectorEnv(VectorEnv):
         joint = (learner, partner) if self.agent == "robot" else (partner, learner)
         resetting = self._needs_reset
         self._sim.step(np.concatenate(joint, axis=1), active=~resetting)
-        for i in np.flatnonzero(resetting):
-            self._sim.reset_env(i)
+        try:
+            for i in np.flatnonzero(resetting):
+                self._sim.reset_env(i)
+        except BaseException:
+            self._started = False  # that sub-env holds no valid episode
+            raise
         sim = self._sim
         rewards = sim.reward[self.agent].copy()
         terminations, truncations = sim.terminated.copy(), sim.truncated.copy()

@@ -48,6 +48,43 @@ def test_a_failed_reset_leaves_no_agents_and_step_refuses_until_a_reset_works(ba
         env.close()
 
 
+@pytest.mark.parametrize("where", ["reset", "autoreset"])
+def test_a_failed_sub_env_reset_makes_the_vector_env_refuse_to_step(where, monkeypatch):
+    """The native vector env: a sub-env whose reset (or next-step autoreset) fails holds no
+    valid episode, so the whole vector env refuses to step until a reset succeeds."""
+    import gymnasium as gym
+
+    import hri_games
+
+    short = get_scenario("case2").with_changes(duration=0.02, intervention=None)
+    vec = gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=3, vectorization_mode="vector_entry_point",
+                       scenario=short, randomize=False)  # fmt: skip
+    zeros = np.zeros((3, 2), np.float32)
+    sim_reset = vec._sim.reset_env
+
+    def fail_for_env_1(i, *args, **kwargs):
+        if i == 1:
+            raise ValueError("sub-env 1 cannot be reset (injected)")
+        return sim_reset(i, *args, **kwargs)
+
+    try:
+        vec.reset(seed=0)
+        if where == "autoreset":
+            for _ in range(2):  # 0.02 s at 10 ms: the second step ends every episode
+                vec.step(zeros)
+        monkeypatch.setattr(vec._sim, "reset_env", fail_for_env_1)
+        with pytest.raises(ValueError, match="injected"):
+            vec.reset(seed=1) if where == "reset" else vec.step(zeros)
+        with pytest.raises(RuntimeError, match="without a successful reset"):
+            vec.step(zeros)
+        monkeypatch.setattr(vec._sim, "reset_env", sim_reset)
+        obs, _ = vec.reset(seed=0)
+        assert np.isfinite(obs).all()
+        vec.step(zeros)
+    finally:
+        vec.close()
+
+
 @pytest.mark.kuka
 def test_kuka_reset_after_close_says_the_env_is_closed():
     env = coassembly_v1.parallel_env(backend="kuka")
