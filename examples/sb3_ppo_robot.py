@@ -22,6 +22,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
 ENV_ID = "hri_games:hri_games/CoAssemblyRobot-v1"
@@ -62,6 +63,8 @@ def main(argv=None) -> None:
     parser.add_argument("--timesteps", type=int, default=100_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=20, help="held-out evaluation episodes")
+    parser.add_argument("--evaluations", type=int, default=10, help="points of the curve")
+    parser.add_argument("--eval-episodes", type=int, default=4, help="episodes per point")
     parser.add_argument("--out", type=Path, default=Path("results/recipe"))
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -75,9 +78,11 @@ def main(argv=None) -> None:
         training=False, norm_reward=False,
     )  # fmt: skip
     eval_env.obs_rms = venv.obs_rms  # the same statistics object: follows training
-    callback = EvalCallback(eval_env, eval_freq=max(args.timesteps // 40, 1), n_eval_episodes=4,
+    every = max(args.timesteps // (4 * args.evaluations), 1)  # calls of the 4-env VecEnv
+    callback = EvalCallback(eval_env, eval_freq=every, n_eval_episodes=args.eval_episodes,
                             log_path=str(args.out), verbose=0)  # fmt: skip
     model = PPO("MlpPolicy", venv, **PPO_KWARGS, seed=args.seed, device="cpu")
+    model.set_logger(configure(str(args.out / "logs"), ["csv"]))  # not SB3's temp folder
     model.learn(args.timesteps, callback=callback, progress_bar=True)
 
     learned = held_out_returns(model, args.episodes, ENV_KWARGS, venv)
@@ -104,7 +109,7 @@ def plot_learning_curve(npz: Path, summary: dict, path: Path) -> None:
     data = np.load(npz)
     steps, returns = data["timesteps"], data["results"]
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(steps, returns.mean(axis=1), label="PPO (evaluation, 4 episodes)")
+    ax.plot(steps, returns.mean(axis=1), label=f"PPO (evaluation, {returns.shape[1]} episodes)")
     ax.fill_between(steps, returns.min(axis=1), returns.max(axis=1), alpha=0.2)
     ax.axhline(summary["fixed_300_mean_return"], color="k", ls="--",
                label="fixed 300 N/m (held-out mean)")  # fmt: skip

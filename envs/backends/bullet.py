@@ -1,6 +1,6 @@
 """A thin PyBullet simulator wrapper, and the operational-space helpers an arm controller uses.
 
-:class:`BulletSim` follows the physics-composition pattern of panda-gym and dm_control (STYLE.md):
+:class:`BulletSim` follows the physics-composition pattern of panda-gym and dm_control:
 exactly one :class:`pybullet_utils.bullet_client.BulletClient` per instance (never the global
 ``pybullet`` module state), the timestep, a name -> body registry, typed getters returning copies,
 state snapshots for fast resets, and a headless render. Bodies and controllers (``kuka.py``)
