@@ -133,8 +133,8 @@ class CoAssemblyVectorEnv(VectorEnv):
         """One control step of every sub-env (next-step autoreset: module docstring)."""
         if not self._started:
             raise RuntimeError(
-                "step() called without a successful reset() (never called, or the last reset "
-                "or autoreset of a sub-env failed): call reset()"
+                "step() called before reset(), or after a reset or autoreset of a sub-env "
+                "failed (no valid episode): call reset()"
             )
         learner = self._check(actions, self.agent, self.single_action_space.shape)
         partner_obs = np.ascontiguousarray(self._sim.state[:, : self._partner_obs_size], np.float32)

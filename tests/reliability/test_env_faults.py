@@ -75,7 +75,7 @@ def test_a_failed_sub_env_reset_makes_the_vector_env_refuse_to_step(where, monke
         monkeypatch.setattr(vec._sim, "reset_env", fail_for_env_1)
         with pytest.raises(ValueError, match="injected"):
             vec.reset(seed=1) if where == "reset" else vec.step(zeros)
-        with pytest.raises(RuntimeError, match="without a successful reset"):
+        with pytest.raises(RuntimeError, match="after a reset or autoreset of a sub-env failed"):
             vec.step(zeros)
         monkeypatch.setattr(vec._sim, "reset_env", sim_reset)
         obs, _ = vec.reset(seed=0)
