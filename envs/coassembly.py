@@ -16,7 +16,13 @@ from pettingzoo import ParallelEnv
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.core import COST_TERM_KEYS, Simulation
-from hri_games.envs.spaces import action_space, observation_space, state_slices, state_space
+from hri_games.envs.spaces import (
+    action_space,
+    check_action_shape,
+    observation_space,
+    state_slices,
+    state_space,
+)
 from hri_games.errors import NonFiniteError
 
 if TYPE_CHECKING:
@@ -147,19 +153,8 @@ class CoAssemblyEnv(ParallelEnv):
             raise ValueError(f"missing action for agent(s) {missing}: every agent acts each step")
         joint = self._joint
         for agent, columns in self._columns.items():
-            action = actions[agent]
             shape = self._action_spaces[agent].shape
-            a = np.asarray(action)
-            if a.dtype.kind not in "biuf":
-                raise ValueError(
-                    f"action of agent {agent!r} must be a numeric array of shape {shape}, "
-                    f"got {action!r}"
-                )
-            if a.shape != shape:
-                raise ValueError(
-                    f"action of agent {agent!r} must have shape {shape}, got {a.shape}"
-                )
-            joint[0, columns] = a  # converts to float64
+            joint[0, columns] = check_action_shape(agent, actions[agent], shape)  # to float64
         if not np.logical_and.reduce(np.isfinite(joint), axis=None):  # ufunc: no method wrapper
             for agent, columns in self._columns.items():
                 if not np.isfinite(joint[0, columns]).all():

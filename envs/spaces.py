@@ -37,7 +37,28 @@ from gymnasium import spaces
 
 from hri_games.interface import HUMAN_FIELDS, HUMAN_STIFFNESS_RANGE, STIFFNESS_RANGE
 
-__all__ = ["STATE_FIELDS", "action_space", "observation_space", "state_slices", "state_space"]
+__all__ = [
+    "STATE_FIELDS",
+    "action_space",
+    "check_action_shape",
+    "observation_space",
+    "state_slices",
+    "state_space",
+]
+
+
+def check_action_shape(agent: str, action, shape: tuple) -> np.ndarray:
+    """``action`` as an array, checked to be numeric and of ``shape`` (errors name the agent);
+    finiteness is the caller's check (the ParallelEnv tests both agents' actions at once)."""
+    a = np.asarray(action)
+    if a.dtype.kind not in "biuf":
+        raise ValueError(
+            f"action of agent {agent!r} must be a numeric array of shape {shape}, got {action!r}"
+        )
+    if a.shape != shape:
+        raise ValueError(f"action of agent {agent!r} must have shape {shape}, got {a.shape}")
+    return a
+
 
 STATE_FIELDS = (
     *HUMAN_FIELDS,

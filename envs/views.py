@@ -26,6 +26,8 @@ import gymnasium as gym
 import numpy as np
 
 from hri_games._validation import check_bool, check_seed
+from hri_games.envs.spaces import check_action_shape
+from hri_games.errors import NonFiniteError
 
 __all__ = ["SingleAgentView", "split_seed"]
 
@@ -121,19 +123,9 @@ class SingleAgentView(gym.Env):
 
     def _check_action(self, action) -> None:
         """The ParallelEnv's checks of the learner's action (its messages name the agent)."""
-        shape = self.action_space.shape
-        a = np.asarray(action)
-        if a.dtype.kind not in "biuf":
-            raise ValueError(
-                f"action of agent {self.agent!r} must be a numeric array of shape {shape}, "
-                f"got {action!r}"
-            )
-        if a.shape != shape:
-            raise ValueError(
-                f"action of agent {self.agent!r} must have shape {shape}, got {a.shape}"
-            )
+        a = check_action_shape(self.agent, action, self.action_space.shape)
         if not np.all(np.isfinite(a)):
-            raise ValueError(
+            raise NonFiniteError(
                 f"action of agent {self.agent!r} must be finite (no NaN or inf), got {a}"
             )
 
