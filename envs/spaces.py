@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 
-def check_action_shape(agent: str, action, shape: tuple) -> np.ndarray:
+def check_action_shape(agent: str, action, shape: tuple[int, ...] | None) -> np.ndarray:
     """``action`` as an array, checked to be numeric and of ``shape`` (errors name the agent);
     finiteness is the caller's check (the ParallelEnv tests both agents' actions at once)."""
     a = np.asarray(action)
