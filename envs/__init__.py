@@ -4,8 +4,8 @@
 - :mod:`~hri_games.envs.views`: Gymnasium single-agent views (one agent learns, a policy plays
   the other); :mod:`~hri_games.envs.vector`: the native vector env of the point backend.
 - :mod:`~hri_games.envs.backends`: physics by name, ``point`` (model (1), exact) and ``kuka``.
-- Internals: :mod:`.config` (keywords), :mod:`.core` (the batched step), :mod:`.spaces`,
-  :mod:`.reference` (scenario paths), :mod:`.noise` (sensor noise), :mod:`.render`.
+- Internals: :mod:`.config` (keywords), :mod:`.simulation` (the batched step), :mod:`.spaces`,
+  :mod:`.references` (reference windows), :mod:`.noise` (sensor noise), :mod:`.render`.
 
 Nothing here imports :mod:`hri_games.agents`: partners are any object with SB3's ``predict``.
 ``SAFETY`` names the integer codes of ``info["safety"]`` (``SAFETY[code]``).

@@ -1,8 +1,8 @@
 """The CoAssembly PettingZoo ParallelEnv (spec page: :mod:`hri_games.envs.coassembly_v1`).
 
-A thin dict-API shell over :class:`~hri_games.envs.core.Simulation` with one env: it checks the
-actions, turns the simulation's batched arrays into per-agent dicts and infos, manages
-``agents``, and renders.
+A thin dict-API shell over :class:`~hri_games.envs.simulation.Simulation` with one env: it checks
+the actions, turns the simulation's :class:`~hri_games.envs.simulation.StepResult` into per-agent
+dicts and infos, manages ``agents``, and renders.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pettingzoo import ParallelEnv
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.core import COST_TERM_KEYS, Simulation
+from hri_games.envs.simulation import AGENTS, COST_TERM_KEYS, Simulation, StepResult
 from hri_games.envs.spaces import (
     action_space,
     check_action_shape,
@@ -30,7 +30,6 @@ if TYPE_CHECKING:
 
 __all__ = ["CoAssemblyEnv"]
 
-AGENTS = ("robot", "human")
 RENDER_SIZE = (480, 480)  # (width, height) of rgb_array frames
 _HUMAN_FPS = 30.0  # refresh cap of the human-mode window (wall clock)
 
@@ -109,10 +108,10 @@ class CoAssemblyEnv(ParallelEnv):
         if options is not None and not isinstance(options, dict):
             raise TypeError(f"options must be a dict or None, got {options!r}")
         self.agents = []  # a reset that fails leaves no episode: step() refuses until one works
-        self._sim.reset_env(0, seed, options)
+        row = self._sim.reset_env(0, seed, options)
         self._view = None
         self.agents = list(AGENTS)
-        observations, infos = self._observations(), self._infos()
+        observations, infos = self._observations(row), self._infos(row, None)
         if self.render_mode == "human":
             self.render()
         return observations, infos
@@ -124,13 +123,13 @@ class CoAssemblyEnv(ParallelEnv):
                 "step() called without a running episode (it ended, or reset() was never "
                 "called): call reset() first"
             )
-        sim = self._sim
-        sim.step(self._check_actions(actions))
-        rewards = {a: float(sim.reward[a][0]) for a in AGENTS}
-        terminated, truncated = bool(sim.terminated[0]), bool(sim.truncated[0])
+        result = self._sim.step(self._check_actions(actions))
+        row = result.state[0]
+        rewards = {a: float(result.reward[a][0]) for a in AGENTS}
+        terminated, truncated = bool(result.terminated[0]), bool(result.truncated[0])
         terminations = {"robot": terminated, "human": terminated}
         truncations = {"robot": truncated, "human": truncated}
-        observations, infos = self._observations(), self._infos()
+        observations, infos = self._observations(row), self._infos(row, result)
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -164,31 +163,36 @@ class CoAssemblyEnv(ParallelEnv):
                     )
         return joint
 
-    def _observations(self) -> dict[str, np.ndarray]:
-        row = self._sim.state[0]
+    def _observations(self, row: np.ndarray) -> dict[str, np.ndarray]:
         return {a: row[: self._obs_size[a]].astype(np.float32) for a in AGENTS}
 
-    def _infos(self) -> dict[str, dict]:
-        """The spec page's infos: numbers and numeric arrays only (copies, shared between the two
-        agents' dicts); the cost terms are flat keys ``cost_<term>``."""
-        sim, sl = self._sim, self._slices
-        row = sim.state[0].copy()
+    def _infos(self, row: np.ndarray, result: StepResult | None) -> dict[str, dict]:
+        """The spec page's infos from the state ``row`` and the step's ``result`` (None after a
+        reset: nothing integrated yet): numbers and numeric arrays only (copies, shared between
+        the two agents' dicts); the cost terms are flat keys ``cost_<term>``."""
+        sl = self._slices
+        row = row.copy()
         common = {name: row[sl[name]] for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h")}
         common.update(
             t=float(row[sl["t"].start]),
             engaged=float(row[sl["engaged"].start]),
-            u=sim.u_mean[0].copy(),
-            f=sim.f_mean[0].copy(),
+            u=np.zeros(self.config.m) if result is None else result.u_mean[0].copy(),
+            f=np.zeros(self.config.m) if result is None else result.f_mean[0].copy(),
             f_measured=row[sl["f_measured"]],
             robot_stiffness=row[sl["robot_stiffness"]],
             human_stiffness=row[sl["human_stiffness"]],
-            safety=int(sim.safety_codes()[0]),
+            safety=0 if result is None else int(result.safety[0]),
         )
         infos = {}
         for agent in AGENTS:
-            info = {**common, "cost": float(sim.cost[agent][0])}
-            info.update(zip(COST_TERM_KEYS, sim.terms[agent][:, 0].tolist(), strict=True))
-            info["termination_penalty"] = float(-sim.reward[agent][0] - sim.cost[agent][0])
+            if result is None:
+                cost, terms, penalty = 0.0, [0.0] * len(COST_TERM_KEYS), 0.0
+            else:
+                cost, terms = float(result.cost[agent][0]), result.terms[agent][0].tolist()
+                penalty = float(-result.reward[agent][0] - result.cost[agent][0])
+            info = {**common, "cost": cost}
+            info.update(zip(COST_TERM_KEYS, terms, strict=True))
+            info["termination_penalty"] = penalty
             infos[agent] = info
         return infos
 

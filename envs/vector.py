@@ -2,7 +2,7 @@
 
 :class:`CoAssemblyVectorEnv` is a ``gymnasium.vector.VectorEnv`` equal, sub-env for sub-env, to
 ``num_envs`` :class:`~hri_games.envs.views.SingleAgentView` s of the same configuration (tested
-exactly): one :class:`~hri_games.envs.core.Simulation` of ``N`` envs, and the partner policy
+exactly): one :class:`~hri_games.envs.simulation.Simulation` of ``N`` envs, and the partner policy
 called once per step on the ``(N, n)`` batch of the partner's observations (it must accept
 batches; SB3's ``episode_start`` tells it which rows start a new episode).
 
@@ -26,7 +26,7 @@ from gymnasium.vector.utils import batch_space
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.core import COST_TERM_KEYS, Simulation
+from hri_games.envs.simulation import COST_TERM_KEYS, Simulation, StepResult
 from hri_games.envs.spaces import action_space, observation_space, state_slices
 from hri_games.envs.views import split_seed
 from hri_games.errors import NonFiniteError
@@ -105,7 +105,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         self._episode_start[:] = True
         self._partner_state = None
         self._started = True
-        return self._observations(), self._infos()
+        return self._observations(), self._infos(None, self._needs_reset)
 
     def _seeds(self, seed):
         N = self.num_envs
@@ -145,20 +145,26 @@ class CoAssemblyVectorEnv(VectorEnv):
         partner = self._check(partner_action, self.partner, self._partner_action_shape)
         joint = (learner, partner) if self.agent == "robot" else (partner, learner)
         resetting = self._needs_reset
-        self._sim.step(np.concatenate(joint, axis=1), active=~resetting)
+        result = self._sim.step(np.concatenate(joint, axis=1), active=~resetting)
         try:
             for i in np.flatnonzero(resetting):
                 self._sim.reset_env(i)
         except BaseException:
             self._started = False  # that sub-env holds no valid episode
             raise
-        sim = self._sim
-        rewards = sim.reward[self.agent].copy()
-        terminations, truncations = sim.terminated.copy(), sim.truncated.copy()
-        terminations[resetting] = truncations[resetting] = False
+        # The step of a sub-env being reset is discarded: reward 0, not done, zero infos.
+        rewards = np.where(resetting, 0.0, result.reward[self.agent])
+        terminations = result.terminated & ~resetting
+        truncations = result.truncated & ~resetting
         self._episode_start = resetting.copy()
         self._needs_reset = terminations | truncations
-        return self._observations(), rewards, terminations, truncations, self._infos()
+        return (
+            self._observations(),
+            rewards,
+            terminations,
+            truncations,
+            self._infos(result, resetting),
+        )
 
     def close_extras(self, **kwargs) -> None:
         # Gymnasium < 1.3 calls close() from __del__ even when __init__ raised before _sim.
@@ -181,22 +187,31 @@ class CoAssemblyVectorEnv(VectorEnv):
     def _observations(self) -> np.ndarray:
         return np.ascontiguousarray(self._sim.state[:, : self._obs_size], np.float32)
 
-    def _infos(self) -> dict:
-        """The single view's info keys as batched arrays, with Gymnasium's ``_key`` masks."""
-        sim, sl = self._sim, self._slices
-        # One copy in the simulation's memory layout (field-major for large batches), then views.
-        fields = sim.state.T.copy(order="K")
+    def _infos(self, result: StepResult | None, resetting: np.ndarray) -> dict:
+        """The single view's info keys as batched arrays, with Gymnasium's ``_key`` masks; the
+        step quantities are zero for the sub-envs that were (re)set (``result`` None: all)."""
+        sl, N, m = self._slices, self.num_envs, self.config.m
+        fields = self._sim.state.T.copy()  # one copy, field-major, then views
         infos = {name: fields[sl[name]].T for name in _INFO_FIELDS}
-        infos.update(
-            t=fields[sl["t"].start],
-            engaged=fields[sl["engaged"].start],
-            u=sim.u_mean.copy(),
-            f=sim.f_mean.copy(),
-            cost=sim.cost[self.agent].copy(),
-            safety=sim.safety_codes(),
-            termination_penalty=-sim.reward[self.agent] - sim.cost[self.agent],
-        )
-        infos.update(zip(COST_TERM_KEYS, sim.terms[self.agent].copy(), strict=True))
+        infos.update(t=fields[sl["t"].start], engaged=fields[sl["engaged"].start])
+        if result is None:
+            zeros = np.zeros(N)
+            step = dict(u=np.zeros((N, m)), f=np.zeros((N, m)), cost=zeros,
+                        safety=np.zeros(N, np.int64), termination_penalty=zeros.copy())  # fmt: skip
+            step.update((key, np.zeros(N)) for key in COST_TERM_KEYS)
+        else:
+            kept = ~resetting
+            cost = np.where(kept, result.cost[self.agent], 0.0)
+            step = dict(
+                u=np.where(kept[:, None], result.u_mean, 0.0),
+                f=np.where(kept[:, None], result.f_mean, 0.0),
+                cost=cost,
+                safety=np.where(kept, result.safety, 0),
+                termination_penalty=np.where(kept, -result.reward[self.agent] - cost, 0.0),
+            )
+            terms = np.where(kept[:, None], result.terms[self.agent], 0.0)
+            step.update(zip(COST_TERM_KEYS, terms.T.copy(), strict=True))
+        infos.update(step)
         for key in list(infos):
-            infos["_" + key] = np.ones(self.num_envs, dtype=bool)
+            infos["_" + key] = np.ones(N, dtype=bool)
         return infos

@@ -9,6 +9,9 @@ so a scenario also gives the human's intent ``x_h(t)``: equal to ``x_d(t)`` whil
 not intervene, and a minimum-jerk path from where the robot should be to the human's target during
 the intervention. Coordination (Definition 1) rewards both agents with the human's cost on
 ``x - x_h``. The human's arm (stiffness, damping, noise) belongs to the human model, not here.
+
+:class:`ScenarioBatch` evaluates the paths of ``N`` scenarios at once (one per env of a batch);
+:meth:`Scenario.intent` is its one-scenario case.
 """
 
 from __future__ import annotations
@@ -19,9 +22,16 @@ from functools import cached_property
 import numpy as np
 
 from hri_games._validation import as_vector, check_positive_scalar
-from hri_games.trajectory import MinimumJerkTrajectory
+from hri_games.trajectory import MinimumJerkTrajectory, PathBatch
 
-__all__ = ["SCENARIOS", "Intervention", "Scenario", "get_scenario", "randomize"]
+__all__ = [
+    "SCENARIOS",
+    "Intervention",
+    "Scenario",
+    "ScenarioBatch",
+    "get_scenario",
+    "randomize",
+]
 
 
 @dataclass(frozen=True)
@@ -113,17 +123,78 @@ class Scenario:
 
     def intent(self, t) -> tuple[np.ndarray, np.ndarray]:
         """``(x_h, x_h')``: the human's wanted position, ``x_d`` outside the intervention."""
-        x_d, v_d, _ = self.reference(t)
-        path = self.intent_path
-        if path is None:  # no intervention
-            return x_d, v_d
-        x_i, v_i, _ = path(t)
-        on = self.engaged(t)[..., None] if np.ndim(t) else self.engaged(t)
-        return np.where(on > 0, x_i, x_d), np.where(on > 0, v_i, v_d)
+        t = np.asarray(t, dtype=float)
+        _, _, x_h, v_h, _ = self._batch.evaluate(t.reshape(-1, 1))
+        if t.ndim == 0:
+            return x_h[0, 0], v_h[0, 0]
+        return x_h[:, 0], v_h[:, 0]
+
+    @cached_property
+    def _batch(self) -> ScenarioBatch:
+        batch = ScenarioBatch(1, self.reference.m)
+        batch.set(0, self)
+        return batch
 
     def with_changes(self, **changes) -> Scenario:
         """A copy with fields replaced (validated again)."""
         return replace(self, **changes)
+
+
+class ScenarioBatch:
+    """The paths of ``N`` scenarios (one per env): ``x_d``, the intent and the engagement window.
+
+    Args:
+        num_envs: ``N``; row ``i`` is filled by :meth:`set`.
+        m: Cartesian axes.
+    """
+
+    def __init__(self, num_envs: int, m: int) -> None:
+        self.reference = PathBatch(num_envs, m)
+        self.intent = PathBatch(num_envs, m)
+        self.start = np.full(num_envs, np.inf)
+        self.release = np.full(num_envs, np.inf)
+
+    def set(self, i: int, scenario: Scenario) -> None:
+        """Row ``i`` becomes ``scenario``."""
+        self.reference.set(i, scenario.reference)
+        iv = scenario.intervention
+        if iv is None:
+            self.start[i] = self.release[i] = np.inf
+            self.intent.set(i, scenario.reference)
+        else:
+            self.start[i], self.release[i] = iv.start, iv.release
+            path = scenario.intent_path
+            assert path is not None  # a scenario with an intervention has an intent path
+            self.intent.set(i, path)
+
+    def evaluate(self, t: np.ndarray, rows=None, velocity: str = "all", increasing=False):
+        """``x_d, x_d', x_h, x_h', engaged`` at times ``t`` ``(T, N)``: positions ``(T, N, m)``,
+        velocities as :meth:`PathBatch.__call__` gives them, ``engaged`` ``(T, N)``; ``x_h`` is
+        the intent where engaged and ``x_d`` elsewhere; ``increasing`` as for
+        :meth:`PathBatch.__call__`."""
+        rows = np.arange(len(self.start)) if rows is None else np.asarray(rows)
+        engaged = ((t >= self.start[rows]) & (t < self.release[rows])).astype(float)
+        x_d, v_d, _ = self.reference(t, rows, velocity, increasing=increasing)
+        # The intent differs from x_d only where engaged: evaluate it for those rows only.
+        # Without any, x_h is x_d itself (read-only by convention).
+        on = engaged > 0
+        busy = np.flatnonzero(np.logical_or.reduce(on, axis=0))
+        x_h, v_h = x_d, v_d
+        on_v = on if velocity == "all" else on[-1:]
+        if 2 * busy.size >= len(rows):  # most rows: all of them, without gathers and scatters
+            x_i, v_i, _ = self.intent(t, rows, velocity, increasing=increasing)
+            if np.logical_and.reduce(on, axis=None):  # engaged throughout: x_h is the intent
+                return x_d, v_d, x_i, v_i, engaged
+            x_h = np.where(on[..., None], x_i, x_d)
+            v_h = np.where(on_v[..., None], v_i, v_d)
+        elif busy.size:
+            x_h, v_h = x_d.copy(), v_d.copy()
+            x_i, v_i, _ = self.intent(t[:, busy], rows[busy], velocity, increasing=increasing)
+            on_busy = on[:, busy]
+            x_h[:, busy] = np.where(on_busy[..., None], x_i, x_d[:, busy])
+            on_v = on_busy if velocity == "all" else on_busy[-1:]
+            v_h[:, busy] = np.where(on_v[..., None], v_i, v_d[:, busy])
+        return x_d, v_d, x_h, v_h, engaged
 
 
 _P0, _P1, _P2 = (0.40, -0.20), (0.50, 0.0), (0.40, 0.20)

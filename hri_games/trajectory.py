@@ -8,27 +8,145 @@ via points. Each segment is the minimum-jerk polynomial (Flash and Hogan, 1985):
     x(t) = p0 + (p1 - p0) s(tau),  s = 10 tau^3 - 15 tau^4 + 6 tau^5,  tau = (t - t0) / (t1 - t0)
 
 which starts and ends at rest with zero acceleration, so the path is C^2 across via points.
+
+One evaluator serves every caller: :class:`PathBatch` holds the knots of ``N`` paths (one per
+env of a batch) and evaluates them at ``(T, N)`` times; a :class:`MinimumJerkTrajectory` call is
+its one-path case, so a batched value equals the scalar one bit for bit.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from hri_games._validation import as_matrix, as_vector
 
-__all__ = ["MinimumJerkTrajectory", "minimum_jerk"]
+__all__ = ["MinimumJerkTrajectory", "PathBatch", "minimum_jerk"]
 
 
 def minimum_jerk(tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``s, ds/dtau, d2s/dtau2`` of the minimum-jerk profile, ``tau`` clipped to [0, 1]."""
-    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    s, ds, dds = _profile(np.asarray(tau, dtype=float), acceleration=True)
+    assert dds is not None
+    return s, ds, dds
+
+
+def _profile(tau: np.ndarray, tau_v: np.ndarray | None = None, acceleration: bool = False):
+    """``s`` at ``tau``, ``ds/dtau`` at ``tau_v`` (default ``tau``; a window needs the velocity
+    of its last sample only) and, if asked, ``d2s/dtau2`` at ``tau``."""
+    tau = np.clip(tau, 0.0, 1.0)
     t2 = tau * tau
     s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
-    ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
-    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
-    return s, ds, dds
+    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2) if acceleration else None
+    if tau_v is not None:
+        tau = np.clip(tau_v, 0.0, 1.0)
+        t2 = tau * tau
+    return s, 30.0 * t2 * (1.0 - 2.0 * tau + t2), dds
+
+
+class PathBatch:
+    """The knots of ``N`` minimum-jerk paths, padded into ``(N, J)`` tables, evaluated together.
+
+    Args:
+        num_paths: ``N``; every row starts as the constant path at the origin.
+        m: Cartesian axes.
+
+    Row ``i`` is (re)filled by :meth:`set`. Times are time-major ``(T, N)``, so the env axis is
+    innermost, where numpy is fast; :meth:`__call__` is the arithmetic of
+    :meth:`MinimumJerkTrajectory.__call__`, which is its one-row case.
+    """
+
+    def __init__(self, num_paths: int, m: int) -> None:
+        self.times = np.full((num_paths, 2), np.inf)
+        self.times[:, 0] = 0.0
+        self.points = np.zeros((num_paths, 2, m))
+        self.last = np.zeros(num_paths, dtype=np.intp)  # index of the last segment's start
+
+    @classmethod
+    def of(cls, path: MinimumJerkTrajectory) -> PathBatch:
+        """A batch of the one path ``path``."""
+        batch = cls(1, path.m)
+        batch.set(0, path)
+        return batch
+
+    def set(self, i: int, path: MinimumJerkTrajectory) -> None:
+        """Row ``i`` becomes ``path``."""
+        times, points = path.times, path.points
+        if len(times) == 1:  # a constant path: one segment that never moves
+            times, points = np.array([times[0], times[0] + 1.0]), np.repeat(points, 2, axis=0)
+        J = len(times)
+        if self.times.shape[1] < J:
+            pad = J - self.times.shape[1]
+            self.times = np.pad(self.times, ((0, 0), (0, pad)), constant_values=np.inf)
+            self.points = np.pad(self.points, ((0, 0), (0, pad), (0, 0)))
+        self.times[i] = np.inf
+        self.times[i, :J] = times
+        self.points[i] = points[-1]
+        self.points[i, :J] = points
+        self.last[i] = J - 2
+
+    def __call__(
+        self, t: np.ndarray, rows=None, velocity: str = "all", acceleration=False,
+        increasing: bool = False,
+    ):  # fmt: skip
+        """``(pos, vel, acc)`` at times ``t`` ``(T, N)`` of rows ``rows`` (all by default).
+
+        ``pos`` is ``(T, N, m)``; ``vel`` is ``(T, N, m)``, or ``(1, N, m)`` at the last time only
+        with ``velocity="last"``; ``acc`` is ``(T, N, m)`` if ``acceleration`` else None.
+        ``increasing``: the times increase along the first axis (a window, a grid), so a
+        column whose first and last times share a segment lies in it entirely.
+        """
+        rows = np.arange(len(self.times)) if rows is None else np.asarray(rows)
+        times, last = self.times[rows], self.last[rows]
+        last_only = velocity == "last"
+        if not increasing:
+            return self._evaluate(t, rows, _segment(times, t, last), last_only, acceleration)
+        # The segment of each time: searchsorted(times, t, side="right") - 1, clipped to the
+        # real segments. A control step's window rarely crosses a knot: one segment per row
+        # from its first time, and a per-time search only for the rows whose last time lies in
+        # another segment.
+        seg = _segment(times, t[:1], last)[0]
+        across = seg != _segment(times, t[-1:], last)[0]
+        out = self._evaluate(t, rows, seg, last_only, acceleration)
+        if across.any():
+            sub = _segment(times[across], t[:, across], last[across])
+            parts = self._evaluate(t[:, across], rows[across], sub, last_only, acceleration)
+            for whole, part in zip(out, parts, strict=True):
+                if whole is not None:
+                    whole[:, across] = part
+        return out
+
+    def _evaluate(self, t, rows, seg, last_only: bool, acceleration: bool):
+        """The segment polynomial; ``seg`` is ``(N,)`` (one per row) or ``(T, N)``."""
+        t0, t1 = self.times[rows, seg], self.times[rows, seg + 1]  # (N,) or (T, N)
+        tau = (t - t0) / (t1 - t0)
+        p0 = self.points[rows, seg]  # (N, m) or (T, N, m)
+        delta = self.points[rows, seg + 1] - p0
+        delta_v, duration = delta, t1 - t0
+        if last_only and seg.ndim == 2:
+            delta_v, duration = delta[-1:], duration[-1:]
+        s, ds, dds = _profile(tau, tau[-1:] if last_only else None, acceleration)
+        m = p0.shape[-1]
+        pos, vel = np.empty((*t.shape, m)), np.empty((*ds.shape, m))
+        acc = None if dds is None else np.empty((*t.shape, m))
+        for a in range(m):  # per axis: (T, N) arrays, the env axis innermost
+            pos[..., a] = p0[..., a] + delta[..., a] * s
+            vel[..., a] = delta_v[..., a] * ds / duration
+            if acc is not None:
+                acc[..., a] = delta[..., a] * dds / duration**2
+        return pos, vel, acc
+
+
+def _segment(times: np.ndarray, t: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """Segment indices ``(T, N)`` of times ``t`` ``(T, N)`` in knot rows ``times`` ``(N, J)``."""
+    # Column by column: a count over the short knot axis innermost is slow for large N.
+    seg = np.less_equal(times[:, 0], t).astype(np.intp)
+    for j in range(1, times.shape[1]):
+        seg += times[:, j] <= t
+    seg -= 1
+    return np.clip(seg, 0, last)
 
 
 @dataclass(frozen=True)
@@ -103,19 +221,14 @@ class MinimumJerkTrajectory:
         if not np.all(np.isfinite(t_arr)):
             raise ValueError("t must be finite")
         scalar = t_arr.ndim == 0
-        t_arr = np.atleast_1d(t_arr)
-        if len(self.times) == 1:
-            pos = np.broadcast_to(self.points[0], (t_arr.size, self.m)).copy()
-            zero = np.zeros_like(pos)
-            return (pos[0], zero[0], zero[0]) if scalar else (pos, zero, zero.copy())
-        seg = np.clip(np.searchsorted(self.times, t_arr, side="right") - 1, 0, len(self.times) - 2)
-        t0, t1 = self.times[seg], self.times[seg + 1]
-        T = (t1 - t0)[:, None]
-        s, ds, dds = minimum_jerk((t_arr - t0) / (t1 - t0))
-        delta = self.points[seg + 1] - self.points[seg]
-        pos = self.points[seg] + delta * s[:, None]
-        vel = delta * ds[:, None] / T
-        acc = delta * dds[:, None] / T**2
+        times = np.atleast_1d(t_arr).reshape(-1, 1)  # (T, 1): a batch of this one path
+        pos, vel, acc = self._batch(times, acceleration=True)
+        assert acc is not None
+        pos, vel, acc = pos[:, 0], vel[:, 0], acc[:, 0]
         if scalar:
             return pos[0], vel[0], acc[0]
         return pos, vel, acc
+
+    @cached_property
+    def _batch(self) -> PathBatch:
+        return PathBatch.of(self)

@@ -61,3 +61,74 @@ def test_nan_time_raises():
     traj = MinimumJerkTrajectory([[0, 0], [1, 1]], [0.0, 1.0])
     with pytest.raises(ValueError, match="t must be finite"):
         traj(np.nan)
+
+
+def _textbook(traj: MinimumJerkTrajectory, t: float):
+    """x_d(t) and x_d'(t) written out from the module docstring's formula, one time at a time."""
+    times, points = traj.times, traj.points
+    if t <= times[0]:
+        return points[0], np.zeros(traj.m)
+    if t >= times[-1]:
+        return points[-1], np.zeros(traj.m)
+    j = int(np.flatnonzero(times <= t)[-1])
+    T = times[j + 1] - times[j]
+    tau = (t - times[j]) / T
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    ds = 30 * tau**2 - 60 * tau**3 + 30 * tau**4
+    delta = points[j + 1] - points[j]
+    return points[j] + delta * s, delta * ds / T
+
+
+def _random_paths(rng, count):
+    paths = []
+    for _ in range(count):
+        k = int(rng.integers(1, 6))  # 1 (a constant path) to 5 via points: rows are padded
+        points = rng.uniform(-1, 1, (k, 2))
+        paths.append(MinimumJerkTrajectory(points, np.cumsum(rng.uniform(0.2, 2.0, k))))
+    return paths
+
+
+def test_batched_evaluator_equals_each_path_alone_and_the_formula():
+    """PathBatch over N paths of different lengths at (T, N) times: each column equals the
+    scalar trajectory call bit for bit, and the textbook formula to rounding."""
+    from hri_games.trajectory import PathBatch
+
+    rng = np.random.default_rng(4)
+    paths = _random_paths(rng, 6)
+    batch = PathBatch(len(paths), 2)
+    for i, path in enumerate(paths):
+        batch.set(i, path)
+    t = rng.uniform(-0.5, 8.0, (40, len(paths)))
+    t[:, 0] = np.sort(t[:, 0])  # a window that crosses knots
+    pos, vel, acc = batch(t, acceleration=True)
+    _, vel_last, none = batch(t, velocity="last")
+    assert none is None
+    np.testing.assert_array_equal(vel_last[0], vel[-1])
+    for i, path in enumerate(paths):
+        p, v, a = path(t[:, i])
+        np.testing.assert_array_equal(pos[:, i], p)
+        np.testing.assert_array_equal(vel[:, i], v)
+        np.testing.assert_array_equal(acc[:, i], a)
+        for row, time in enumerate(t[:, i]):
+            want_p, want_v = _textbook(path, time)
+            np.testing.assert_allclose(pos[row, i], want_p, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(vel[row, i], want_v, rtol=1e-9, atol=1e-9)
+
+
+def test_scenario_batch_equals_scenario_intent_for_random_variants():
+    from hri_games.scenarios import SCENARIOS, ScenarioBatch, randomize
+
+    rng = np.random.default_rng(5)
+    scenarios = [randomize(SCENARIOS[name], rng) for name in ("case1", "case2") * 3]
+    batch = ScenarioBatch(len(scenarios), 2)
+    for i, scenario in enumerate(scenarios):
+        batch.set(i, scenario)
+    t = np.linspace(0.0, 13.0, 300)[:, None].repeat(len(scenarios), axis=1)
+    x_d, v_d, x_h, v_h, engaged = batch.evaluate(t)
+    for i, scenario in enumerate(scenarios):
+        np.testing.assert_array_equal(x_d[:, i], scenario.reference(t[:, i])[0])
+        np.testing.assert_array_equal(v_d[:, i], scenario.reference(t[:, i])[1])
+        want_x, want_v = scenario.intent(t[:, i])
+        np.testing.assert_array_equal(x_h[:, i], want_x)
+        np.testing.assert_array_equal(v_h[:, i], want_v)
+        np.testing.assert_array_equal(engaged[:, i], scenario.engaged(t[:, i]))

@@ -13,7 +13,7 @@ from pettingzoo.test.state_test import state_test
 import hri_games.envs.coassembly_v1 as coassembly_v1
 from hri_games.cost import QuadraticCost
 from hri_games.envs import SAFETY_FORCE, SAFETY_OK, SAFETY_WORKSPACE
-from hri_games.envs.core import COST_TERM_KEYS
+from hri_games.envs.simulation import COST_TERM_KEYS
 from hri_games.envs.spaces import state_slices
 from hri_games.interface import MAX_HUMAN_FORCE, human_impedance_to_action, stiffness_to_action
 from hri_games.scenarios import CASE1, CASE2, Scenario

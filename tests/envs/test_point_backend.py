@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from hri_games.envs.backends import PhysicsCommand, make_backend
+from hri_games.envs.backends import PhysicsCommand, StepTrace, make_backend
+from hri_games.envs.backends.base import COMMAND_FIELDS, TRACE_FIELDS
 from hri_games.envs.backends.point import PointBackend, diagonal_zoh
 from hri_games.model import ImpedanceModel, zoh_discretize
 
@@ -24,6 +25,21 @@ def command(m=2, *, robot_force=0.0, robot_stiffness=0.0, human_force=0.0, human
         human_damping,
     )
     return PhysicsCommand(*(full(v) for v in values))
+
+
+class Single:
+    """A PointBackend of one env seen with ``(m,)`` shapes, as the closed forms are written."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        self.backend = PointBackend(*args, **kwargs, num_envs=1)
+
+    def reset(self, x, v) -> None:
+        self.backend.reset(np.asarray(x)[None], np.asarray(v)[None])
+
+    def simulate(self, cmd: PhysicsCommand, x_d):
+        batched = PhysicsCommand(*(np.asarray(getattr(cmd, f))[None] for f in COMMAND_FIELDS))
+        trace = self.backend.simulate(batched, np.asarray(x_d, dtype=float)[:, None])
+        return StepTrace(*(getattr(trace, f)[:, 0].copy() for f in TRACE_FIELDS))
 
 
 def closed_loop(mass, damping, stiffness, human_damping):
@@ -60,7 +76,7 @@ def test_closed_form_zoh_equals_the_matrix_exponential(mass, c, k, h):
 
 def test_mass_damper_matches_the_analytic_solution():
     """Force F held, no springs: x(t) = x0 + F t/C + (M/C)(v0 - F/C)(1 - exp(-C t/M))."""
-    backend = PointBackend(1e-3)
+    backend = Single(1e-3)
     x0, v0, F = np.array([0.4, -0.2]), np.array([0.05, -0.1]), np.array([3.0, -7.0])
     backend.reset(x0, v0)
     trace = backend.simulate(command(robot_force=F / 2, human_force=F / 2), np.zeros((250, 2)))
@@ -74,7 +90,7 @@ def test_mass_damper_matches_the_analytic_solution():
 
 def test_force_mode_equals_impedance_model_step():
     model = ImpedanceModel.paper()
-    backend = PointBackend(1e-3, model)
+    backend = Single(1e-3, model)
     rng = np.random.default_rng(3)
     x, v = np.array([0.5, 0.1]), np.zeros(2)
     backend.reset(x, v)
@@ -94,7 +110,7 @@ def test_springs_rendered_inside_the_step_equal_the_closed_loop_zoh(coupled):
     model = ImpedanceModel(mass=mass, damping=damping)
     K, Kh, Dh = np.array([300.0, 800.0]), np.array([500.0, 0.0]), np.array([10.0, 0.0])
     u0, f0, p = np.array([1.0, -2.0]), np.array([0.5, 0.0]), np.array([0.6, 0.05])
-    backend = PointBackend(1e-3, model)
+    backend = Single(1e-3, model)
     z = np.array([0.45, -0.1, 0.0, 0.2])
     backend.reset(z[:2], z[2:])
     x_d = np.column_stack([np.linspace(0.4, 0.5, 20), np.linspace(-0.2, 0.0, 20)])
@@ -121,7 +137,7 @@ def test_a_batch_equals_each_env_alone_exactly():
     rng = np.random.default_rng(0)
     N = 7
     batch = PointBackend(1e-3, num_envs=N)
-    singles = [PointBackend(1e-3) for _ in range(N)]
+    singles = [Single(1e-3) for _ in range(N)]
     x0, v0 = rng.uniform(0.3, 0.6, (N, 2)), rng.normal(0, 0.1, (N, 2))
     batch.reset(x0, v0)
     for i, s in enumerate(singles):

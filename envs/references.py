@@ -1,0 +1,147 @@
+"""Each env's reference samples per control step, on the physics grid ``t = k physics_dt``.
+
+Every env has its own :class:`~hri_games.scenarios.Scenario` (randomised variants differ); the
+paths ``x_d(t)``, ``x_h(t)`` and ``engaged(t)`` are evaluated by
+:class:`~hri_games.scenarios.ScenarioBatch` (the scalar :meth:`Scenario.intent` is its one-row
+case). This module only decides *when* to evaluate them. A control step's window of samples comes
+
+- from a *grid*: every sample of an episode evaluated once (one env, or many envs that share one
+  scenario) and cached per scenario, so a reset of an unchanged scenario costs nothing; a window
+  is then a slice or a gather;
+- or *live*: evaluated per control step (randomised scenarios in a large vector env, where
+  per-env grids would not fit in memory).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from hri_games.scenarios import Scenario, ScenarioBatch
+
+__all__ = ["Grid", "References", "Window"]
+
+# Grids of fixed scenarios kept for later episodes (a 12-s episode at 1 kHz: about 1 MB each).
+_CACHED_GRIDS = 4
+
+
+@dataclass
+class Window:
+    """A control step's samples: positions at the ``n + 1`` physics instants ``k .. k + n``
+    (``(n + 1, N, m)``) and the end instant's velocities ``(N, m)`` and ``engaged`` ``(N,)``."""
+
+    x_d: np.ndarray
+    x_h: np.ndarray
+    x_d_dot: np.ndarray
+    x_h_dot: np.ndarray
+    engaged: np.ndarray
+
+
+class Grid:
+    """One scenario's samples at ``k = 0 .. length - 1``, stored ``(length, 1, m)`` (a slice of
+    rows is then directly the window of a batch of one) and ``(length, 1)``."""
+
+    def __init__(self, scenario: Scenario, length: int, physics_dt: float) -> None:
+        paths = ScenarioBatch(1, scenario.reference.m)
+        paths.set(0, scenario)
+        t = (np.arange(length) * physics_dt)[:, None]
+        self.x_d, self.x_d_dot, self.x_h, self.x_h_dot, self.engaged = paths.evaluate(
+            t, increasing=True
+        )
+        self.length = length
+        self.users = 0  # envs whose current episode reads this grid
+
+
+class References:
+    """Each env's reference samples per control step (module docstring).
+
+    Args:
+        num_envs, m: batch size and axes.
+        physics_dt: physics step (s); ``substeps``: physics steps per control step.
+    """
+
+    def __init__(self, num_envs: int, m: int, physics_dt: float, substeps: int) -> None:
+        self.N, self.m, self.physics_dt, self.substeps = num_envs, m, physics_dt, substeps
+        self.paths = ScenarioBatch(num_envs, m)
+        self._grids: list[Grid | None] = [None] * num_envs
+        # id(scenario) -> (scenario, grid), least recently used first; the scenario is kept so
+        # that its id is not reused while the entry lives.
+        self._cache: OrderedDict[int, tuple[Scenario, Grid]] = OrderedDict()
+
+    def start(self, i: int, scenario: Scenario, steps: int, grid: bool, cache: bool) -> None:
+        """Env ``i`` starts an episode of ``steps`` physics steps of ``scenario``.
+
+        ``grid``: evaluate every sample now (else live, per step); ``cache``: keep the grid for
+        later episodes of the same scenario object (fixed scenarios, not random variants).
+        """
+        self.paths.set(i, scenario)
+        old = self._grids[i]
+        if old is not None:
+            old.users -= 1
+        new = None
+        if grid:
+            entry = self._cache.get(id(scenario))
+            if entry is not None and entry[1].length >= steps + 1:
+                new = entry[1]
+                self._cache.move_to_end(id(scenario))
+            else:
+                new = Grid(scenario, steps + 1, self.physics_dt)
+                if cache:
+                    self._cache[id(scenario)] = (scenario, new)
+                    if len(self._cache) > _CACHED_GRIDS:
+                        self._cache.popitem(last=False)
+            new.users += 1
+        self._grids[i] = new
+
+    def window(self, k: np.ndarray, rows=None, end_only: bool = False) -> Window:
+        """Samples at ``k .. k + substeps`` (physics indices ``k`` ``(N,)``) for all envs, or the
+        current sample (``end_only``) of ``rows``."""
+        n = 0 if end_only else self.substeps
+        if rows is not None:
+            k = k[rows]
+        grids = self._grids if rows is None else [self._grids[i] for i in rows]
+        grid = grids[0]
+        if grid is None or (len(grids) > 1 and grid.users != self.N):  # not all on one grid
+            return self._live(k, n, rows)
+        if len(grids) == 1:
+            return self._slice(grid, int(k[0]), n)
+        if k.min() == k.max():  # all envs in lockstep: one slice, repeated
+            # Finished envs (vector env, about to be reset: their step is discarded) read the
+            # last samples. Repeated, not broadcast: stride-0 operands slow numpy down.
+            w = self._slice(grid, min(int(k[0]), grid.length - 1 - n), n)
+            N = len(grids)
+            return Window(
+                np.repeat(w.x_d, N, axis=1),
+                np.repeat(w.x_h, N, axis=1),
+                np.repeat(w.x_d_dot, N, axis=0),
+                np.repeat(w.x_h_dot, N, axis=0),
+                np.repeat(w.engaged, N, axis=0),
+            )
+        sel = np.minimum(k[None, :] + np.arange(n + 1)[:, None], grid.length - 1)
+        end = sel[-1]
+        return Window(
+            np.take(grid.x_d[:, 0], sel, axis=0),
+            np.take(grid.x_h[:, 0], sel, axis=0),
+            np.take(grid.x_d_dot[:, 0], end, axis=0),
+            np.take(grid.x_h_dot[:, 0], end, axis=0),
+            np.take(grid.engaged[:, 0], end),
+        )
+
+    def _live(self, k: np.ndarray, n: int, rows) -> Window:
+        """The window ``k .. k + n`` evaluated from the paths."""
+        t = (k + np.arange(n + 1)[:, None]) * self.physics_dt  # (n + 1, N)
+        x_d, v_d, x_h, v_h, engaged = self.paths.evaluate(t, rows, "last", increasing=True)
+        return Window(x_d=x_d, x_h=x_h, x_d_dot=v_d[-1], x_h_dot=v_h[-1], engaged=engaged[-1])
+
+    @staticmethod
+    def _slice(grid: Grid, k0: int, n: int) -> Window:
+        end = k0 + n
+        return Window(
+            grid.x_d[k0 : end + 1],
+            grid.x_h[k0 : end + 1],
+            grid.x_d_dot[end],
+            grid.x_h_dot[end],
+            grid.engaged[end],
+        )
