@@ -115,8 +115,8 @@ def _integrate(
     ``x, v``: ``(N, m)`` states the step started from; ``trace_*``, ``u``, ``f``: the backend's
     ``(n, N, m)`` trace; ``x_h``, ``x_d``: ``(n + 1, N, m)`` window; ``weights``: ``(2, 4, m, m)``
     (human, robot); ``general``: the robot's tracking term is on ``x - x_d`` (general sum), else
-    the robot bears the human's cost (coordination). Writes ``out["terms"]`` ``(2, N, 4)``, ``out["cost"]`` ``(2, N)``,
-    ``out["u_mean"]``, ``out["f_mean"]`` ``(N, m)`` and ``out["safety"]`` ``(N,)``.
+    the robot bears the human's cost (coordination). ``out`` is ``(terms, cost, u_mean, f_mean,
+    safety)``: ``(2, N, 4)``, ``(2, N)``, ``(N, m)``, ``(N, m)``, ``(N,)``, written in place.
 
     The samples of each term (``x - x_h``, ``x'``, ``u``, ``f`` and, for the robot, ``x - x_d``)
     are summed as outer products over the physics steps in time order, then weighted once.
@@ -335,9 +335,22 @@ class Simulation:
         N, m = self.N, self.m
         terms, cost = np.empty((2, N, 4)), np.empty((2, N))
         u_mean, f_mean, safety = np.empty((N, m)), np.empty((N, m)), np.empty(N, np.int64)
-        _integrate(self.x, self.v, trace.position, trace.velocity, trace.robot_force,
-                   trace.human_force, win.x_h, win.x_d, self._weights, self._general, self.low, self.high,
-                   self.force_limit, (terms, cost, u_mean, f_mean, safety))  # fmt: skip
+        _integrate(
+            self.x,
+            self.v,
+            trace.position,
+            trace.velocity,
+            trace.robot_force,
+            trace.human_force,
+            win.x_h,
+            win.x_d,
+            self._weights,
+            self._general,
+            self.low,
+            self.high,
+            self.force_limit,
+            (terms, cost, u_mean, f_mean, safety),
+        )
         terminated = safety != SAFETY_OK
         measured = trace.sensed_force[-1]
         if self.noise.enabled:

@@ -242,8 +242,17 @@ class PointBackend(Backend):
     def _update_coefficients(self, stiffness: np.ndarray, human_damping: np.ndarray) -> None:
         """Refresh the cached ZOH of the envs whose total stiffness or human damping changed."""
         if self.diagonal:
-            _update_diagonal(self._mass, self._damping, self.physics_dt, stiffness,
-                             human_damping, self._seen_k, self._seen_d, self._Ad, self._Bd)  # fmt: skip
+            _update_diagonal(
+                self._mass,
+                self._damping,
+                self.physics_dt,
+                stiffness,
+                human_damping,
+                self._seen_k,
+                self._seen_d,
+                self._Ad,
+                self._Bd,
+            )
             return
         changed = np.flatnonzero(
             np.any((stiffness != self._seen_k) | (human_damping != self._seen_d), axis=1)
@@ -271,6 +280,20 @@ class PointBackend(Backend):
         c = command
         self._update_coefficients(c.robot_stiffness + c.human_stiffness, c.human_damping)
         pos, vel, u, f = self._trace_buffers(len(x_d))
-        _advance(self._Ad, self._Bd, self._z, c.robot_force, c.robot_stiffness, c.human_force,
-                 c.human_point, c.human_stiffness, c.human_damping, x_d, pos, vel, u, f)  # fmt: skip
+        _advance(
+            self._Ad,
+            self._Bd,
+            self._z,
+            c.robot_force,
+            c.robot_stiffness,
+            c.human_force,
+            c.human_point,
+            c.human_stiffness,
+            c.human_damping,
+            x_d,
+            pos,
+            vel,
+            u,
+            f,
+        )
         return StepTrace(position=pos, velocity=vel, robot_force=u, human_force=f, sensed_force=f)
