@@ -107,30 +107,68 @@ def _weights(cost, physics_dt: float) -> np.ndarray:
 
 
 @njit(cache=True)
+def _put(out, i, column, field):
+    """``out[i, column : column + m] = field[i]``; returns the next column."""
+    for a in range(field.shape[1]):
+        out[i, column + a] = field[i, a]
+    return column + field.shape[1]
+
+
+@njit(cache=True)
+def _write_state(out, i, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f, last_u,
+                 K, K_h, point, drift, t, remaining):  # fmt: skip
+    """Row ``i`` of the global state ``out``, in the order of hri_games/envs/spaces.py."""
+    column = _put(out, i, 0, x)
+    column = _put(out, i, column, v)
+    column = _put(out, i, column, x_d)
+    column = _put(out, i, column, x_d_dot)
+    column = _put(out, i, column, f_measured)
+    column = _put(out, i, column, x_h)
+    column = _put(out, i, column, x_h_dot)
+    out[i, column] = engaged[i]
+    column = _put(out, i, column + 1, last_f)
+    column = _put(out, i, column, last_u)
+    column = _put(out, i, column, K)
+    column = _put(out, i, column, K_h)
+    column = _put(out, i, column, point)
+    column = _put(out, i, column, drift)
+    out[i, column], out[i, column + 1] = t[i], remaining[i]
+
+
+@njit(cache=True)
+def _state_rows(out, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f, last_u, K,
+                K_h, point, drift, t, remaining):  # fmt: skip
+    """Every row of ``out`` by :func:`_write_state`."""
+    for i in range(out.shape[0]):
+        _write_state(out, i, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f,
+                     last_u, K, K_h, point, drift, t, remaining)  # fmt: skip
+
+
+@njit(cache=True)
 def _integrate(
-    x, v, trace_x, trace_v, u, f, x_h, x_d, weights, general, low, high, force_limit, out
+    x, v, trace_x, trace_v, u, f, x_h, x_d, weights, general, low, high, force_limit, penalty, out
 ):
     """Costs, mean forces and safety of one control step, per env ``i`` (module docstring).
 
     ``x, v``: ``(N, m)`` states the step started from; ``trace_*``, ``u``, ``f``: the backend's
     ``(n, N, m)`` trace; ``x_h``, ``x_d``: ``(n + 1, N, m)`` window; ``weights``: ``(2, 4, m, m)``
     (human, robot); ``general``: the robot's tracking term is on ``x - x_d`` (general sum), else
-    the robot bears the human's cost (coordination). ``out`` is ``(terms, cost, u_mean, f_mean,
-    safety)``: ``(2, N, 4)``, ``(2, N)``, ``(N, m)``, ``(N, m)``, ``(N,)``, written in place.
+    the robot bears the human's cost (coordination); ``penalty`` ``(2, N)``: charged on a safety
+    stop. ``out`` is ``(reward, cost, terms, u_mean, f_mean, safety)``: ``(2, N)``, ``(2, N)``,
+    ``(2, N, 4)``, ``(N, m)``, ``(N, m)``, ``(N,)``, written in place; agent 0 is the human.
 
     The samples of each term (``x - x_h``, ``x'``, ``u``, ``f`` and, for the robot, ``x - x_d``)
     are summed as outer products over the physics steps in time order, then weighted once.
     """
     n, N, m = u.shape
-    terms, cost, u_mean, f_mean, safety = out
-    sums = np.zeros((5, m, m))
+    reward, cost, terms, u_mean, f_mean, safety = out
+    sums = np.zeros((N, 5, m, m))
+    outside, forced = np.zeros(N, np.bool_), np.zeros(N, np.bool_)
     sample = np.empty((5, m))
-    for i in range(N):
-        sums[:] = 0.0
-        outside = forced = False
-        for a in range(m):
-            u_mean[i, a] = f_mean[i, a] = 0.0
-        for j in range(n):
+    u_mean[:] = 0.0
+    f_mean[:] = 0.0
+    for j in range(n):  # time outer: each physics sample streams through the envs in order
+        for i in range(N):
             for a in range(m):
                 xj = x[i, a] if j == 0 else trace_x[j - 1, i, a]  # the step's starting sample
                 vj = v[i, a] if j == 0 else trace_v[j - 1, i, a]
@@ -142,16 +180,17 @@ def _integrate(
                 u_mean[i, a] += u[j, i, a]
                 f_mean[i, a] += f[j, i, a]
                 end = trace_x[j, i, a]  # the limits hold at every sample, the end included
-                outside = outside or end < low[i, a] or end > high[i, a]
-                forced = forced or abs(f[j, i, a]) > force_limit[i]
+                outside[i] = outside[i] or end < low[i, a] or end > high[i, a]
+                forced[i] = forced[i] or abs(f[j, i, a]) > force_limit[i]
             for t in range(5):
                 for a in range(m):
                     for b in range(m):
-                        sums[t, a, b] += sample[t, a] * sample[t, b]
+                        sums[i, t, a, b] += sample[t, a] * sample[t, b]
+    for i in range(N):
         for a in range(m):
             u_mean[i, a] /= n
             f_mean[i, a] /= n
-        safety[i] = _WORKSPACE if outside else (_FORCE if forced else _OK)
+        safety[i] = _WORKSPACE if outside[i] else (_FORCE if forced[i] else _OK)
         for agent in range(2 if general else 1):  # human: e = x - x_h; robot: e = x - x_d
             total = 0.0
             for t in range(4):
@@ -159,7 +198,7 @@ def _integrate(
                 term = 0.0
                 for a in range(m):
                     for b in range(m):
-                        term += weights[agent, t, a, b] * sums[source, a, b]
+                        term += weights[agent, t, a, b] * sums[i, source, a, b]
                 terms[agent, i, t] = term
                 total += term
             cost[agent, i] = total
@@ -167,6 +206,33 @@ def _integrate(
             for t in range(4):
                 terms[1, i, t] = terms[0, i, t]
             cost[1, i] = cost[0, i]
+        for agent in range(2):  # a safety stop costs the agent its penalty on top
+            reward[agent, i] = -(cost[agent, i] + (penalty[agent, i] if safety[i] else 0.0))
+
+
+@njit(cache=True)
+def _command(actions, scale, offset, log_stiffness, robot_force, human_force, x, out):
+    """Joint actions ``(N, width)`` -> the command fields ``out`` ``(6, N, m)`` (the order of
+    :class:`PhysicsCommand`), clipped to [-1, 1] then scaled (hri_games/interface.py):
+    ``physical = a scale + offset`` per column; columns are ``[robot | human]`` blocks of ``m``:
+    the robot's force or (log) stiffness, then the human's force, or arm offset and stiffness."""
+    N, m = x.shape
+    values = np.empty(3)
+    for i in range(N):
+        for a in range(m):
+            for block in range(actions.shape[1] // m):
+                column = block * m + a
+                value = min(max(actions[i, column], -1.0), 1.0)  # the documented clipping
+                values[block] = value * scale[i, column] + offset[i, column]
+            robot = math.exp(values[0]) if log_stiffness else values[0]
+            out[0, i, a] = robot if robot_force else 0.0
+            out[1, i, a] = 0.0 if robot_force else robot
+            if human_force:  # no arm: the point is x itself, the spring and damper are off
+                out[2, i, a], out[3, i, a] = values[1], x[i, a]
+                out[4, i, a] = out[5, i, a] = 0.0
+            else:
+                out[2, i, a], out[3, i, a] = 0.0, x[i, a] + values[1]
+                out[4, i, a], out[5, i, a] = values[2], HUMAN_DAMPING_TIME * values[2]
 
 
 def _action_scales(config: CoAssemblyConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +297,9 @@ class Simulation:
         self.horizon = np.ones(num_envs, dtype=np.int64)  # control steps per episode
         self.low, self.high = np.zeros(shape), np.zeros(shape)
         self.force_limit = np.zeros(num_envs)
-        self.penalty = {a: np.zeros(num_envs) for a in AGENTS}  # per episode's scenario
+        # Termination penalty per episode's scenario, (human, robot) rows as in _integrate.
+        self._penalty = np.zeros((2, num_envs))
+        self.penalty = {"human": self._penalty[0], "robot": self._penalty[1]}
         self.x, self.v = np.zeros(shape), np.zeros(shape)
         self.state_size = state_slices(self.m)["time_remaining"].stop
         self._state = np.zeros((num_envs, self.state_size))  # the current rows (resets included)
@@ -239,7 +307,9 @@ class Simulation:
         self._zeros = np.zeros(shape)
         self._general = c.game == "general_sum"
         self._robot_force = c.robot_action == "force"
+        self._human_force = c.human_action == "force"
         self._log_stiffness = c.robot_action == "log_stiffness"
+        self._command_fields = np.zeros((6, *shape))  # PhysicsCommand's fields, reused
         scale, offset = _action_scales(c)
         self.robot_dim, self.human_dim = self.m, len(scale) - self.m
         # Full (N, width) arrays: a (width,) vector broadcast along N would be slower.
@@ -293,12 +363,11 @@ class Simulation:
         self.backend.reset(self.x[i : i + 1], self.v[i : i + 1], envs=[i])
         measured = self.noise.reset(i, rng, reseeded)
         win = self.references.window(self.k, rows=[i], end_only=True)
-        x, zeros = self.x[i : i + 1], self._zeros[:1]
-        row = self._state_rows(
-            x, self.v[i : i + 1], win, zeros + measured, forces=(zeros, zeros),
-            impedance=(zeros, zeros, x), drift=self.noise.drift[i : i + 1],
-            steps=self.steps[i : i + 1], horizon=self.horizon[i : i + 1],
-        )[0]  # fmt: skip
+        zeros = self._zeros[:1]
+        row = np.empty((1, self.state_size))
+        self._write_state_rows(row, slice(i, i + 1), win, zeros + measured, zeros, zeros,
+                               (zeros, zeros, self.x[i : i + 1]))  # fmt: skip
+        row = row[0]
         if self._state is self._result_state:
             self._state = self._state.copy()  # the last StepResult keeps its own rows
         self._state[i] = row
@@ -329,29 +398,19 @@ class Simulation:
 
         Rows not ``active`` (vector env: about to be reset) are simulated but draw no noise.
         """
-        command = self._command(actions)
+        N, m = self.N, self.m
+        c = self._command_fields
+        _command(actions, self._scale, self._offset, self._log_stiffness, self._robot_force,
+                 self._human_force, self.x, c)  # fmt: skip
+        command = PhysicsCommand(*c)
         win = self.references.window(self.k)
         trace = self.backend.simulate(command, win.x_d[:-1])
-        N, m = self.N, self.m
-        terms, cost = np.empty((2, N, 4)), np.empty((2, N))
+        reward, cost, terms = np.empty((2, N)), np.empty((2, N)), np.empty((2, N, 4))
         u_mean, f_mean, safety = np.empty((N, m)), np.empty((N, m)), np.empty(N, np.int64)
-        _integrate(
-            self.x,
-            self.v,
-            trace.position,
-            trace.velocity,
-            trace.robot_force,
-            trace.human_force,
-            win.x_h,
-            win.x_d,
-            self._weights,
-            self._general,
-            self.low,
-            self.high,
-            self.force_limit,
-            (terms, cost, u_mean, f_mean, safety),
-        )
-        terminated = safety != SAFETY_OK
+        _integrate(self.x, self.v, trace.position, trace.velocity, trace.robot_force,
+                   trace.human_force, win.x_h, win.x_d, self._weights, self._general, self.low,
+                   self.high, self.force_limit, self._penalty,
+                   (reward, cost, terms, u_mean, f_mean, safety))  # fmt: skip
         measured = trace.sensed_force[-1]
         if self.noise.enabled:
             measured = measured + self.noise.sample(self.rngs, active)
@@ -360,65 +419,30 @@ class Simulation:
         self.x = trace.position[-1].copy()
         self.v = trace.velocity[-1].copy()
         # Without a rendered arm (force mode) the state reports x as the arm's point.
-        point = command.human_point if self.config.human_action == "impedance" else self.x
-        state = self._state_rows(
-            self.x, self.v, win, measured,
-            forces=(trace.human_force[-1], trace.robot_force[-1]),
-            impedance=(command.robot_stiffness, command.human_stiffness, point),
-            drift=self.noise.drift, steps=self.steps, horizon=self.horizon,
-        )  # fmt: skip
+        point = self.x if self._human_force else command.human_point
+        state = np.empty((N, self.state_size))
+        impedance = (command.robot_stiffness, command.human_stiffness, point)
+        last_f, last_u = trace.human_force[-1], trace.robot_force[-1]
+        self._write_state_rows(state, slice(None), win, measured, last_f, last_u, impedance)
         self._state = self._result_state = state
-        agent_cost = {"robot": cost[1], "human": cost[0]}
         return StepResult(
             state=state,
-            # A safety stop costs the agent its penalty on top (termination never pays).
-            reward={
-                a: -(agent_cost[a] + np.where(terminated, self.penalty[a], 0.0)) for a in AGENTS
-            },
-            cost=agent_cost,
+            reward={"robot": reward[1], "human": reward[0]},
+            cost={"robot": cost[1], "human": cost[0]},
             terms={"robot": terms[1], "human": terms[0]},
-            terminated=terminated,
+            terminated=safety != SAFETY_OK,
             truncated=self.steps >= self.horizon,
             safety=safety,
             u_mean=u_mean,
             f_mean=f_mean,
         )
 
-    def _command(self, actions: np.ndarray) -> PhysicsCommand:
-        """Actions -> forces and impedances (scales of hri_games/interface.py), clipped.
-
-        The joint action is clipped and scaled in two operations each (per-column scale and
-        offset); its blocks of ``m`` columns are then the robot's force or stiffness, and the
-        human's force, or arm offset and stiffness.
-        """
-        physical = np.minimum(np.maximum(actions, -1.0), 1.0)  # the documented clipping
-        physical *= self._scale
-        physical += self._offset
-        N, m = physical.shape[0], self.m
-        blocks = physical.reshape(N, -1, m).transpose(1, 0, 2)
-        zeros = self._zeros
-        if self._log_stiffness:
-            blocks[0] = np.exp(blocks[0])
-        robot_force, stiffness = (blocks[0], zeros) if self._robot_force else (zeros, blocks[0])
-        if self.config.human_action == "force":
-            return PhysicsCommand(robot_force, stiffness, blocks[1], self.x, zeros, zeros)
-        human_stiffness = blocks[2]
-        point = self.x + blocks[1]
-        damping = HUMAN_DAMPING_TIME * human_stiffness
-        return PhysicsCommand(robot_force, stiffness, zeros, point, human_stiffness, damping)
-
-    def _state_rows(
-        self, x, v, win: Window, f_measured, *, forces, impedance, drift, steps, horizon
-    ) -> np.ndarray:
-        """The global state (hri_games/envs/spaces.py layout), float64 ``(rows, size)``.
-
-        ``forces``: (human, robot) last physics samples; ``impedance``: (robot stiffness, human
-        stiffness, human point) of the step.
-        """
-        dt = self.config.control_dt
-        fields = (
-            x, v, win.x_d[-1], win.x_d_dot, f_measured, win.x_h[-1], win.x_h_dot,
-            win.engaged[:, None], *forces, *impedance,
-            drift, (steps * dt)[:, None], ((horizon - steps) * dt)[:, None],
-        )  # fmt: skip
-        return np.concatenate(fields, axis=1)
+    def _write_state_rows(self, out, rows, win: Window, measured, last_f, last_u, impedance):
+        """The global state rows ``out`` of the envs ``rows`` (a slice) after a step or a
+        reset (hri_games/envs/spaces.py layout): ``last_f``, ``last_u`` the last physics
+        samples of the forces, ``impedance`` (robot stiffness, human stiffness, human point)."""
+        dt, steps = self.config.control_dt, self.steps[rows]
+        remaining = (self.horizon[rows] - steps) * dt
+        _state_rows(out, self.x[rows], self.v[rows], win.x_d[-1], win.x_d_dot, measured,
+                    win.x_h[-1], win.x_h_dot, win.engaged, last_f, last_u, *impedance,
+                    self.noise.drift[rows], steps * dt, remaining)  # fmt: skip

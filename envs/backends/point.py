@@ -143,13 +143,14 @@ def _update_diagonal(mass, damping, h, stiffness, human_damping, seen_k, seen_d,
 @njit(cache=True)
 def _advance(Ad, Bd, z, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel, u, f):
     """``n = len(x_d)`` physics steps of every env (module docstring), in place on ``z``
-    ``(N, 2m)``; records each step's end state and its starting forces ``(n, N, m)``."""
+    ``(N, 2m)``; records each step's end state and its starting forces ``(n, N, m)``. Time is
+    the outer loop, so each physics step streams through the ``(N, m)`` arrays in order."""
     n, N, m = x_d.shape
     w = 2 * m
     r = np.empty(m)
     new = np.empty(w)
-    for i in range(N):
-        for j in range(n):
+    for j in range(n):
+        for i in range(N):
             for a in range(m):
                 x, v, target = z[i, a], z[i, m + a], x_d[j, i, a]
                 f0 = human_force[i, a] + K_h[i, a] * point[i, a]  # f = f0 - K_h x - D_h x'
