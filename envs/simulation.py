@@ -106,7 +106,7 @@ def _weights(cost, physics_dt: float) -> np.ndarray:
     return np.stack([cost.Q1, cost.Q2, cost.R1, cost.R2]) * physics_dt
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _put(out, i, column, field):
     """``out[i, column : column + m] = field[i]``; returns the next column."""
     for a in range(field.shape[1]):
@@ -114,7 +114,7 @@ def _put(out, i, column, field):
     return column + field.shape[1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _write_state(out, i, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f, last_u,
                  K, K_h, point, drift, t, remaining):  # fmt: skip
     """Row ``i`` of the global state ``out``, in the order of hri_games/envs/spaces.py."""
@@ -157,40 +157,58 @@ def _integrate(
     stop. ``out`` is ``(reward, cost, terms, u_mean, f_mean, safety)``: ``(2, N)``, ``(2, N)``,
     ``(2, N, 4)``, ``(N, m)``, ``(N, m)``, ``(N,)``, written in place; agent 0 is the human.
 
-    The samples of each term (``x - x_h``, ``x'``, ``u``, ``f`` and, for the robot, ``x - x_d``)
-    are summed as outer products over the physics steps in time order, then weighted once.
+    The samples of each term (``x - x_h``, ``x'``, ``u``, ``f`` and ``x - x_d``) are summed over
+    the physics steps in time order, as squares per (env, axis) element and, where a weight
+    matrix has off-diagonal entries, as cross products per env; the weights apply once at the
+    end.
     """
     n, N, m = u.shape
+    E = N * m
     reward, cost, terms, u_mean, f_mean, safety = out
-    sums = np.zeros((N, 5, m, m))
-    outside, forced = np.zeros(N, np.bool_), np.zeros(N, np.bool_)
-    sample = np.empty((5, m))
-    u_mean[:] = 0.0
-    f_mean[:] = 0.0
-    for j in range(n):  # time outer: each physics sample streams through the envs in order
-        for i in range(N):
-            for a in range(m):
-                xj = x[i, a] if j == 0 else trace_x[j - 1, i, a]  # the step's starting sample
-                vj = v[i, a] if j == 0 else trace_v[j - 1, i, a]
-                sample[0, a] = xj - x_h[j, i, a]
-                sample[1, a] = vj
-                sample[2, a] = u[j, i, a]
-                sample[3, a] = f[j, i, a]
-                sample[4, a] = xj - x_d[j, i, a]
-                u_mean[i, a] += u[j, i, a]
-                f_mean[i, a] += f[j, i, a]
-                end = trace_x[j, i, a]  # the limits hold at every sample, the end included
-                outside[i] = outside[i] or end < low[i, a] or end > high[i, a]
-                forced[i] = forced[i] or abs(f[j, i, a]) > force_limit[i]
-            for t in range(5):
+    # Flat (N m) views: time outer, elements inner, a loop the compiler vectorises.
+    xs, vs, xh, xd = x.reshape(E), v.reshape(E), x_h.reshape(n + 1, E), x_d.reshape(n + 1, E)
+    px, pv, uu, ff = (trace_x.reshape(n, E), trace_v.reshape(n, E), u.reshape(n, E),
+                      f.reshape(n, E))  # fmt: skip
+    squares, sums = np.zeros((5, E)), np.zeros((2, E))
+    lowest, highest, strongest = np.full(E, np.inf), np.full(E, -np.inf), np.zeros(E)
+    for j in range(n):
+        start_x = xs if j == 0 else px[j - 1]  # the samples the physics step starts from
+        start_v = vs if j == 0 else pv[j - 1]
+        for e in range(E):
+            xj, vj = start_x[e], start_v[e]
+            eh, er = xj - xh[j, e], xj - xd[j, e]
+            squares[0, e] += eh * eh
+            squares[1, e] += vj * vj
+            squares[2, e] += uu[j, e] * uu[j, e]
+            squares[3, e] += ff[j, e] * ff[j, e]
+            squares[4, e] += er * er
+            sums[0, e] += uu[j, e]
+            sums[1, e] += ff[j, e]
+            lowest[e] = min(lowest[e], px[j, e])  # the limits hold at every sample
+            highest[e] = max(highest[e], px[j, e])
+            strongest[e] = max(strongest[e], abs(ff[j, e]))
+    cross = np.zeros((5, N, m, m))
+    if _off_diagonal(weights):  # full weight matrices: the cross products of the samples too
+        for j in range(n):
+            for i in range(N):
                 for a in range(m):
                     for b in range(m):
-                        sums[i, t, a, b] += sample[t, a] * sample[t, b]
+                        if a != b:
+                            cross[0, i, a, b] += _sample(
+                                0, j, i, a, x, v, trace_x, trace_v, u, f, x_h, x_d
+                            ) * _sample(0, j, i, b, x, v, trace_x, trace_v, u, f, x_h, x_d)
+                            for t in range(1, 5):
+                                cross[t, i, a, b] += _sample(
+                                    t, j, i, a, x, v, trace_x, trace_v, u, f, x_h, x_d
+                                ) * _sample(t, j, i, b, x, v, trace_x, trace_v, u, f, x_h, x_d)
     for i in range(N):
+        outside = forced = False
         for a in range(m):
-            u_mean[i, a] /= n
-            f_mean[i, a] /= n
-        safety[i] = _WORKSPACE if outside[i] else (_FORCE if forced[i] else _OK)
+            e = i * m + a
+            u_mean[i, a], f_mean[i, a] = sums[0, e] / n, sums[1, e] / n
+            outside = outside or lowest[e] < low[i, a] or highest[e] > high[i, a]
+            forced = forced or strongest[e] > force_limit[i]
+        safety[i] = _WORKSPACE if outside else (_FORCE if forced else _OK)
         for agent in range(2 if general else 1):  # human: e = x - x_h; robot: e = x - x_d
             total = 0.0
             for t in range(4):
@@ -198,7 +216,8 @@ def _integrate(
                 term = 0.0
                 for a in range(m):
                     for b in range(m):
-                        term += weights[agent, t, a, b] * sums[i, source, a, b]
+                        value = squares[source, i * m + a] if a == b else cross[source, i, a, b]
+                        term += weights[agent, t, a, b] * value
                 terms[agent, i, t] = term
                 total += term
             cost[agent, i] = total
@@ -208,6 +227,34 @@ def _integrate(
             cost[1, i] = cost[0, i]
         for agent in range(2):  # a safety stop costs the agent its penalty on top
             reward[agent, i] = -(cost[agent, i] + (penalty[agent, i] if safety[i] else 0.0))
+
+
+@njit(cache=True, inline="always")
+def _off_diagonal(weights):
+    m = weights.shape[-1]
+    for agent in range(weights.shape[0]):
+        for t in range(weights.shape[1]):
+            for a in range(m):
+                for b in range(m):
+                    if a != b and weights[agent, t, a, b] != 0.0:
+                        return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _sample(t, j, i, a, x, v, trace_x, trace_v, u, f, x_h, x_d):
+    """Sample ``t`` of the cost terms (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) at the
+    start of physics step ``j``, env ``i``, axis ``a``."""
+    xj = x[i, a] if j == 0 else trace_x[j - 1, i, a]
+    if t == 0:
+        return xj - x_h[j, i, a]
+    if t == 1:
+        return v[i, a] if j == 0 else trace_v[j - 1, i, a]
+    if t == 2:
+        return u[j, i, a]
+    if t == 3:
+        return f[j, i, a]
+    return xj - x_d[j, i, a]
 
 
 @njit(cache=True)
@@ -407,8 +454,9 @@ class Simulation:
         trace = self.backend.simulate(command, win.x_d[:-1])
         reward, cost, terms = np.empty((2, N)), np.empty((2, N)), np.empty((2, N, 4))
         u_mean, f_mean, safety = np.empty((N, m)), np.empty((N, m)), np.empty(N, np.int64)
+        x_h, x_d = np.ascontiguousarray(win.x_h), np.ascontiguousarray(win.x_d)
         _integrate(self.x, self.v, trace.position, trace.velocity, trace.robot_force,
-                   trace.human_force, win.x_h, win.x_d, self._weights, self._general, self.low,
+                   trace.human_force, x_h, x_d, self._weights, self._general, self.low,
                    self.high, self.force_limit, self._penalty,
                    (reward, cost, terms, u_mean, f_mean, safety))  # fmt: skip
         measured = trace.sensed_force[-1]

@@ -13,9 +13,11 @@ force law of ``base.py`` at the start of each physics step.
 
 ``Ad`` and ``Bd`` are cached per env and recomputed only for the envs whose stiffness or damping
 changed. Diagonal ``M_d`` and ``C_d`` (the paper's) decouple the axes into 2x2 systems whose
-exponential has a closed form (:func:`diagonal_zoh`); a full ``M_d`` or ``C_d`` takes
-``scipy.linalg.expm`` of the Van Loan block. Either way the step itself is one loop,
-:func:`_advance`, compiled by numba: per env, per physics step, the forces, then ``Ad z + Bd r``.
+exponential has a closed form (:func:`diagonal_zoh`); a full ``M_d`` or ``C_d`` couples the axes
+and takes ``scipy.linalg.expm`` of the Van Loan block. The step is one loop compiled by numba:
+per physics step, per element, the forces of ``base.py``, then the exact map;
+:func:`_advance_axes` for the decoupled axes (every (env, axis) element a 2x2 system, a loop the
+compiler vectorises) and :func:`_advance_coupled` for the coupled ones.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from numba import njit
 from scipy.linalg import expm
 
 from hri_games._validation import check_positive_scalar
-from hri_games.envs.backends.base import Backend, PhysicsCommand, StepTrace
+from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.model import ImpedanceModel
 
 __all__ = ["PointBackend", "diagonal_zoh"]
@@ -117,57 +119,66 @@ def diagonal_zoh(mass, damping, stiffness, h: float) -> tuple[np.ndarray, ...]:
 
 
 @njit(cache=True)
-def _update_diagonal(mass, damping, h, stiffness, human_damping, seen_k, seen_d, Ad, Bd):
-    """Recompute ``Ad``, ``Bd`` of the envs whose total stiffness or human damping changed;
-    returns the number of envs recomputed."""
-    N, m = stiffness.shape
-    changed = 0
-    for i in range(N):
-        same = True
-        for a in range(m):
-            same = same and stiffness[i, a] == seen_k[i, a] and human_damping[i, a] == seen_d[i, a]
-        if same:
+def _update_diagonal(mass, damping, h, stiffness, human_damping, seen_k, seen_d, P, Q, B):
+    """Recompute the per-axis ZOH ``x <- P[0] x + Q[0] x' + B[0] r``, ``x' <- P[1] x + Q[1] x'
+    + B[1] r`` of the elements (env, axis) whose total stiffness or human damping changed.
+    All arrays are flat over ``(N, m)``; ``mass``, ``damping`` are the model's per element."""
+    for e in range(stiffness.size):
+        if stiffness[e] == seen_k[e] and human_damping[e] == seen_d[e]:
             continue
-        changed += 1
-        for a in range(m):
-            seen_k[i, a], seen_d[i, a] = stiffness[i, a], human_damping[i, a]
-            a11, a12, a21, a22, b1, b2 = _zoh_2x2(
-                mass[a], damping[a] + human_damping[i, a], stiffness[i, a], h
-            )
-            Ad[i, a, a], Ad[i, a, m + a] = a11, a12
-            Ad[i, m + a, a], Ad[i, m + a, m + a] = a21, a22
-            Bd[i, a, a], Bd[i, m + a, a] = b1, b2
-    return changed
+        seen_k[e], seen_d[e] = stiffness[e], human_damping[e]
+        a11, a12, a21, a22, b1, b2 = _zoh_2x2(mass[e], damping[e] + human_damping[e],
+                                              stiffness[e], h)  # fmt: skip
+        P[0, e], Q[0, e], B[0, e] = a11, a12, b1
+        P[1, e], Q[1, e], B[1, e] = a21, a22, b2
 
 
 @njit(cache=True)
-def _advance(Ad, Bd, z, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel, u, f):
-    """``n = len(x_d)`` physics steps of every env (module docstring), in place on ``z``
-    ``(N, 2m)``; records each step's end state and its starting forces ``(n, N, m)``. Time is
-    the outer loop, so each physics step streams through the ``(N, m)`` arrays in order."""
+def _advance_axes(P, Q, B, x, v, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel,
+                  u, f):  # fmt: skip
+    """``n = len(x_d)`` physics steps of a diagonal model: every (env, axis) element is its own
+    2x2 system. Arrays are flat over ``(N, m)`` (``(n, N m)`` along time); ``x``, ``v`` are
+    updated in place; each step's end state and starting forces are recorded. Time is the
+    outer loop and the elements the inner one, which the compiler vectorises."""
+    n, E = x_d.shape
+    for j in range(n):
+        for e in range(E):
+            xe, ve, target = x[e], v[e], x_d[j, e]
+            f0 = human_force[e] + K_h[e] * point[e]  # f = f0 - K_h x - D_h x'
+            u[j, e] = (target - xe) * K[e] + robot_force[e]
+            f[j, e] = f0 - (K_h[e] * xe + D_h[e] * ve)
+            r = K[e] * target + (robot_force[e] + f0)
+            x[e] = P[0, e] * xe + Q[0, e] * ve + B[0, e] * r
+            v[e] = P[1, e] * xe + Q[1, e] * ve + B[1, e] * r
+            pos[j, e], vel[j, e] = x[e], v[e]
+
+
+@njit(cache=True)
+def _advance_coupled(Ad, Bd, x, v, robot_force, K, human_force, point, K_h, D_h, x_d, pos,
+                     vel, u, f):  # fmt: skip
+    """As :func:`_advance_axes` for a full ``M_d`` or ``C_d``: per env, ``z = [x; x']`` steps
+    by ``z <- Ad z + Bd r`` with ``Ad`` ``(N, 2m, 2m)``, ``Bd`` ``(N, 2m, m)``; arrays are
+    ``(N, m)`` and ``(n, N, m)``."""
     n, N, m = x_d.shape
-    w = 2 * m
-    r = np.empty(m)
-    new = np.empty(w)
+    z, r = np.empty(2 * m), np.empty(m)
     for j in range(n):
         for i in range(N):
             for a in range(m):
-                x, v, target = z[i, a], z[i, m + a], x_d[j, i, a]
-                f0 = human_force[i, a] + K_h[i, a] * point[i, a]  # f = f0 - K_h x - D_h x'
-                u[j, i, a] = (target - x) * K[i, a] + robot_force[i, a]
-                f[j, i, a] = f0 - (K_h[i, a] * x + D_h[i, a] * v)
+                z[a], z[m + a], target = x[i, a], v[i, a], x_d[j, i, a]
+                f0 = human_force[i, a] + K_h[i, a] * point[i, a]
+                u[j, i, a] = (target - x[i, a]) * K[i, a] + robot_force[i, a]
+                f[j, i, a] = f0 - (K_h[i, a] * x[i, a] + D_h[i, a] * v[i, a])
                 r[a] = K[i, a] * target + (robot_force[i, a] + f0)
-            for c in range(w):  # Ad z + Bd r, summed in index order
-                total = Ad[i, c, 0] * z[i, 0]
-                for b in range(1, w):
-                    total += Ad[i, c, b] * z[i, b]
+            for c in range(2 * m):  # Ad z + Bd r, summed in index order
+                total = Ad[i, c, 0] * z[0]
+                for b in range(1, 2 * m):
+                    total += Ad[i, c, b] * z[b]
                 for b in range(m):
                     total += Bd[i, c, b] * r[b]
-                new[c] = total
-            for c in range(w):
-                z[i, c] = new[c]
-            for a in range(m):
-                pos[j, i, a], vel[j, i, a] = z[i, a], z[i, m + a]
+                if c < m:
+                    x[i, c] = pos[j, i, c] = total
+                else:
+                    v[i, c - m] = vel[j, i, c - m] = total
 
 
 def full_zoh(mass, damping, stiffness, human_damping, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -218,42 +229,39 @@ class PointBackend(Backend):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = N = int(num_envs)
         self.diagonal = self.impedance.is_diagonal
-        self._mass = np.diag(self.impedance.M).copy()
-        self._damping = np.diag(self.impedance.C).copy()
-        self._z = np.zeros((N, 2 * m))  # state [x; x'] per env
-        # Cached discretisation for the (total stiffness, human damping) last seen per env.
+        shape = (N, m)
+        self._mass = np.tile(np.diag(self.impedance.M), (N, 1))
+        self._damping = np.tile(np.diag(self.impedance.C), (N, 1))
+        self._x, self._v = np.zeros(shape), np.zeros(shape)  # the state per env
+        # Cached discretisation for the (total stiffness, human damping) last seen per element:
+        # per-axis coefficients (diagonal model) or the full maps.
+        self._P, self._Q, self._B = (np.zeros((2, *shape)) for _ in range(3))
         self._Ad, self._Bd = np.zeros((N, 2 * m, 2 * m)), np.zeros((N, 2 * m, m))
-        self._seen_k, self._seen_d = np.full((N, m), np.nan), np.full((N, m), np.nan)
+        self._seen_k, self._seen_d = np.full(shape, np.nan), np.full(shape, np.nan)
         self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
 
     # -- state -------------------------------------------------------------------------------
     def reset(self, position, velocity, envs=None) -> None:
         """Place envs (all, or the indices ``envs``) at ``position`` with ``velocity``."""
         sel = slice(None) if envs is None else envs
-        self._z[sel, : self.m] = position
-        self._z[sel, self.m :] = velocity
+        self._x[sel] = position
+        self._v[sel] = velocity
 
     def position(self) -> np.ndarray:
-        return self._z[:, : self.m].copy()
+        return self._x.copy()
 
     def velocity(self) -> np.ndarray:
-        return self._z[:, self.m :].copy()
+        return self._v.copy()
 
     # -- discretisation ----------------------------------------------------------------------
     def _update_coefficients(self, stiffness: np.ndarray, human_damping: np.ndarray) -> None:
         """Refresh the cached ZOH of the envs whose total stiffness or human damping changed."""
         if self.diagonal:
-            _update_diagonal(
-                self._mass,
-                self._damping,
-                self.physics_dt,
-                stiffness,
-                human_damping,
-                self._seen_k,
-                self._seen_d,
-                self._Ad,
-                self._Bd,
-            )
+            flat = (a.reshape(-1) for a in (self._mass, self._damping))
+            _update_diagonal(*flat, self.physics_dt, stiffness.reshape(-1),
+                             human_damping.reshape(-1), self._seen_k.reshape(-1),
+                             self._seen_d.reshape(-1), *(a.reshape(2, -1) for a in
+                             (self._P, self._Q, self._B)))  # fmt: skip
             return
         changed = np.flatnonzero(
             np.any((stiffness != self._seen_k) | (human_damping != self._seen_d), axis=1)
@@ -262,10 +270,8 @@ class PointBackend(Backend):
             M, C = self.impedance.M, self.impedance.C
             Ad, Bd = full_zoh(M, C, stiffness[changed], human_damping[changed], self.physics_dt)
             self._Ad[changed], self._Bd[changed] = Ad, Bd
-            self._seen_k[changed], self._seen_d[changed] = (
-                stiffness[changed],
-                human_damping[changed],
-            )
+            self._seen_k[changed] = stiffness[changed]
+            self._seen_d[changed] = human_damping[changed]
 
     def _trace_buffers(self, n: int) -> tuple[np.ndarray, ...]:
         buffers = self._buffers.get(n)
@@ -279,22 +285,17 @@ class PointBackend(Backend):
         """``len(x_d)`` exact physics steps under ``command`` (``(N, m)`` fields); ``x_d`` is
         ``(n, N, m)``."""
         c = command
-        self._update_coefficients(c.robot_stiffness + c.human_stiffness, c.human_damping)
-        pos, vel, u, f = self._trace_buffers(len(x_d))
-        _advance(
-            self._Ad,
-            self._Bd,
-            self._z,
-            c.robot_force,
-            c.robot_stiffness,
-            c.human_force,
-            c.human_point,
-            c.human_stiffness,
-            c.human_damping,
-            x_d,
-            pos,
-            vel,
-            u,
-            f,
-        )
+        fields = [np.ascontiguousarray(getattr(c, name)) for name in COMMAND_FIELDS]
+        self._update_coefficients(fields[1] + fields[4], fields[5])  # K + K_h, D_h
+        x_d = np.ascontiguousarray(x_d)
+        n = len(x_d)
+        trace = self._trace_buffers(n)
+        if self.diagonal:  # flat (N m) views of the same memory
+            _advance_axes(*(a.reshape(2, -1) for a in (self._P, self._Q, self._B)),
+                          self._x.reshape(-1), self._v.reshape(-1),
+                          *(a.reshape(-1) for a in fields), x_d.reshape(n, -1),
+                          *(a.reshape(n, -1) for a in trace))  # fmt: skip
+        else:
+            _advance_coupled(self._Ad, self._Bd, self._x, self._v, *fields, x_d, *trace)
+        pos, vel, u, f = trace
         return StepTrace(position=pos, velocity=vel, robot_force=u, human_force=f, sensed_force=f)
