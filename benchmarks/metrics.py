@@ -4,39 +4,39 @@ Integrals use the rectangle rule on control-step samples: forces are means over 
 physics substeps (so ``sum f dt`` is the exact impulse), positions are sampled at the step's end.
 Norms over axes are Euclidean. Axis names are ``x``, ``y`` (``z``, then ``a3``, ...).
 
-=============================  =====  =========================================================
-metric                         unit   definition
-=============================  =====  =========================================================
-``human_effort_<axis>``        N s    ``int |f_i| dt``
-``human_effort``               N s    ``int ||f|| dt``
-``human_peak_force``           N      ``max ||f||``
-``human_work``                 J      ``int f . x' dt`` = ``sum f_k . (x_k - x_{k-1})``
-``felt_stiffness``             N/m    ``int ||f|| dt / int ||x - x_d|| dt`` while engaged: the
+==============================  ====  =============================================================
+metric                          unit  definition
+==============================  ====  =============================================================
+``human_effort_<axis>``         N s   ``int |f_i| dt``
+``human_effort``                N s   ``int ||f|| dt``
+``human_peak_force``            N     ``max ||f||``
+``human_work``                  J     ``int f . x' dt`` = ``sum f_k . (x_k - x_{k-1})``
+``felt_stiffness``              N/m   ``int ||f|| dt / int ||x - x_d|| dt`` while engaged: the
                                       stiffness the human feels when moving the robot off path
-``intent_closest``             m      closest approach to the human's target (from the
+``intent_closest``              m     closest approach to the human's target (from the
                                       intervention's start on)
-``intent_time``                s      time from the intervention's start until ``||x - target||``
+``intent_time``                 s     time from the intervention's start until ``||x - target||``
                                       first gets within ``tolerance`` (2 cm); NaN if never
-``tracking_rms``               m      RMS of ``||x - x_d||`` over samples not engaged
-``settling_time``              s      time after release of the last sample with
+``tracking_rms``                m     RMS of ``||x - x_d||`` over samples not engaged
+``settling_time``               s     time after release of the last sample with
                                       ``||x - x_d|| > tolerance``; 0 if none; NaN if the episode
                                       ends outside the band or has no release
-``final_error``                m      ``||x - x_d||`` at the last sample
-``robot_effort_<axis>``        N s    ``int |u_i| dt``
-``robot_effort``               N s    ``int ||u|| dt``
-``stiffness_min_<axis>``       N/m    min robot stiffness over the episode (likewise ``_mean``,
+``final_error``                 m     ``||x - x_d||`` at the last sample
+``robot_effort_<axis>``         N s   ``int |u_i| dt``
+``robot_effort``                N s   ``int ||u|| dt``
+``stiffness_min_<axis>``        N/m   min robot stiffness over the episode (likewise ``_mean``,
                                       time-weighted, and ``_final``)
-``stiffness_engaged_min_<a>``  N/m    min robot stiffness while engaged (NaN without)
-``stiffness_release_<axis>``   N/m    robot stiffness at release (NaN without)
-``cost_robot``, ``cost_human`` s      each agent's own cost (infos ``cost``) summed
-``coordination_cost``          s      ``int c dt`` of the human's cost (5) on ``e = x - x_h``
+``stiffness_engaged_min_<a>``   N/m   min robot stiffness while engaged (NaN without)
+``stiffness_release_<axis>``    N/m   robot stiffness at release (NaN without)
+``cost_robot``, ``cost_human``  s     each agent's own cost (infos ``cost``) summed
+``coordination_cost``           s     ``int c dt`` of the human's cost (5) on ``e = x - x_h``
                                       (the coordination interpretation), paper weights unless given
-``diverged``                   1      non-finite state or forces, or stiffness outside
+``diverged``                    1     non-finite state or forces, or stiffness outside
                                       ``STIFFNESS_RANGE`` (N/m) or non-finite (the runner also
                                       checks the robot's own ``stiffness``, which the env clips
                                       in stiffness mode)
-``duration``, ``steps``        s, 1   simulated time, control steps
-=============================  =====  =========================================================
+``duration``, ``steps``         s, 1  simulated time, control steps
+==============================  ====  =============================================================
 
 The intervention is read off the series, not the scenario (randomised scenarios differ per
 seed): it starts at the first engaged step, releases at the end of the last one, and its target

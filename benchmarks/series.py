@@ -5,21 +5,21 @@ its end). Forces (``f``, ``f_measured``, ``u``) are the means over the step's ph
 so ``sum(f[k] * dt)`` is the exact impulse of the step; positions and velocities are sampled at
 the end of the step; ``x0`` is the position at reset.
 
-========================  ========  =====  ============================================
-field                     shape     unit   meaning
-========================  ========  =====  ============================================
-``t``                     (T,)      s      time at the end of each control step
-``x0``                    (m,)      m      end-effector position at reset
-``x``, ``x_dot``          (T, m)    m, m/s end-effector position and velocity
-``x_d``                   (T, m)    m      robot's prescribed path
-``x_h``                   (T, m)    m      human's intent (``x_d`` outside an intervention)
-``engaged``               (T,)      1      1 while the human's hand holds the end-effector
-``f``, ``f_measured``     (T, m)    N      true and measured human force
-``u``                     (T, m)    N      robot force applied
-``stiffness``             (T, m)    N/m    robot stiffness (see below)
-``cost_robot``            (T,)      s      robot's cost integrated over each step
-``cost_human``            (T,)      s      human's cost integrated over each step
-========================  ========  =====  ============================================
+=====================  ======  ======  ================================================
+field                  shape   unit    meaning
+=====================  ======  ======  ================================================
+``t``                  (T,)    s       time at the end of each control step
+``x0``                 (m,)    m       end-effector position at reset
+``x``, ``x_dot``       (T, m)  m, m/s  end-effector position and velocity
+``x_d``                (T, m)  m       robot's prescribed path
+``x_h``                (T, m)  m       human's intent (``x_d`` outside an intervention)
+``engaged``            (T,)    1       1 while the human's hand holds the end-effector
+``f``, ``f_measured``  (T, m)  N       true and measured human force
+``u``                  (T, m)  N       robot force applied
+``stiffness``          (T, m)  N/m     robot stiffness (see below)
+``cost_robot``         (T,)    s       robot's cost integrated over each step
+``cost_human``         (T,)    s       human's cost integrated over each step
+=====================  ======  ======  ================================================
 
 ``stiffness`` is the stiffness the env rendered in stiffness action mode; for force-mode robots
 it is the robot's own ``stiffness`` attribute (the adaptive law's ``K`` of eq. (42)) read after

@@ -28,17 +28,18 @@ Action Space
 wrong shape, a missing or an unknown agent raise ValueError naming the agent. Scales
 (:mod:`hri_games.interface`), per axis X, Y:
 
-=====  =========  ======================  ===============================  ======  =====  ======
-agent  mode       index                   physical value                   unit    min    max
-=====  =========  ======================  ===============================  ======  =====  ======
-robot  stiffness  0, 1: ``a``             ``K = 1500 (a + 1)``, u = K (x_d - x)  N/m  0  3000
-robot  log_stiff  0, 1: ``a``             ``K = 10 * 300^((a + 1)/2)``     N/m     10     3000
-robot  force      0, 1: ``a``             ``u = 100 a``                    N       -100   100
-human  impedance  0, 1: offset ``a_p``    virtual point ``p = x + 0.1 a_p``  m     -0.1   0.1
-human  impedance  2, 3: stiffness ``a_k`` ``K_h = 500 (a_k + 1)``,
-                                          ``D_h = 0.02 K_h``               N/m     0      1000
-human  force      0, 1: ``a``             ``f = 100 a``                    N       -100   100
-=====  =========  ======================  ===============================  ======  =====  ======
+=====  =============  =======================  =================================  ====  ====  ====
+agent  mode           index                    physical value                     unit  min   max
+=====  =============  =======================  =================================  ====  ====  ====
+robot  stiffness      0, 1: ``a``              ``K = 1500 (a + 1)``,              N/m   0     3000
+                                               ``u = K (x_d - x)``
+robot  log_stiffness  0, 1: ``a``              ``K = 10 * 300^((a + 1)/2)``       N/m   10    3000
+robot  force          0, 1: ``a``              ``u = 100 a``                      N     -100  100
+human  impedance      0, 1: offset ``a_p``     virtual point ``p = x + 0.1 a_p``  m     -0.1  0.1
+human  impedance      2, 3: stiffness ``a_k``  ``K_h = 500 (a_k + 1)``,           N/m   0     1000
+                                               ``D_h = 0.02 K_h``
+human  force          0, 1: ``a``              ``f = 100 a``                      N     -100  100
+=====  =============  =======================  =================================  ====  ====  ====
 
 The robot spring and the human arm ``f = K_h (p - x) - D_h x'`` act inside every physics step
 (exact); ``x`` in ``p`` is the position at the start of the control step, so the arm's spring
@@ -121,32 +122,33 @@ Both agents end together; ``agents`` is then empty and ``step`` raises until ``r
 
 Arguments
 ---------
-==========================  ================  ==============  ====================================
-name                        type              default         meaning
-==========================  ================  ==============  ====================================
-``backend``                 str               ``"point"``     ``"point"`` (exact model (1)) or
-                                                              ``"kuka"`` (PyBullet LBR iiwa)
-``scenario``                str | Scenario    ``"case2"``     ``"case1"``, ``"case2"`` or a Scenario
-``game``                    str               coordination    ``"coordination"``, ``"general_sum"``
-``robot_action``            str               ``"stiffness"`` ``"stiffness"``, ``"log_stiffness"``
-                                                              or ``"force"``
-``human_action``            str               ``"impedance"`` ``"impedance"`` or ``"force"``
-``physics_dt``              float             ``1e-3``        physics step (s)
-``control_dt``              float | None      physics_dt      control step (s), a multiple of it
-``force_noise_std``         float             ``0.0``         white sensor noise std (N)
-``force_noise_lowpass_std`` float             ``0.0``         low-pass sensor noise std (N)
-``force_noise_bandwidth_hz`` float            ``2.0``         corner of the low-pass noise (Hz)
-``randomize``               bool              ``False``       random scenario variant every reset
-``termination_penalty``     float | "auto"    ``"auto"``      reward penalty of a safety stop
-                                                              (Rewards); ``0`` disables it
-``max_cycles``              int | None        None            truncate after this many control
-                                                              steps (None: the scenario's end)
-``human_cost``              QuadraticCost     paper           the human's weights (5)
-``robot_cost``              QuadraticCost     paper           the robot's weights (general sum)
-``impedance``               ImpedanceModel    paper           ``M_d``, ``C_d`` of model (1)
-``render_mode``             str | None        None            ``"rgb_array"`` or ``"human"``
-``backend_options``         dict | None       None            kuka: ``KukaOptions`` fields
-==========================  ================  ==============  ====================================
+============================  ==============  ===============  =====================================
+name                          type            default          meaning
+============================  ==============  ===============  =====================================
+``backend``                   str             ``"point"``      ``"point"`` (exact model (1)) or
+                                                               ``"kuka"`` (PyBullet LBR iiwa)
+``scenario``                  str | Scenario  ``"case2"``      ``"case1"``, ``"case2"`` or a
+                                                               Scenario
+``game``                      str             coordination     ``"coordination"``, ``"general_sum"``
+``robot_action``              str             ``"stiffness"``  ``"stiffness"``, ``"log_stiffness"``
+                                                               or ``"force"``
+``human_action``              str             ``"impedance"``  ``"impedance"`` or ``"force"``
+``physics_dt``                float           ``1e-3``         physics step (s)
+``control_dt``                float | None    physics_dt       control step (s), a multiple of it
+``force_noise_std``           float           ``0.0``          white sensor noise std (N)
+``force_noise_lowpass_std``   float           ``0.0``          low-pass sensor noise std (N)
+``force_noise_bandwidth_hz``  float           ``2.0``          corner of the low-pass noise (Hz)
+``randomize``                 bool            ``False``        random scenario variant every reset
+``termination_penalty``       float | "auto"  ``"auto"``       reward penalty of a safety stop
+                                                               (Rewards); ``0`` disables it
+``max_cycles``                int | None      None             truncate after this many control
+                                                               steps (None: the scenario's end)
+``human_cost``                QuadraticCost   paper            the human's weights (5)
+``robot_cost``                QuadraticCost   paper            the robot's weights (general sum)
+``impedance``                 ImpedanceModel  paper            ``M_d``, ``C_d`` of model (1)
+``render_mode``               str | None      None             ``"rgb_array"`` or ``"human"``
+``backend_options``           dict | None     None             kuka: ``KukaOptions`` fields
+============================  ==============  ===============  =====================================
 
 Unknown keywords raise TypeError listing these. ``render_mode="rgb_array"`` returns a
 ``(480, 480, 3)`` uint8 top view (point) or the PyBullet TinyRenderer image (kuka);

@@ -7,15 +7,15 @@ observations alike.
 
 Observation of the robot, ``(5m,)`` float32 (m = 2 in the plane):
 
-====  =============  =====================================  ======
-slot  name           meaning                                unit
-====  =============  =====================================  ======
-0     ``x``          end-effector position                  m
-1     ``x_dot``      end-effector velocity                  m/s
-2     ``x_d``        robot's desired position (prescribed)  m
-3     ``x_d_dot``    desired velocity                       m/s
-4     ``f_measured`` measured interaction force (noisy)     N
-====  =============  =====================================  ======
+====  ==============  =====================================  ======
+slot  name            meaning                                unit
+====  ==============  =====================================  ======
+0     ``x``           end-effector position                  m
+1     ``x_dot``       end-effector velocity                  m/s
+2     ``x_d``         robot's desired position (prescribed)  m
+3     ``x_d_dot``     desired velocity                       m/s
+4     ``f_measured``  measured interaction force (noisy)     N
+====  ==============  =====================================  ======
 
 The human additionally sees its own intent: ``x_h`` (m), ``x_h_dot`` (m/s), the position it wants
 the end-effector at (equal to ``x_d`` while it does not intervene), and ``engaged`` (1 while its
