@@ -88,16 +88,16 @@ class LQGame(_TwoPlayerGame):
         """Team optimum of the common cost; only for a common-cost (coordination) game."""
         if not self.is_common_cost:
             raise ValueError(
-                "team_optimum() needs a common cost (Q1 == Q2, R11 == R21, R12 == R22); call "
-                "hri_games.games.team_optimum with the cost to optimise"
+                "team_optimum() needs a common cost (Q1 == Q2, R11 == R21, R12 == R22); build "
+                "the game of the cost to optimise, LQGame(A, B1, B2, Q, Q, R1, R2, R1, R2)"
             )
-        return team_optimum(self.A, self.B1, self.B2, self.Q1, self.R11, self.R22)
+        return _team_optimum(self.A, self.B1, self.B2, self.Q1, self.R11, self.R22)
 
     def best_response(self, player: int, K_other) -> BestResponse:
         """Best response of ``player`` (1 or 2) against ``u_other = -K_other x``."""
         if _check_player(player) == 1:
-            return best_response(self.A, self.B1, self.B2, K_other, self.Q1, self.R11, self.R12)
-        return best_response(self.A, self.B2, self.B1, K_other, self.Q2, self.R22, self.R21)
+            return _best_response(self.A, self.B1, self.B2, K_other, self.Q1, self.R11, self.R12)
+        return _best_response(self.A, self.B2, self.B1, K_other, self.Q2, self.R22, self.R21)
 
     def policy_value_matrices(self, K1, K2) -> tuple[np.ndarray, np.ndarray]:
         """``(P1, P2)`` with ``J_i = x0' P_i x0``, from two Lyapunov equations."""
@@ -118,7 +118,7 @@ class LQGame(_TwoPlayerGame):
         return spectral_abscissa(Acl) < 0.0
 
     def _summed_team_gains(self):
-        team = team_optimum(self.A, self.B1, self.B2, self.Q1 + self.Q2, self.R11, self.R22)
+        team = _team_optimum(self.A, self.B1, self.B2, self.Q1 + self.Q2, self.R11, self.R22)
         return team.K1, team.K2
 
     def _gains_from_values(self, P1, P2):
@@ -133,7 +133,7 @@ class LQGame(_TwoPlayerGame):
         return terms[0], terms[1]
 
 
-def team_optimum(A, B1, B2, Q, R1, R2) -> TeamSolution:
+def _team_optimum(A, B1, B2, Q, R1, R2) -> TeamSolution:
     """Team optimum of the common cost ``x'Qx + u1'R1u1 + u2'R2u2`` (coordination, Def. 1).
 
     One CARE on the stacked input ``[B1 B2]`` with ``R = blkdiag(R1, R2)``
@@ -148,7 +148,7 @@ def team_optimum(A, B1, B2, Q, R1, R2) -> TeamSolution:
     return TeamSolution(P=P, K1=K[:m1], K2=K[m1:])
 
 
-def best_response(A, B_self, B_other, K_other, Q_self, R_self_self, R_self_other) -> BestResponse:
+def _best_response(A, B_self, B_other, K_other, Q_self, R_self_self, R_self_other) -> BestResponse:
     """A player's optimal gain against a fixed linear partner ``u_other = -K_other x``.
 
     One CARE on ``A - B_other K_other`` with the state weight
@@ -174,6 +174,82 @@ def best_response(A, B_self, B_other, K_other, Q_self, R_self_self, R_self_other
         discrete=False,
     )
     return BestResponse(K=np.linalg.solve(R, B_self.T @ P), P=P)
+
+
+_TEAM_ARGS = ("A", "B1", "B2", "Q", "R1", "R2")
+_BEST_RESPONSE_ARGS = ("A", "B_self", "B_other", "K_other", "Q_self", "R_self_self", "R_self_other")
+
+
+def _deprecated_matrices(name: str, names: tuple[str, ...], args: tuple, kwargs: dict, new: str):
+    """The matrices of the deprecated ``name(<names>)`` call, positional or by keyword, after a
+    DeprecationWarning that names the game form ``new``; TypeError for anything else."""
+    if len(args) + len(kwargs) != len(names) or set(kwargs) - set(names[len(args) :]):
+        got = type(args[0]).__name__ if args else "no game"
+        raise TypeError(f"{name}: game must be an LQGame, got {got}")
+    warnings.warn(
+        f"{name}({', '.join(names)}) is deprecated: pass the game, {new}, as the discrete "
+        "functions take theirs",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return (*args, *(kwargs[k] for k in names[len(args) :]))
+
+
+def team_optimum(game=None, *args, **kwargs) -> TeamSolution:
+    """Team optimum of a common-cost (coordination, Def. 1) game: ``team_optimum(game)``.
+
+    The cost ``x'Qx + u1'R1u1 + u2'R2u2`` shared by both players is the game
+    ``LQGame(A, B1, B2, Q, Q, R1, R2, R1, R2)``; a game without a common cost raises
+    ValueError. One CARE on the stacked input ``[B1 B2]`` with ``R = blkdiag(R1, R2)``
+    (``scipy.linalg.solve_continuous_are``); ``K = R^-1 [B1 B2]' P`` split into ``K1, K2``.
+    The cost's matrices instead of the game, ``team_optimum(A, B1, B2, Q, R1, R2)``, is
+    deprecated (DeprecationWarning).
+    """
+    if isinstance(game, LQGame):
+        if args or kwargs:
+            raise TypeError("team_optimum(game) takes only the game")
+        return game.team_optimum()
+    matrices = _deprecated_matrices(
+        "team_optimum",
+        _TEAM_ARGS,
+        args if game is None else (game, *args),
+        kwargs,
+        "team_optimum(LQGame(A, B1, B2, Q, Q, R1, R2, R1, R2))",
+    )
+    return _team_optimum(*matrices)
+
+
+def best_response(game=None, *args, **kwargs) -> BestResponse:
+    """Player ``player``'s optimal gain against a fixed linear partner ``u_other = -K_other x``:
+    ``best_response(game, player, K_other)``, as :meth:`LQGame.best_response`.
+
+    One CARE on ``A - B_other K_other`` with the state weight
+    ``Q_self + K_other' R_self_other K_other`` (the partner's input, as this player weighs it,
+    folded into the state cost) and input weight ``R_self_self`` (player 1: ``B_self = B1``,
+    ``Q_self = Q1``, ``R_self_self = R11``, ``R_self_other = R12``; player 2 likewise). The
+    matrices instead of the game, ``best_response(A, B_self, B_other, K_other, Q_self,
+    R_self_self, R_self_other)``, is deprecated (DeprecationWarning).
+    """
+    if isinstance(game, LQGame):
+        try:
+            bound = _bind_player_and_gain(*args, **kwargs)
+        except TypeError:
+            raise TypeError(
+                "best_response(game, player, K_other) takes a player and a gain after the game"
+            ) from None
+        return game.best_response(*bound)
+    matrices = _deprecated_matrices(
+        "best_response",
+        _BEST_RESPONSE_ARGS,
+        args if game is None else (game, *args),
+        kwargs,
+        "best_response(LQGame(...), player, K_other)",
+    )
+    return _best_response(*matrices)
+
+
+def _bind_player_and_gain(player, K_other):
+    return player, K_other
 
 
 _GAME_ARGS = ("A", "B1", "B2", "Q1", "Q2", "R11", "R12", "R21", "R22")

@@ -79,7 +79,7 @@ def paper_games():
 @pytest.mark.parametrize("seed", SEEDS)
 def test_team_optimum_matches_scipy_care(seed):
     g = random_game(seed, common=True)
-    sol = team_optimum(g.A, g.B1, g.B2, g.Q1, g.R11, g.R22)
+    sol = team_optimum(g)
     B, R = np.hstack([g.B1, g.B2]), block_diag(g.R11, g.R22)
     P = solve_continuous_are(g.A, B, g.Q1, R)
     K = np.linalg.solve(R, B.T @ P)
@@ -92,7 +92,7 @@ def test_team_optimum_scalar_closed_form():
     a, b1, b2, q, r1, r2 = 1.5, 2.0, 0.5, 3.0, 0.7, 0.2
     s = b1**2 / r1 + b2**2 / r2
     p = (a + np.sqrt(a**2 + q * s)) / s  # positive root of 2 a p - s p^2 + q = 0
-    sol = team_optimum(a, b1, b2, q, r1, r2)
+    sol = team_optimum(LQGame(a, b1, b2, q, q, r1, r2, r1, r2))
     assert sol.P[0, 0] == pytest.approx(p, rel=1e-12)
     assert sol.K1[0, 0] == pytest.approx(b1 * p / r1, rel=1e-12)
     assert sol.K2[0, 0] == pytest.approx(b2 * p / r2, rel=1e-12)
@@ -127,7 +127,7 @@ def test_lq_nash_paper_coassembly_game(name):
 def test_nash_best_response_is_the_equilibrium_gain(seed):
     g = random_game(seed)
     sol = g.nash()
-    br1 = best_response(g.A, g.B1, g.B2, sol.K2, g.Q1, g.R11, g.R12)
+    br1 = best_response(g, 1, sol.K2)
     br2 = g.best_response(2, sol.K1)
     np.testing.assert_allclose(br1.K, sol.K1, rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(br2.K, sol.K2, rtol=1e-7, atol=1e-9)
@@ -228,7 +228,8 @@ def test_exploitability_zero_at_nash_positive_elsewhere(seed):
     e = exploitability(g, sol.K1, sol.K2, x0)
     assert e[0] <= 1e-9 * costs[0] and e[1] <= 1e-9 * costs[1]
     # The team optimum of the summed costs is not a Nash pair of this general-sum game.
-    team = team_optimum(g.A, g.B1, g.B2, g.Q1 + g.Q2, g.R11, g.R22)
+    Q = g.Q1 + g.Q2
+    team = team_optimum(LQGame(g.A, g.B1, g.B2, Q, Q, g.R11, g.R22, g.R11, g.R22))
     e_team = exploitability(g, team.K1, team.K2, x0)
     assert min(e_team) > 1e-6 * max(costs)
     # Player 1 detuned: only player 1 can gain by deviating back.
@@ -362,7 +363,8 @@ def test_eq3_coordinates_with_constant_target_are_not_stabilisable():
     model, cost = ImpedanceModel.paper(), QuadraticCost.paper()
     A, B1, B2 = model.augmented()  # x_d' = 0
     with pytest.raises(NoStabilisingSolutionError, match="not stabilisable"):
-        team_optimum(A, B1, B2, cost.augmented_Q(), cost.R1, cost.R2)
+        Q = cost.augmented_Q()
+        team_optimum(LQGame(A, B1, B2, Q, Q, cost.R1, cost.R2, cost.R1, cost.R2))
     with pytest.raises(ValueError, match="reference_dynamics must be Hurwitz"):
         reference_tracking_game(model, cost, np.zeros((2, 2)))
 
@@ -459,6 +461,40 @@ def test_the_nine_matrix_signatures_are_deprecated_and_agree_with_the_game_form(
         policy_cost([1.0], sol.K1, sol.K2, x0)
 
 
+def test_the_matrix_forms_of_team_optimum_and_best_response_are_deprecated_and_agree():
+    g = random_game(2)
+    sol = g.nash()
+    # best_response(A, B_self, B_other, K_other, Q_self, R_self_self, R_self_other): each
+    # player's matrices in that order, positionally or by keyword
+    for player, old_args in (
+        (1, (g.A, g.B1, g.B2, sol.K2, g.Q1, g.R11, g.R12)),
+        (2, (g.A, g.B2, g.B1, sol.K1, g.Q2, g.R22, g.R21)),
+    ):
+        new = best_response(g, player, sol.K2 if player == 1 else sol.K1)
+        with pytest.warns(DeprecationWarning, match=r"best_response\(A, B_self, .*is deprecated"):
+            old = best_response(*old_args)
+        np.testing.assert_array_equal(old.K, new.K)
+        np.testing.assert_array_equal(old.P, new.P)
+    names = ("A", "B_self", "B_other", "K_other", "Q_self", "R_self_self", "R_self_other")
+    old_args = (g.A, g.B1, g.B2, sol.K2, g.Q1, g.R11, g.R12)
+    with pytest.warns(DeprecationWarning):
+        by_name = best_response(g.A, **dict(zip(names[1:], old_args[1:], strict=True)))
+    np.testing.assert_array_equal(by_name.K, best_response(g, player=1, K_other=sol.K2).K)
+    # team_optimum(A, B1, B2, Q, R1, R2): the common cost x'Qx + u1'R1u1 + u2'R2u2
+    c = random_game(3, common=True)
+    with pytest.warns(DeprecationWarning, match=r"team_optimum\(A, B1, B2, Q, R1, R2\)"):
+        old_team = team_optimum(c.A, c.B1, c.B2, c.Q1, c.R11, c.R22)
+    with pytest.warns(DeprecationWarning):
+        named = team_optimum(A=c.A, B1=c.B1, B2=c.B2, Q=c.Q1, R1=c.R11, R2=c.R22)
+    for other in (old_team, named):
+        np.testing.assert_array_equal(other.P, team_optimum(c).P)
+        np.testing.assert_array_equal(other.K1, c.team_optimum().K1)
+    with pytest.raises(TypeError, match="game must be an LQGame, got list"):
+        best_response([1.0], 1, sol.K2)
+    with pytest.raises(TypeError, match="game must be an LQGame, got DiscreteLQGame"):
+        team_optimum(c.discretize(0.1))
+
+
 def test_bad_gains_states_and_options_name_the_argument():
     g = random_game(0)
     sol = g.nash()
@@ -467,8 +503,19 @@ def test_bad_gains_states_and_options_name_the_argument():
     with pytest.raises(ValueError, match="x0 must have shape"):
         g.policy_cost(sol.K1, sol.K2, np.ones(3))
     with pytest.raises(ValueError, match="K_other must have shape"):
-        best_response(g.A, g.B1, g.B2, sol.K1, g.Q1, g.R11, g.R12)
-    with pytest.raises(ValueError, match="R_self_self must be positive definite"):
+        best_response(g, 1, sol.K1)
+    with pytest.raises(ValueError, match="player must be 1 or 2"):
+        best_response(g, 0, sol.K2)
+    with pytest.raises(TypeError, match=r"best_response\(game, player, K_other\) takes"):
+        best_response(g, sol.K2)
+    with pytest.raises(TypeError, match=r"team_optimum\(game\) takes only the game"):
+        team_optimum(g, g.Q1)
+    with pytest.raises(ValueError, match="team_optimum\\(\\) needs a common cost"):
+        team_optimum(g)  # a general-sum game
+    with (
+        pytest.raises(ValueError, match="R_self_self must be positive definite"),
+        pytest.warns(DeprecationWarning),
+    ):
         best_response(g.A, g.B1, g.B2, sol.K2, g.Q1, -g.R11, g.R12)
     with pytest.raises(ValueError, match="player must be 1 or 2"):
         g.best_response(3, sol.K2)
