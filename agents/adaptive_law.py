@@ -15,6 +15,7 @@ axis about a quasi-static operating point, through this very code, and
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -54,7 +55,8 @@ _CHOICES = {
 @dataclass(frozen=True)
 class AdaptiveConfig:
     """Parameters (Section IV-A) and the named readings of docs/paper_notes.md; defaults are
-    literal.
+    literal. The British spellings ``parametrisation`` and ``critic_normalisation`` are
+    deprecated aliases (DeprecationWarning) of the keywords, and of the attributes, below.
 
     Args:
         nodes: ``l``, number of Gaussian nodes (10). All centres coincide (docs/paper_notes.md, item
@@ -160,23 +162,42 @@ RENAMED_OPTIONS = {
 }
 
 
-def _warn_renamed(old: str) -> None:
+def _warn_renamed(old: str, stacklevel: int = 3) -> None:
     warnings.warn(
         f"option {old!r} is deprecated: use {RENAMED_OPTIONS[old]!r}",
         DeprecationWarning,
-        stacklevel=3,
+        stacklevel=stacklevel,
     )
 
 
 def renamed_options(options: dict) -> dict:
-    """``options`` with deprecated names replaced by the current ones (DeprecationWarning)."""
+    """``options`` with deprecated names replaced by the current ones (DeprecationWarning,
+    attributed to the caller's caller); both spellings of one option raise TypeError."""
     out = {}
     for name, value in options.items():
         if name in RENAMED_OPTIONS:
-            _warn_renamed(name)
+            if RENAMED_OPTIONS[name] in options:
+                raise TypeError(
+                    f"{name!r} and {RENAMED_OPTIONS[name]!r} name the same option: pass only "
+                    f"{RENAMED_OPTIONS[name]!r}"
+                )
+            _warn_renamed(name, stacklevel=4)
             name = RENAMED_OPTIONS[name]
         out[name] = value
     return out
+
+
+def _accept_renamed_keywords(init):
+    """The dataclass's ``__init__``, taking the deprecated names of :data:`RENAMED_OPTIONS` too."""
+
+    @functools.wraps(init)
+    def init_with_renamed(self, *args, **kwargs):
+        init(self, *args, **renamed_options(kwargs))
+
+    return init_with_renamed
+
+
+AdaptiveConfig.__init__ = _accept_renamed_keywords(AdaptiveConfig.__init__)  # type: ignore[method-assign]
 
 
 class AdaptiveLaw:

@@ -17,6 +17,7 @@ Open-loop replay is not used: the literal law's fast loop needs the plant's damp
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from functools import cache
 
@@ -446,3 +447,13 @@ def test_british_option_names_are_deprecated_aliases(old, new, value):
         assert getattr(robot.config, old) == value
     with pytest.warns(DeprecationWarning):
         assert getattr(AdaptiveConfig.robust(**{old: value}), new) == value
+    # the constructor takes the old keyword too, warns at the caller's line, refuses both
+    with pytest.warns(DeprecationWarning, match=f"'{old}' is deprecated: use '{new}'") as caught:
+        config = AdaptiveConfig(**{old: value})
+    assert caught[0].filename == __file__
+    assert config == AdaptiveConfig(**{new: value}) and getattr(config, new) == value
+    assert dataclasses.replace(AdaptiveConfig(), **{new: value}) == config
+    with pytest.raises(TypeError, match=f"'{old}' and '{new}' name the same option"):
+        AdaptiveConfig(**{old: value, new: value})
+    with pytest.raises(TypeError, match="unexpected keyword argument 'parametrizashun'"):
+        AdaptiveConfig(parametrizashun=value)
