@@ -176,13 +176,26 @@ def _best_response(A, B_self, B_other, K_other, Q_self, R_self_self, R_self_othe
     return BestResponse(K=np.linalg.solve(R, B_self.T @ P), P=P)
 
 
-_TEAM_ARGS = ("A", "B1", "B2", "Q", "R1", "R2")
-_BEST_RESPONSE_ARGS = ("A", "B_self", "B_other", "K_other", "Q_self", "R_self_self", "R_self_other")
+# The deprecated matrix forms: each function's matrices and the game form that replaces them.
+_MATRIX_FORMS = {
+    "team_optimum": (
+        ("A", "B1", "B2", "Q", "R1", "R2"),
+        "team_optimum(LQGame(A, B1, B2, Q, Q, R1, R2, R1, R2))",
+    ),
+    "best_response": (
+        ("A", "B_self", "B_other", "K_other", "Q_self", "R_self_self", "R_self_other"),
+        "best_response(LQGame(...), player, K_other)",
+    ),
+}
 
 
-def _deprecated_matrices(name: str, names: tuple[str, ...], args: tuple, kwargs: dict, new: str):
-    """The matrices of the deprecated ``name(<names>)`` call, positional or by keyword, after a
-    DeprecationWarning that names the game form ``new``; TypeError for anything else."""
+def _deprecated_matrices(name: str, first, args: tuple, kwargs: dict) -> tuple:
+    """The matrices of the deprecated matrix form of ``name`` (:data:`_MATRIX_FORMS`), given
+    positionally or by keyword, after a DeprecationWarning naming the game form; TypeError for
+    anything else."""
+    names, new = _MATRIX_FORMS[name]
+    if first is not None:
+        args = (first, *args)
     if len(args) + len(kwargs) != len(names) or set(kwargs) - set(names[len(args) :]):
         got = type(args[0]).__name__ if args else "no game"
         raise TypeError(f"{name}: game must be an LQGame, got {got}")
@@ -209,14 +222,7 @@ def team_optimum(game=None, *args, **kwargs) -> TeamSolution:
         if args or kwargs:
             raise TypeError("team_optimum(game) takes only the game")
         return game.team_optimum()
-    matrices = _deprecated_matrices(
-        "team_optimum",
-        _TEAM_ARGS,
-        args if game is None else (game, *args),
-        kwargs,
-        "team_optimum(LQGame(A, B1, B2, Q, Q, R1, R2, R1, R2))",
-    )
-    return _team_optimum(*matrices)
+    return _team_optimum(*_deprecated_matrices("team_optimum", game, args, kwargs))
 
 
 def best_response(game=None, *args, **kwargs) -> BestResponse:
@@ -238,14 +244,7 @@ def best_response(game=None, *args, **kwargs) -> BestResponse:
                 "best_response(game, player, K_other) takes a player and a gain after the game"
             ) from None
         return game.best_response(*bound)
-    matrices = _deprecated_matrices(
-        "best_response",
-        _BEST_RESPONSE_ARGS,
-        args if game is None else (game, *args),
-        kwargs,
-        "best_response(LQGame(...), player, K_other)",
-    )
-    return _best_response(*matrices)
+    return _best_response(*_deprecated_matrices("best_response", game, args, kwargs))
 
 
 def _bind_player_and_gain(player, K_other):
