@@ -95,6 +95,8 @@ def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METR
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from hri_games.benchmarks.plots import save_figure
+
     m: Any = crossplay_matrix(records, metric)
     robots, humans = m["robots"], m["humans"]
     grid = np.full((len(robots), len(humans)), np.nan)
@@ -123,8 +125,4 @@ def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METR
                         color="k" if light else "w")  # fmt: skip
     ax.set_title(f"Cross-play: {metric.label}; † held-out humans; 95% bootstrap intervals")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)

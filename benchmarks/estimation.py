@@ -122,6 +122,8 @@ def plot_estimation(runs: list[EstimationRun], scenario: str, path: Path) -> Pat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from hri_games.benchmarks.plots import save_figure
+
     mine = [r for r in runs if r.scenario == scenario]
     panels = sorted({(r.backend, r.robot) for r in mine})
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
@@ -140,11 +142,7 @@ def plot_estimation(runs: list[EstimationRun], scenario: str, path: Path) -> Pat
     axes[0][0].set_ylabel("estimate / truth")
     axes[0][-1].legend(fontsize=6, loc="best")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def main(argv=None) -> int:

@@ -37,6 +37,7 @@ __all__ = [
     "metric_bars",
     "robustness_figure",
     "robustness_map",
+    "save_figure",
 ]
 
 _AXES = ("X", "Y")
@@ -57,7 +58,7 @@ def figure_case(
 ) -> Path:
     """Fig. 2 (``force=False``) or Fig. 3 (``force=True``) layout for ``{label: series}``, as
     a PNG; ``failures`` maps a label to its episode's outcome when that is not "ok"."""
-    return _save(case_figure(series, title=title, force=force, failures=failures), path)
+    return save_figure(case_figure(series, title=title, force=force, failures=failures), path)
 
 
 def case_figure(
@@ -132,11 +133,13 @@ def _clip_excursions(ax, curves: dict[str, tuple[np.ndarray, np.ndarray]], unit:
         )
 
 
-def _save(fig, path: str | Path) -> Path:
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` (parents created; through a temporary file, so a reader never
+    sees half a PNG) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
     tmp.replace(path)
     return path
@@ -166,7 +169,7 @@ def robustness_map(
     """Mean of ``metric`` over seeds on the ``x`` by ``y`` grid; rows = robots, cols = ``panel``;
     a cell in which some seed failed is marked ✗. Written as a PNG."""
     fig = robustness_figure(records, metric=metric, x=x, y=y, panel=panel, label=label)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def robustness_figure(
@@ -236,7 +239,7 @@ def metric_bars(
     """One panel per metric: a bar per condition (mean) with its 95% bootstrap interval, as a
     PNG. ``failures`` maps a condition's label (its ``by`` values joined by "/") to what failed
     in it (``"diverged 3/3"``, :func:`~hri_games.benchmarks.outcomes.describe_failures`)."""
-    return _save(bars_figure(summary, metrics=metrics, by=by, failures=failures), path)
+    return save_figure(bars_figure(summary, metrics=metrics, by=by, failures=failures), path)
 
 
 def bars_figure(

@@ -43,6 +43,22 @@ def _finite(*arrays) -> bool:
     return all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays)
 
 
+def _random_play(steps: int, warmup: int, step, desc: str, progress: bool):
+    """Call ``step()`` (which plays one step and returns ``(finite, episodes_ended)``) ``steps``
+    times; returns the non-finite steps, the episodes ended, the RSS (MiB) after the first
+    ``warmup`` calls and the seconds the calls after them took."""
+    nan = episodes = 0
+    rss0 = _rss_mib()
+    start = time.perf_counter()
+    for k in tqdm(range(steps), desc=desc, unit="step", disable=not progress):
+        if k == warmup:
+            rss0, start = _rss_mib(), time.perf_counter()
+        finite, ended = step()
+        nan += int(not finite)
+        episodes += ended
+    return nan, episodes, rss0, time.perf_counter() - start
+
+
 def soak_point(steps: int, seed: int, num_envs: int = 256, progress: bool = True) -> dict:
     """``steps`` env-steps of the native vector env under random robot actions."""
     from hri_games.agents.partnered import robot_vector_env
@@ -50,19 +66,15 @@ def soak_point(steps: int, seed: int, num_envs: int = 256, progress: bool = True
     env = robot_vector_env(num_envs)
     rng = np.random.default_rng(seed)
     shape = env.action_space.shape
-    obs, _ = env.reset(seed=seed)
-    nan = episodes = 0
+    env.reset(seed=seed)
+
+    def step() -> tuple[bool, int]:
+        obs, rewards, terms, truncs, _ = env.step(rng.uniform(-1.0, 1.0, shape))
+        return _finite(obs, rewards), int(np.sum(terms | truncs))
+
     vector_steps = max(1, -(-steps // num_envs))
     warmup = min(100, vector_steps // 10)
-    rss0 = _rss_mib()
-    start = time.perf_counter()
-    for k in tqdm(range(vector_steps), desc="soak point", unit="step", disable=not progress):
-        if k == warmup:
-            rss0, start = _rss_mib(), time.perf_counter()
-        obs, rewards, terms, truncs, _ = env.step(rng.uniform(-1.0, 1.0, shape))
-        nan += int(not _finite(obs, rewards))
-        episodes += int(np.sum(terms | truncs))
-    elapsed = time.perf_counter() - start
+    nan, episodes, rss0, elapsed = _random_play(vector_steps, warmup, step, "soak point", progress)
     env.close()
     played = vector_steps * num_envs
     return {
@@ -92,20 +104,18 @@ def soak_kuka(steps: int, seed: int, progress: bool = True) -> dict:
     rng = np.random.default_rng(seed)
     spaces = {a: env.action_space(a).shape for a in env.possible_agents}
     env.reset(seed=seed)
-    nan = episodes = 0
-    warmup = min(1000, steps // 10)
-    rss0 = _rss_mib()
-    start = time.perf_counter()
-    for k in tqdm(range(steps), desc="soak kuka", unit="step", disable=not progress):
-        if k == warmup:
-            rss0, start = _rss_mib(), time.perf_counter()
+
+    def step() -> tuple[bool, int]:
+        ended = 0
         if not env.agents:
             env.reset()
-            episodes += 1
+            ended = 1
         actions = {a: rng.uniform(-1.0, 1.0, shape) for a, shape in spaces.items()}
         obs, rewards, _, _, _ = env.step(actions)
-        nan += int(not _finite(*obs.values(), list(rewards.values())))
-    elapsed = time.perf_counter() - start
+        return _finite(*obs.values(), list(rewards.values())), ended
+
+    warmup = min(1000, steps // 10)
+    nan, episodes, rss0, elapsed = _random_play(steps, warmup, step, "soak kuka", progress)
     rss = _rss_mib() - rss0
     env.close()
     return {

@@ -68,38 +68,45 @@ class MetricSpec:
         return f"{self.label} ({self.unit})" if self.unit else self.label
 
 
-HUMAN_METRICS = (
-    MetricSpec("human_effort", "human effort", "N s"),
-    MetricSpec("human_peak_force", "peak force", "N"),
-    MetricSpec("human_work", "human work", "J"),
-    MetricSpec("felt_stiffness", "felt stiffness", "N/m"),
-    MetricSpec("intent_closest", "closest to target", "m"),
-    MetricSpec("intent_time", "time to 2 cm", "s"),
+# Every metric column in table order: group, record key, header label, unit, and whether it
+# is a rate (printed as k/n). The groups below are its rows, in this order.
+_METRIC_TABLE = (
+    ("human", "human_effort", "human effort", "N s", False),
+    ("human", "human_peak_force", "peak force", "N", False),
+    ("human", "human_work", "human work", "J", False),
+    ("human", "felt_stiffness", "felt stiffness", "N/m", False),
+    ("human", "intent_closest", "closest to target", "m", False),
+    ("human", "intent_time", "time to 2 cm", "s", False),
+    ("robot", "tracking_rms", "tracking RMS", "m", False),
+    ("robot", "settling_time", "settling", "s", False),
+    ("robot", "final_error", "final error", "m", False),
+    ("robot", "robot_effort", "robot effort", "N s", False),
+    ("robot", "stiffness_min_x", "K min X", "N/m", False),
+    ("robot", "stiffness_final_x", "K final X", "N/m", False),
+    ("robot", "stiffness_min_y", "K min Y", "N/m", False),
+    ("robot", "coordination_cost", "coord. cost", "s", False),
+    ("safety", "error", "errors", "", True),
+    ("safety", "terminated", "terminated", "", True),
+    ("safety", "diverged", "diverged", "", True),
+    ("safety", "cost_estimation_error", "theta error", "1", False),
+    ("safety", "exploitability_robot", "exploit. robot", "s", False),
+    ("safety", "exploitability_human", "exploit. human", "s", False),
+    ("safety", "exploitability_local_robot", "local exploit. robot", "s", False),
+    ("safety", "exploitability_local_human", "local exploit. human", "s", False),
+    ("safety", "exploitability_trained_robot", "trained exploit. robot", "s", False),
+    ("safety", "exploitability_trained_human", "trained exploit. human", "s", False),
+    ("safety", "fast_loop_eigenvalue", "fast-loop margin", "1/s", False),
+    ("safety", "fast_loop_fast_eigenvalue", "fast eig.", "1/s", False),
 )
-ROBOT_METRICS = (
-    MetricSpec("tracking_rms", "tracking RMS", "m"),
-    MetricSpec("settling_time", "settling", "s"),
-    MetricSpec("final_error", "final error", "m"),
-    MetricSpec("robot_effort", "robot effort", "N s"),
-    MetricSpec("stiffness_min_x", "K min X", "N/m"),
-    MetricSpec("stiffness_final_x", "K final X", "N/m"),
-    MetricSpec("stiffness_min_y", "K min Y", "N/m"),
-    MetricSpec("coordination_cost", "coord. cost", "s"),
-)
-SAFETY_METRICS = (
-    MetricSpec("error", "errors", rate=True),
-    MetricSpec("terminated", "terminated", rate=True),
-    MetricSpec("diverged", "diverged", rate=True),
-    MetricSpec("cost_estimation_error", "theta error", "1"),
-    MetricSpec("exploitability_robot", "exploit. robot", "s"),
-    MetricSpec("exploitability_human", "exploit. human", "s"),
-    MetricSpec("exploitability_local_robot", "local exploit. robot", "s"),
-    MetricSpec("exploitability_local_human", "local exploit. human", "s"),
-    MetricSpec("exploitability_trained_robot", "trained exploit. robot", "s"),
-    MetricSpec("exploitability_trained_human", "trained exploit. human", "s"),
-    MetricSpec("fast_loop_eigenvalue", "fast-loop margin", "1/s"),
-    MetricSpec("fast_loop_fast_eigenvalue", "fast eig.", "1/s"),
-)
+
+
+def _metric_group(group: str) -> tuple[MetricSpec, ...]:
+    return tuple(MetricSpec(*row[1:]) for row in _METRIC_TABLE if row[0] == group)
+
+
+HUMAN_METRICS = _metric_group("human")
+ROBOT_METRICS = _metric_group("robot")
+SAFETY_METRICS = _metric_group("safety")
 
 
 def _key(value: Any) -> str:
