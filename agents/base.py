@@ -20,7 +20,7 @@ import numpy as np
 from hri_games.errors import NonFiniteError
 from hri_games.interface import ObservationLayout
 
-__all__ = ["Agent", "Policy"]
+__all__ = ["Agent", "Policy", "play_episode"]
 
 
 @runtime_checkable
@@ -34,6 +34,18 @@ class Policy(Protocol):
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]: ...
+
+
+def play_episode(policy: Policy, env: Any, observation, *, deterministic: bool = True):
+    """Play a single-agent Gymnasium env to the end of its episode from ``observation`` (the
+    one its ``reset`` returned): ``policy.predict`` then ``env.step`` until terminated or
+    truncated. Returns ``(summed reward, whether the episode ended terminated)``."""
+    total, terminated, truncated = 0.0, False, False
+    while not (terminated or truncated):
+        action, _ = policy.predict(observation, deterministic=deterministic)
+        observation, reward, terminated, truncated, _ = env.step(action)
+        total += float(reward)
+    return total, bool(terminated)
 
 
 class Agent:

@@ -19,6 +19,7 @@ from tqdm.auto import tqdm
 
 import hri_games
 from hri_games.agents import make_human, make_robot
+from hri_games.agents.base import play_episode
 from hri_games.agents.populations import POPULATIONS
 
 SEED = 7_000_000
@@ -35,14 +36,9 @@ def episodes(env, policy, count: int, seed: int):
             obs, _ = env.reset()
         if callable(reset):
             reset(seed=seed + k)
-        total, done = 0.0, False
-        while not done:
-            action, _ = policy.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += reward
-            done = terminated or truncated
+        total, terminated = play_episode(policy, env, obs)
         costs.append(-total)
-        stops += bool(terminated)
+        stops += terminated
     return np.array(costs), stops
 
 

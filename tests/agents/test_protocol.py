@@ -20,6 +20,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from hri_games import ROBOT_VIEW_ID
 from hri_games.agents import ROBOTS, Policy, make_robot
+from hri_games.agents.base import play_episode
 from hri_games.cost import QuadraticCost
 from hri_games.interface import MAX_ROBOT_FORCE, STIFFNESS_RANGE
 from hri_games.model import ImpedanceModel, zoh_discretize
@@ -105,13 +106,7 @@ def _rollout_returns(agent, env, episodes):
     for _ in range(episodes):
         agent.reset(seed=None)
         obs, _ = env.reset()
-        total, done = 0.0, False
-        while not done:
-            action, _ = agent.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += reward
-            done = terminated or truncated
-        returns.append(total)
+        returns.append(play_episode(agent, env, obs)[0])
     return np.array(returns)
 
 
@@ -230,3 +225,36 @@ def test_evaluate_policy_on_the_registered_robot_view(name):
     env.close()
     assert np.isfinite(total) and total < 0.0
     np.testing.assert_allclose(returns, [total], atol=1e-6)  # Monitor rounds to 6 dp
+
+
+class _CountingEnv:
+    """Rewards 1, 2, 3, ... for the actions seen; ends after ``length`` steps, terminated or
+    truncated."""
+
+    def __init__(self, length, terminate):
+        self.length, self.terminate, self.actions = length, terminate, []
+
+    def step(self, action):
+        self.actions.append(float(action[0]))
+        k = len(self.actions)
+        end = k >= self.length
+        terminated, truncated = end and self.terminate, end and not self.terminate
+        return np.array([float(k)]), float(k), terminated, truncated, {}
+
+
+class _EchoPolicy:
+    def __init__(self):
+        self.flags = []
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        self.flags.append(deterministic)
+        return np.asarray(observation) * 10.0, None
+
+
+@pytest.mark.parametrize("terminate", [True, False])
+def test_play_episode_sums_the_rewards_and_reports_a_termination(terminate):
+    env, policy = _CountingEnv(4, terminate), _EchoPolicy()
+    total, terminated = play_episode(policy, env, np.array([0.5]), deterministic=False)
+    assert total == 1 + 2 + 3 + 4 and terminated is terminate
+    assert env.actions == [5.0, 10.0, 20.0, 30.0]  # each action from the latest observation
+    assert policy.flags == [False] * 4
