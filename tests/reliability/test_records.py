@@ -147,11 +147,16 @@ def test_figures_skip_a_truncated_time_series_instead_of_crashing(finished, caps
     assert f"cell {records[0]['cell_id']}: time series" in capsys.readouterr().err
 
 
-def test_records_csv_columns_keep_their_order_after_a_resume(finished):
+@pytest.mark.parametrize("rerun", [(), (1,), (0,)], ids=["all-loaded", "second-rerun", "first"])
+def test_records_csv_columns_keep_their_order_after_a_resume(finished, rerun):
+    # the first row decides the column order: a loaded record (every one kept, or only a later
+    # one re-run) must give the columns a freshly run one gives
     suite, out, _ = finished
     header = (out / "records.csv").read_text().splitlines()[0]
-    _json(out, suite.cells[0].cell_id).unlink()
-    _run(suite, out, resume=True)
+    for k in rerun:
+        _json(out, suite.cells[k].cell_id).unlink()
+    result, _ = _run(suite, out, resume=True)
+    assert result.ran == len(rerun)
     assert (out / "records.csv").read_text().splitlines()[0] == header
 
 
