@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from hri_games.benchmarks.spec import SpecError, parse_spec
@@ -100,6 +100,10 @@ _SEED = st.one_of(st.none(), st.integers(-5, 2**64), st.booleans(), st.floats(),
 
 
 @given(_SEED, st.one_of(_OPTIONS, _JUNK))
+# fault 12's inputs, tried in every profile (a few dozen generated examples may miss them)
+@example(seed=-1, options=None)
+@example(seed=0, options={"initial_offset": "far"})
+@example(seed=0, options={"initial_offset": 1e300})
 def test_seeds_and_options_either_reset_finitely_or_name_what_is_wrong(seed, options):
     env = coassembly_v1.parallel_env()
     try:
@@ -141,6 +145,22 @@ _BLOCK = st.fixed_dictionaries(
             "extra": _VALUE,
         },
     )
+)
+# fault 10's cell cap, tried in every profile (generated specs stay small)
+@example(
+    spec={
+        "name": "s",
+        "seeds": [0],
+        "cells": [
+            {
+                "scenario": "case1",
+                "backend": "point",
+                "robot": "stiff",
+                "human": "corrective",
+                "grid": {"human.stiffness": [100.0 + i for i in range(1001)]},
+            }
+        ],
+    }
 )
 def test_specs_either_parse_or_raise_a_spec_error(spec):
     try:
