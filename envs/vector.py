@@ -6,9 +6,20 @@ exactly): one :class:`~hri_games.envs.core.Simulation` of ``N`` envs, and the pa
 called once per step on the ``(N, n)`` batch of the partner's observations (it must accept
 batches; SB3's ``episode_start`` tells it which rows start a new episode).
 
-Autoreset: next-step (Gymnasium 1.x's default, ``metadata["autoreset_mode"]``). The step that ends
-a sub-env's episode returns its last observation with ``terminated`` / ``truncated``; the next
-step ignores that sub-env's action, resets it and returns its first observation with reward 0.
+Autoreset (``autoreset_mode``, recorded per instance in ``metadata["autoreset_mode"]``), as
+Gymnasium's ``SyncVectorEnv`` (tested exactly against it):
+
+- ``AutoresetMode.NEXT_STEP`` (the default, Gymnasium 1.x's): the step that ends a sub-env's
+  episode returns its last observation with ``terminated`` / ``truncated``; the next step ignores
+  that sub-env's action, resets it and returns its first observation with reward 0.
+- ``AutoresetMode.SAME_STEP`` (what stable-baselines3 expects): the step that ends a sub-env's
+  episode resets it at once and returns its first observation and reset info; the last
+  observation is in ``infos["final_obs"]`` (an object array, ``None`` for the other sub-envs) and
+  the last info in ``infos["final_info"]`` (batched like ``infos``), with their masks
+  ``infos["_final_obs"]`` / ``infos["_final_info"]`` (and ``final_info["_<key>"]``).
+
+Like ``SyncVectorEnv``, ``autoreset_mode`` takes the enum or its value (``"NextStep"``,
+``"SameStep"``); ``AutoresetMode.DISABLED`` is not supported (no partial resets).
 
 Seeding follows Gymnasium's vector envs: ``reset(seed=s)`` (an int) seeds sub-env ``i`` like a
 single view reset with ``seed=s + i``, so it reproduces ``SyncVectorEnv`` of views reset with the
@@ -37,6 +48,21 @@ _INFO_FIELDS = ("x", "x_dot", "x_d", "x_d_dot", "x_h", "f_measured", "robot_stif
                 "human_stiffness")  # fmt: skip
 
 
+_AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+
+
+def _autoreset_mode(value) -> AutoresetMode:
+    """``value`` as ``SyncVectorEnv`` reads it (the enum or its value), NEXT_STEP or SAME_STEP."""
+    try:
+        mode = value if isinstance(value, AutoresetMode) else AutoresetMode(value)
+    except (ValueError, TypeError):
+        mode = None
+    if mode not in _AUTORESET_MODES:
+        valid = ", ".join(f"AutoresetMode.{m.name} ({m.value!r})" for m in _AUTORESET_MODES)
+        raise ValueError(f"autoreset_mode must be one of {valid}, got {value!r}")
+    return mode
+
+
 class CoAssemblyVectorEnv(VectorEnv):
     """``num_envs`` CoAssembly views of ``agent`` with ``partner_policy`` inside (module doc).
 
@@ -45,6 +71,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         agent: the learner, ``"robot"`` or ``"human"``.
         partner_policy: batched SB3-style policy for the other agent.
         deterministic_partner: passed to the partner's ``predict``.
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``SAME_STEP`` (module doc).
         **env_kwargs: the CoAssembly keyword arguments (``backend`` must be ``"point"``).
     """
 
@@ -53,12 +80,13 @@ class CoAssemblyVectorEnv(VectorEnv):
 
     def __init__(
         self, num_envs: int, agent: str, partner_policy, *, deterministic_partner: bool = True,
-        **env_kwargs,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **env_kwargs,
     ) -> None:  # fmt: skip
         if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if agent not in ("robot", "human"):
             raise ValueError(f"agent must be 'robot' or 'human', got {agent!r}")
+        autoreset_mode = _autoreset_mode(autoreset_mode)
         if not callable(getattr(partner_policy, "predict", None)):
             raise TypeError(f"partner_policy needs a predict method, got {partner_policy!r}")
         if getattr(partner_policy, "batched", True) is False:
@@ -74,6 +102,8 @@ class CoAssemblyVectorEnv(VectorEnv):
         if config.render_mode is not None:
             raise ValueError("render_mode: the native vector env does not render; use a view")
         self.config, self.num_envs = config, int(num_envs)
+        self.autoreset_mode = autoreset_mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": autoreset_mode}
         self.agent, self.partner = agent, ("human" if agent == "robot" else "robot")
         self.partner_policy = partner_policy
         self.deterministic_partner = bool(deterministic_partner)
@@ -130,7 +160,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         return [split_seed(child)[0] for child in children], partner_seed
 
     def step(self, actions):
-        """One control step of every sub-env (next-step autoreset: module docstring)."""
+        """One control step of every sub-env (autoreset: module docstring)."""
         if not self._started:
             raise RuntimeError(
                 "step() called before reset(), or after a reset or autoreset of a sub-env "
@@ -152,13 +182,48 @@ class CoAssemblyVectorEnv(VectorEnv):
         except BaseException:
             self._started = False  # that sub-env holds no valid episode
             raise
+        observations, rewards, terminations, truncations, infos = self._read_step()
+        terminations[resetting] = truncations[resetting] = False
+        ended = terminations | truncations
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            self._episode_start = ended
+            if ended.any():
+                observations, infos = self._reset_ended(ended, observations, infos)
+        else:
+            self._episode_start = resetting.copy()
+            self._needs_reset = ended
+        return observations, rewards, terminations, truncations, infos
+
+    def _read_step(self):
+        """What a step returns, read from the simulation (the one place a step reads it)."""
         sim = self._sim
         rewards = sim.reward[self.agent].copy()
         terminations, truncations = sim.terminated.copy(), sim.truncated.copy()
-        terminations[resetting] = truncations[resetting] = False
-        self._episode_start = resetting.copy()
-        self._needs_reset = terminations | truncations
         return self._observations(), rewards, terminations, truncations, self._infos()
+
+    def _reset_ended(self, ended: np.ndarray, observations: np.ndarray, infos: dict):
+        """Same-step autoreset: reset the ``ended`` sub-envs now; their last observation and
+        info go to ``final_obs`` / ``final_info`` (``SyncVectorEnv``'s keys, masks and layout)."""
+        rows = np.flatnonzero(ended)
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in rows:
+            final_obs[i] = observations[i]
+        final_info = {}
+        for key, value in infos.items():
+            if not key.startswith("_"):
+                final_info[key] = np.zeros_like(value)
+                final_info[key][rows] = value[rows]
+                final_info["_" + key] = ended.copy()
+        try:
+            for i in rows:
+                self._sim.reset_env(i)
+        except BaseException:
+            self._started = False  # that sub-env holds no valid episode
+            raise
+        infos = self._infos()
+        infos.update(final_obs=final_obs, _final_obs=ended.copy(), final_info=final_info,
+                     _final_info=ended.copy())  # fmt: skip
+        return self._observations(), infos
 
     def close_extras(self, **kwargs) -> None:
         # Gymnasium < 1.3 calls close() from __del__ even when __init__ raised before _sim.

@@ -140,3 +140,110 @@ def test_a_constructor_error_leaves_nothing_to_fail_on_close():
     half_built = CoAssemblyVectorEnv.__new__(CoAssemblyVectorEnv)  # what __del__ sees
     half_built.close()
     assert half_built.closed
+
+
+# -- same-step autoreset: equal to gymnasium's SyncVectorEnv of views -----------------------------
+
+
+def assert_infos_equal(ours: dict, theirs: dict, where: str = "infos") -> None:
+    """Batched infos, recursively: the same keys, masks and values (``final_obs`` per sub-env)."""
+    assert sorted(ours) == sorted(theirs), where
+    for key, value in theirs.items():
+        if isinstance(value, dict):
+            assert_infos_equal(ours[key], value, f"{where}[{key!r}]")
+        elif key == "final_obs":
+            assert ours[key].dtype == object and len(ours[key]) == len(value)
+            for a, b in zip(ours[key], value, strict=True):
+                assert (a is None) == (b is None), where
+                if b is not None:
+                    np.testing.assert_array_equal(a, b)
+                    assert a.dtype == b.dtype
+        else:
+            np.testing.assert_array_equal(ours[key], value, err_msg=f"{where}[{key!r}]")
+
+
+def compare_with_sync(env_id, kw, seed, actions_of, steps, mode=AutoresetMode.SAME_STEP):
+    """Step the native vector env and ``SyncVectorEnv`` of views (``mode``) side by side;
+    returns the (terminations, truncations) counted."""
+    n = 4
+    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                          autoreset_mode=mode, **kw)  # fmt: skip
+    sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync",
+                        vector_kwargs={"autoreset_mode": mode}, **kw)  # fmt: skip
+    assert native.metadata["autoreset_mode"] is sync.metadata["autoreset_mode"] is mode
+    try:
+        (obs_a, info_a), (obs_b, info_b) = native.reset(seed=seed), sync.reset(seed=seed)
+        np.testing.assert_array_equal(obs_a, obs_b)
+        assert_infos_equal(info_a, info_b)
+        ends = np.zeros(2, dtype=int)
+        for t in range(steps):
+            actions = actions_of(t, n)
+            ours, theirs = native.step(actions), sync.step(actions)
+            for a, b in zip(ours[:4], theirs[:4], strict=True):
+                np.testing.assert_array_equal(a, b)
+                assert a.dtype == b.dtype
+            assert_infos_equal(ours[4], theirs[4])
+            ends += [theirs[2].sum(), theirs[3].sum()]
+        return tuple(ends)
+    finally:
+        native.close()
+        sync.close()
+
+
+def test_same_step_robot_equals_sync_vector_env_of_views():
+    """A 40 N force limit: some episodes end at it (terminated), the others run out of time."""
+    kw = dict(scenario=SHORT.with_changes(force_limit=40.0), randomize=True, force_noise_std=0.5,
+              force_noise_lowpass_std=0.2)  # fmt: skip
+    table = np.random.default_rng(2).uniform(-1, 1, (250, 4, 2)).astype(np.float32)
+    terminated, truncated = compare_with_sync(
+        hri_games.ROBOT_VIEW_ID, kw, 21, lambda t, n: table[t], 250
+    )
+    assert terminated >= 4 and truncated >= 4, (terminated, truncated)
+
+
+def test_same_step_human_equals_sync_vector_env_of_views_ending_by_termination():
+    """Some sub-envs leave the workspace (terminated), the others run out of time (truncated)."""
+    kw = dict(scenario=SHORT, human_action="force", control_dt=0.005)
+    push = np.array([[1.0, 0.0], [0.0, -0.6], [0.05, 0.0], [0.0, 0.0]], np.float32)
+    terminated, truncated = compare_with_sync(
+        hri_games.HUMAN_VIEW_ID, kw, [1, 2, 3, 4], lambda t, n: push * (1 + (t % 3) / 3), 400
+    )
+    assert terminated >= 2 and truncated >= 2, (terminated, truncated)
+
+
+def test_next_step_with_infos_equals_sync_vector_env_of_views():
+    kw = dict(scenario=SHORT, human_action="force", control_dt=0.005)
+    push = np.array([[1.0, 0.0], [0.0, -0.6], [0.05, 0.0], [0.0, 0.0]], np.float32)
+    terminated, truncated = compare_with_sync(
+        hri_games.HUMAN_VIEW_ID, kw, 5, lambda t, n: push, 400, mode=AutoresetMode.NEXT_STEP
+    )
+    assert terminated >= 2 and truncated >= 2, (terminated, truncated)
+
+
+def test_same_step_autoreset_returns_the_first_observation_at_once():
+    vec = hri_games.agents.partnered.robot_vector_env(
+        2, scenario=SHORT, randomize=False, autoreset_mode="SameStep"
+    )
+    assert vec.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
+    assert type(vec).metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP  # per instance
+    vec.reset(seed=0)
+    for _ in range(200):
+        obs, rewards, terms, truncs, infos = vec.step(np.zeros((2, 2), np.float32))
+        if truncs.any():
+            break
+    assert truncs.all() and not terms.any() and rewards[0] < 0
+    assert infos["_final_obs"].all() and infos["_final_info"].all()
+    np.testing.assert_array_equal(infos["t"], [0.0, 0.0])
+    assert np.all(infos["final_info"]["t"] > 0.7)
+    np.testing.assert_allclose(obs[:, :2], np.array([SHORT.via_points[0]] * 2), rtol=1e-7)
+    obs, rewards, terms, truncs, infos = vec.step(np.zeros((2, 2), np.float32))
+    assert "final_obs" not in infos and not (terms.any() or truncs.any())
+    assert np.all(rewards < 0)  # a real step of the new episodes
+    vec.close()
+
+
+@pytest.mark.parametrize("bad", ["same_step", AutoresetMode.DISABLED, None, 1])
+def test_a_bad_autoreset_mode_names_the_argument_and_the_valid_values(bad):
+    with pytest.raises(ValueError, match=r"autoreset_mode must be one of .*'NextStep'.*'SameStep'"):
+        gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=2, vectorization_mode="vector_entry_point",
+                     autoreset_mode=bad)  # fmt: skip
