@@ -44,6 +44,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 
 from hri_games.agents.checkpoint_config import (
     checkpoint_config,
@@ -116,7 +117,7 @@ def make_training_env(
                 "one partner model for all its envs"
             )
         venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
-                            **env_kwargs)  # fmt: skip
+                            autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)  # fmt: skip
         adapter = SB3VectorEnv(venv, action_transform)
         adapter.seed(seed)
         return VecMonitor(adapter)
@@ -255,7 +256,9 @@ def train(
         seed: seeds SB3 (torch, numpy), env ``i`` with ``seed + i``, the evaluation env with
             ``seed + EVAL_SEED_OFFSET``. None draws a fresh one (recorded in the config).
         n_envs: parallel envs; ``vec_env`` "dummy" | "subproc" (SB3 ``make_vec_env``) or
-            "native" (the package's vector env via ``gymnasium.make_vec``).
+            "native" (the package's vector env via ``gymnasium.make_vec`` with
+            ``autoreset_mode=SAME_STEP``, through :class:`~hri_games.agents.sb3_vec_env.
+            SB3VectorEnv`: point backend, a batched partner, no ``population``).
         eval_freq: env steps between ``EvalCallback`` evaluations (0: none); evaluation runs
             on the env's reward (unnormalised), deterministic actions.
         tensorboard_log: a directory for TensorBoard logs (needs the ``tensorboard`` extra).

@@ -281,7 +281,9 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timesteps", type=int, default=100_000)
     p.add_argument("--seed", type=int, help="default: a fresh seed, recorded in the config")
     p.add_argument("--n-envs", type=int, default=1)
-    p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy")
+    p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
+                   help="SB3 DummyVecEnv, SubprocVecEnv, or 'native': the package's vector env "
+                        "(point backend, same-step autoreset; no --population)")  # fmt: skip
     p.add_argument("--eval-freq", type=int, default=0, help="env steps between evaluations")
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument(

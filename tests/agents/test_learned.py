@@ -177,17 +177,21 @@ def test_sb3_adapter_of_a_gymnasium_vector_env_equals_dummy_vec_env():
     assert ends >= 4  # episode boundaries were crossed
 
 
-def test_native_vector_env_runs_or_refuses_next_step_autoreset():
-    venv = gym.make_vec(
-        hri_games.ROBOT_VIEW_ID, num_envs=2, vectorization_mode="vector_entry_point"
-    )
-    mode = venv.metadata.get("autoreset_mode")
-    venv.close()
-    if mode == AutoresetMode.SAME_STEP:
-        _tiny("ppo", seed=0, vec_env="native")
-    else:
-        with pytest.raises(ValueError, match="same-step autoreset"):
-            make_training_env(hri_games.ROBOT_VIEW_ID, {}, n_envs=2, seed=0, vec_env="native")
+def test_native_vector_env_trains_deterministically_and_refuses_a_population():
+    """vec_env="native": the package's vector env in same-step autoreset, through the SB3
+    adapter (transitions equal to DummyVecEnv's: tests/agents/test_sb3_vec_env.py)."""
+
+    def tiny_native():
+        return train("ppo", hri_games.ROBOT_VIEW_ID, {}, total_timesteps=256, seed=0, n_envs=2,
+                     vec_env="native", hyperparams=TINY["ppo"])  # fmt: skip
+
+    first, again = tiny_native(), tiny_native()
+    p, q = _parameters(first.model), _parameters(again.model)
+    assert all(torch.equal(p[k], q[k]) for k in p)
+    assert first.config["vec_env"] == "native" and "--vec-env native" in first.config["command"]
+    with pytest.raises(ValueError, match="population needs vec_env='dummy' or 'subproc'"):
+        make_training_env(hri_games.ROBOT_VIEW_ID, {}, n_envs=2, seed=0, vec_env="native",
+                          population="default")  # fmt: skip
 
 
 # -- the shipped checkpoints ----------------------------------------------------------------

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 import sys
 
+import numpy as np
 import pytest
 
 from hri_games.benchmarks.cli import main
@@ -110,6 +112,28 @@ def test_train_parses_its_flags_and_calls_train(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         main(["train", "--algo", "a2c"])
     assert "invalid choice: 'a2c'" in capsys.readouterr().err
+
+
+def test_train_with_the_native_vector_env_writes_a_checkpoint_like_dummy(tmp_path, capsys):
+    """``--vec-env native`` trains (same-step autoreset through the SB3 adapter) and saves the
+    same checkpoint format as the default ``dummy``; the saved model loads and acts."""
+    from hri_games.agents.learned import load
+
+    configs = {}
+    for vec_env in ("native", "dummy"):
+        out = tmp_path / vec_env
+        argv = ["train", "--algo", "ppo", "--timesteps", "128", "--seed", "0", "--n-envs", "2",
+                "--vec-env", vec_env, "--hyperparams",
+                '{"n_steps": 64, "batch_size": 64, "n_epochs": 1}', "--out", str(out),
+                "--no-progress-bar"]  # fmt: skip
+        assert main(argv) == 0
+        summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert summary["model"] == str(out.with_suffix(".zip"))
+        configs[vec_env] = json.loads(out.with_suffix(".json").read_text())
+        action, _ = load(out).predict(np.zeros(10, np.float32))
+        assert np.isfinite(action).all()
+    assert configs["native"].keys() == configs["dummy"].keys()
+    assert configs["native"]["vec_env"] == "native" and configs["dummy"]["vec_env"] == "dummy"
 
 
 def test_bench_with_worker_processes_from_the_checkout_root(tmp_path):
