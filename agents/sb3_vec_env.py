@@ -85,7 +85,7 @@ class SB3VectorEnv(VecEnv):
         self._actions = None
 
     def seed(self, seed: int | None = None) -> list:
-        """Seeds ``seed + i`` for the next ``reset()``; ``None`` draws ``seed`` from fresh entropy."""
+        """Seeds ``seed + i`` at the next ``reset()``; ``None``: ``seed`` from fresh entropy."""
         if seed is None:
             seed = fresh_seed(2**31 - self.num_envs)
         return super().seed(int(seed))

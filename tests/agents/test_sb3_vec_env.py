@@ -113,9 +113,11 @@ def test_training_envs_native_and_dummy_give_the_same_transitions():
     """What ``train`` trains on: make_training_env "native" (VecMonitor over the adapter) and
     "dummy" (Monitor-wrapped views), with the log-stiffness action transform."""
     n, steps = 2, 160
-    envs = [make_training_env(hri_games.ROBOT_VIEW_ID, KW, n_envs=n, seed=9, vec_env=v,
-                              action_transform=LOG_STIFFNESS) for v in ("native", "dummy")]  # fmt: skip
-    ours, theirs = envs
+    ours, theirs = (
+        make_training_env(hri_games.ROBOT_VIEW_ID, KW, n_envs=n, seed=9, vec_env=v,
+                          action_transform=LOG_STIFFNESS)
+        for v in ("native", "dummy")
+    )  # fmt: skip
     actions = np.random.default_rng(4).uniform(-1, 1, (steps, n, 2)).astype(np.float32)
     try:
         np.testing.assert_array_equal(ours.reset(), theirs.reset())
@@ -171,9 +173,9 @@ def test_same_seed_same_training():
 def test_seed_none_uses_no_global_generator_and_the_attribute_contract():
     venv = native(2)
     try:
-        state = np.random.get_state()[1].copy()
+        state = np.random.get_state()[1].copy()  # noqa: NPY002 - SB3's default draws from it
         seeds = venv.seed(None)
-        np.testing.assert_array_equal(np.random.get_state()[1], state)
+        np.testing.assert_array_equal(np.random.get_state()[1], state)  # noqa: NPY002
         assert seeds[1] == seeds[0] + 1
         venv.set_attr("deterministic_partner", True)
         assert venv.venv.deterministic_partner is True
@@ -189,7 +191,9 @@ def test_seed_none_uses_no_global_generator_and_the_attribute_contract():
 
 
 def test_the_adapter_refuses_next_step_autoreset():
-    venv = gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=2, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec(
+        hri_games.ROBOT_VIEW_ID, num_envs=2, vectorization_mode="vector_entry_point"
+    )
     with pytest.raises(ValueError, match="same-step autoreset"):
         SB3VectorEnv(venv)
     venv.close()
