@@ -38,7 +38,7 @@ _FINAL_KEYS = ("final_obs", "final_info")
 def split_infos(batched: dict, num_envs: int) -> list[dict]:
     """Gymnasium's batched infos (``key`` arrays with ``_key`` masks) as one dict per sub-env,
     the types a single env gives: 1-D numeric arrays as Python numbers, other arrays as rows."""
-    infos: list[dict] = [{} for _ in range(num_envs)]
+    keys, columns, partial = [], [], []
     for key, value in batched.items():
         if key.startswith("_") or key in _FINAL_KEYS:
             continue
@@ -50,11 +50,16 @@ def split_infos(batched: dict, num_envs: int) -> list[dict]:
             column = list(value)
         mask = batched.get("_" + key)
         if mask is None or mask.all():
-            for info, item in zip(infos, column, strict=True):
-                info[key] = item
+            keys.append(key)
+            columns.append(column)
         else:
-            for i in np.flatnonzero(mask):
-                infos[i][key] = column[i]
+            partial.append((key, column, np.flatnonzero(mask)))
+    infos = [dict(zip(keys, row, strict=True)) for row in zip(*columns, strict=True)]
+    if not columns:
+        infos = [{} for _ in range(num_envs)]
+    for key, column, rows in partial:
+        for i in rows:
+            infos[i][key] = column[i]
     return infos
 
 
