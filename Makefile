@@ -31,7 +31,7 @@ $(BIN)/python:
 # otherwise come back in the install.
 install: $(BIN)/python
 	rm -rf build/lib
-	$(PIP_INSTALL) ".[dev,clients]"
+	$(PIP_INSTALL) ".[dev,clients,peers]"
 	$(PIP_INSTALL) --no-deps --force-reinstall --no-build-isolation .
 
 # The second venv's dependencies (about 3.5 minutes fresh) are redone only when pyproject.toml or
@@ -46,7 +46,7 @@ install-rllib: $(RLLIB_VENV)/.deps-stamp
 	$(RLLIB_PIP) --no-deps --force-reinstall --no-build-isolation .
 
 dev: $(BIN)/python
-	$(PIP_INSTALL) -e ".[dev,clients]"
+	$(PIP_INSTALL) -e ".[dev,clients,peers]"
 
 # The dev tools (ruff, import-linter, mypy), installed once if `make install`/`make dev` has not.
 $(BIN)/lint-imports: | $(BIN)/python

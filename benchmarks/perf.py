@@ -404,6 +404,84 @@ for _name, _target in [
     _register_controller(_name, _target)
 
 
+# -- training ---------------------------------------------------------------------------------
+def _ppo_train_rate(vec_env: str, n_envs: int, quick: bool) -> float:
+    """Env steps/s of ``PPO.learn`` over one rollout and one update: the env ``train`` builds
+    (``make_training_env``, VecNormalize), the package's PPO defaults, torch on one thread."""
+    import copy
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import hri_games
+    from hri_games.agents.hyperparams import get_hyperparams
+    from hri_games.agents.training import make_training_env
+
+    params = copy.deepcopy(get_hyperparams("ppo"))
+    if quick:
+        n_envs = min(n_envs, 4)
+        params.update(n_steps=8, n_epochs=1, batch_size=8 * n_envs)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    env = make_training_env(hri_games.ROBOT_VIEW_ID, {}, n_envs=n_envs, seed=0, vec_env=vec_env)
+    try:
+        env = VecNormalize(env, gamma=params["gamma"])
+        model = PPO("MlpPolicy", env, seed=0, device="cpu", **params)
+        model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3 folder in the temp dir
+        steps = params["n_steps"] * n_envs
+        start = time.perf_counter()
+        model.learn(total_timesteps=steps)
+        return model.num_timesteps / (time.perf_counter() - start)
+    finally:
+        env.close()
+        torch.set_num_threads(threads)
+
+
+def _register_training(vec_env: str, n_envs: int) -> None:
+    reference = None if vec_env == "dummy" else f"ppo_train_dummy_{n_envs}"
+    what = {"dummy": "SB3 DummyVecEnv of views", "subproc": "SB3 SubprocVecEnv of views "
+            "(one worker process per env)", "native": "the native vector env (same-step "
+            "autoreset) through the SB3 adapter"}[vec_env]  # fmt: skip
+    register(
+        Case(
+            f"ppo_train_{vec_env}_{n_envs}",
+            lambda quick: _ppo_train_rate(vec_env, n_envs, quick),
+            "env-steps/s",
+            reference=reference,
+            description=f"PPO.learn env steps/s, {n_envs} envs (at most 4 with --quick), "
+            f"{what}: hri_games/CoAssemblyRobot-v1 defaults, the package's PPO defaults, one "
+            "rollout (n_steps = 512 per env) and its update, torch on one thread",
+        )
+    )
+
+
+for _n_envs in (8, 64):
+    for _vec_env in ("dummy", "subproc", "native"):
+        _register_training(_vec_env, _n_envs)
+
+
+# -- peers ------------------------------------------------------------------------------------
+@case("peer_mpe2_simple_spread_step", "us/step", reference="trivial_parallel_env_step")
+def _peer_simple_spread(quick: bool) -> float:
+    """A peer PettingZoo ParallelEnv: MPE2's simple_spread_v4 (3 agents, continuous actions,
+    25-step episodes), next to point_env_step (needs the ``peers`` extra: mpe2)."""
+    try:
+        from mpe2 import simple_spread_v4
+    except ImportError as err:
+        raise ImportError("the peer env needs mpe2: pip install 'hri-games[peers]'") from err
+    env = simple_spread_v4.parallel_env(N=3, max_cycles=25, continuous_actions=True)
+    rng = np.random.default_rng(0)
+    actions = [
+        {a: rng.uniform(0, 1, 5).astype(np.float32) for a in env.possible_agents} for _ in range(64)
+    ]
+    try:
+        return _parallel_step_time(env, actions, quick)
+    finally:
+        env.close()
+
+
 # -- runner -----------------------------------------------------------------------------------
 def run(names: list[str], quick: bool) -> list[dict]:
     """Measure ``names`` (and their references), in registration order."""

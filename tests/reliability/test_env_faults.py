@@ -48,17 +48,19 @@ def test_a_failed_reset_leaves_no_agents_and_step_refuses_until_a_reset_works(ba
         env.close()
 
 
-@pytest.mark.parametrize("where", ["reset", "autoreset"])
+@pytest.mark.parametrize("where", ["reset", "autoreset", "same_step_autoreset"])
 def test_a_failed_sub_env_reset_makes_the_vector_env_refuse_to_step(where, monkeypatch):
-    """The native vector env: a sub-env whose reset (or next-step autoreset) fails holds no
-    valid episode, so the whole vector env refuses to step until a reset succeeds."""
+    """The native vector env: a sub-env whose reset (or next-step or same-step autoreset)
+    fails holds no valid episode, so the whole vector env refuses to step until a reset
+    succeeds."""
     import gymnasium as gym
 
     import hri_games
 
     short = get_scenario("case2").with_changes(duration=0.02, intervention=None)
+    mode = "SameStep" if where == "same_step_autoreset" else "NextStep"
     vec = gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=3, vectorization_mode="vector_entry_point",
-                       scenario=short, randomize=False)  # fmt: skip
+                       scenario=short, randomize=False, autoreset_mode=mode)  # fmt: skip
     zeros = np.zeros((3, 2), np.float32)
     sim_reset = vec._sim.reset_env
 
@@ -72,6 +74,8 @@ def test_a_failed_sub_env_reset_makes_the_vector_env_refuse_to_step(where, monke
         if where == "autoreset":
             for _ in range(2):  # 0.02 s at 10 ms: the second step ends every episode
                 vec.step(zeros)
+        elif where == "same_step_autoreset":
+            vec.step(zeros)  # the next one ends every episode and resets at once
         monkeypatch.setattr(vec._sim, "reset_env", fail_for_env_1)
         with pytest.raises(ValueError, match="injected"):
             vec.reset(seed=1) if where == "reset" else vec.step(zeros)
