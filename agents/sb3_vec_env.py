@@ -22,6 +22,8 @@ index, ``set_attr`` sets it on the vector env (for all indices only), and ``env_
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.env_util import is_wrapped
@@ -87,9 +89,9 @@ class SB3VectorEnv(VecEnv):
         self.render_mode = getattr(venv, "render_mode", None)
         super().__init__(venv.num_envs, venv.single_observation_space,
                          venv.single_action_space)  # fmt: skip
-        self._actions = None
+        self._actions: np.ndarray | None = None
 
-    def seed(self, seed: int | None = None) -> list:
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seeds ``seed + i`` at the next ``reset()``; ``None``: ``seed`` from fresh entropy."""
         if seed is None:
             seed = fresh_seed(2**31 - self.num_envs)

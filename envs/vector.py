@@ -206,7 +206,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         info go to ``final_obs`` / ``final_info`` (``SyncVectorEnv``'s keys, masks and layout)."""
         rows = np.flatnonzero(ended)
         final_obs = np.full(self.num_envs, None, dtype=object)
-        for i in rows:
+        for i in rows.tolist():
             final_obs[i] = observations[i]
         final_info = {}
         for key, value in infos.items():
@@ -215,7 +215,7 @@ class CoAssemblyVectorEnv(VectorEnv):
                 final_info[key][rows] = value[rows]
                 final_info["_" + key] = ended.copy()
         try:
-            for i in rows:
+            for i in rows.tolist():
                 self._sim.reset_env(i)
         except BaseException:
             self._started = False  # that sub-env holds no valid episode
