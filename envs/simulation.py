@@ -454,9 +454,11 @@ class Simulation:
         trace = self.backend.simulate(command, win.x_d[:-1])
         reward, cost, terms = np.empty((2, N)), np.empty((2, N)), np.empty((2, N, 4))
         u_mean, f_mean, safety = np.empty((N, m)), np.empty((N, m)), np.empty(N, np.int64)
-        x_h, x_d = np.ascontiguousarray(win.x_h), np.ascontiguousarray(win.x_d)
-        _integrate(self.x, self.v, trace.position, trace.velocity, trace.robot_force,
-                   trace.human_force, x_h, x_d, self._weights, self._general, self.low,
+        # contiguous (the compiled loop reads flat views; kuka traces are column views)
+        x_h, x_d, pos, vel, u, f = (np.ascontiguousarray(a) for a in (
+            win.x_h, win.x_d, trace.position, trace.velocity, trace.robot_force,
+            trace.human_force))  # fmt: skip
+        _integrate(self.x, self.v, pos, vel, u, f, x_h, x_d, self._weights, self._general, self.low,
                    self.high, self.force_limit, self._penalty,
                    (reward, cost, terms, u_mean, f_mean, safety))  # fmt: skip
         measured = trace.sensed_force[-1]
