@@ -83,21 +83,30 @@ def seconds_per_call(fn: Callable[[], object], quick: bool, budget: float = 0.5)
     return best
 
 
-# -- a trivial two-agent ParallelEnv: the floor of any numpy ParallelEnv ---------------------
-def trivial_parallel_env() -> Any:
-    """Two agents, a point mass stepped by forward Euler: action checks, a numpy state update,
-    float32 observations, rewards and infos; the least a numpy ParallelEnv does per step."""
+# -- a minimal two-agent ParallelEnv: the floor of any ParallelEnv -------------------------
+def minimal_parallel_env() -> Any:
+    """Two agents whose step returns fresh copies of preallocated observations (the point
+    env's sizes) and constant reward, termination and info dicts, with no checks: the least
+    any ParallelEnv does per step (the reference of the point env's targets)."""
     from gymnasium import spaces
     from pettingzoo import ParallelEnv
 
-    class Trivial(ParallelEnv):
-        metadata: ClassVar[dict] = {"name": "trivial_v0", "render_modes": []}
+    from hri_games.envs.spaces import action_space, observation_space
+
+    class Minimal(ParallelEnv):
+        metadata: ClassVar[dict] = {"name": "minimal_v0", "render_modes": []}
         possible_agents: ClassVar[list] = ["robot", "human"]
 
         def __init__(self) -> None:
-            box = spaces.Box(-np.inf, np.inf, (10,), np.float32)
-            self._obs_space = {a: box for a in self.possible_agents}
-            self._act_space = {a: spaces.Box(-1, 1, (2,), np.float32) for a in self.possible_agents}
+            self._obs_space = {a: observation_space(a) for a in self.possible_agents}
+            self._act_space: dict[str, spaces.Box] = {
+                "robot": action_space("robot", "stiffness"),
+                "human": action_space("human", "impedance"),
+            }
+            self._obs = {a: np.zeros(b.shape, np.float32) for a, b in self._obs_space.items()}
+            self._rewards = dict.fromkeys(self.possible_agents, 0.0)
+            self._false = dict.fromkeys(self.possible_agents, False)
+            self._infos: dict[str, dict] = {a: {} for a in self.possible_agents}
             self.agents: list[str] = []
 
         def observation_space(self, agent):
@@ -107,35 +116,14 @@ def trivial_parallel_env() -> Any:
             return self._act_space[agent]
 
         def reset(self, seed=None, options=None):
-            self.agents, self._t = list(self.possible_agents), 0
-            self._z = np.zeros(10)
-            return self._observe(), {a: {} for a in self.agents}
-
-        def _observe(self):
-            return {a: self._z.astype(np.float32) for a in self.agents}
+            self.agents = list(self.possible_agents)
+            return {a: o.copy() for a, o in self._obs.items()}, self._infos
 
         def step(self, actions):
-            force = np.zeros(2)
-            for agent in self.possible_agents:
-                a = np.asarray(actions[agent], dtype=np.float64)
-                if a.shape != (2,) or not np.isfinite(a).all():
-                    raise ValueError(agent)
-                force += a
-            self._z[2:4] += 1e-3 * (force - self._z[2:4])
-            self._z[0:2] += 1e-3 * self._z[2:4]
-            self._t += 1
-            cost = float(self._z[0:2] @ self._z[0:2])
-            done = self._t >= 12000
-            observations = self._observe()
-            rewards = {a: -cost for a in self.agents}
-            truncations = {a: done for a in self.agents}
-            terminations = {a: False for a in self.agents}
-            infos = {a: {"t": self._t * 1e-3} for a in self.agents}
-            if done:
-                self.agents = []
-            return observations, rewards, terminations, truncations, infos
+            observations = {a: o.copy() for a, o in self._obs.items()}
+            return observations, self._rewards, self._false, self._false, self._infos
 
-    return Trivial()
+    return Minimal()
 
 
 def _parallel_step_time(env, actions_list, quick: bool) -> float:
@@ -166,30 +154,43 @@ def _paper_actions(env, varying: bool):
     return out
 
 
-@case("trivial_parallel_env_step", "us/step")
-def _trivial(quick: bool) -> float:
-    """A trivial 2-agent ParallelEnv step (the reference of the point env)."""
-    env = trivial_parallel_env()
-    actions = [{"robot": np.zeros(2, np.float32), "human": np.zeros(2, np.float32)}]
+@case("minimal_parallel_env_step", "us/step")
+def _minimal(quick: bool) -> float:
+    """A minimal 2-agent ParallelEnv step (the reference of the point env)."""
+    env = minimal_parallel_env()
+    actions = [{a: env.action_space(a).sample() for a in env.possible_agents}]
     return _parallel_step_time(env, actions, quick)
 
 
-@case("point_env_step", "us/step", reference="trivial_parallel_env_step", target="<= 6")
+@case("point_env_step", "us/step", reference="minimal_parallel_env_step", target="<= 10")
 def _point_step(quick: bool) -> float:
-    """CoAssembly ParallelEnv, point backend, 1 kHz physics and control, fixed impedances."""
+    """CoAssembly ParallelEnv, point backend, 1 kHz physics and control, both stiffnesses
+    changing every step (the discretisation is recomputed every step, as under an adaptive
+    law)."""
+    from hri_games.envs import coassembly_v1
+
+    env = coassembly_v1.parallel_env()
+    return _parallel_step_time(env, _paper_actions(env, True), quick)
+
+
+@case("point_env_step_fixed", "us/step", reference="minimal_parallel_env_step")
+def _point_step_fixed(quick: bool) -> float:
+    """As point_env_step with fixed impedances (no target: informational)."""
     from hri_games.envs import coassembly_v1
 
     env = coassembly_v1.parallel_env()
     return _parallel_step_time(env, _paper_actions(env, False), quick)
 
 
-@case("point_env_step_varying", "us/step", reference="trivial_parallel_env_step")
-def _point_step_varying(quick: bool) -> float:
-    """As point_env_step with both stiffnesses changing every step (no target: informational)."""
+@case("point_env_reset", "us/reset", reference="point_env_step", target="<= 5")
+def _point_reset(quick: bool) -> float:
+    """CoAssembly ParallelEnv reset, point backend, its default (fixed) scenario: the ratio is
+    in steady steps (the reference grid of an unchanged scenario is cached)."""
     from hri_games.envs import coassembly_v1
 
     env = coassembly_v1.parallel_env()
-    return _parallel_step_time(env, _paper_actions(env, True), quick)
+    env.reset(seed=0)
+    return seconds_per_call(env.reset, quick) * 1e6
 
 
 # -- vector envs ----------------------------------------------------------------------------
@@ -463,7 +464,7 @@ for _n_envs in (8, 64):
 
 
 # -- peers ------------------------------------------------------------------------------------
-@case("peer_mpe2_simple_spread_step", "us/step", reference="trivial_parallel_env_step")
+@case("peer_mpe2_simple_spread_step", "us/step", reference="minimal_parallel_env_step")
 def _peer_simple_spread(quick: bool) -> float:
     """A peer PettingZoo ParallelEnv: MPE2's simple_spread_v4 (3 agents, continuous actions,
     25-step episodes), next to point_env_step (needs the ``peers`` extra: mpe2)."""
@@ -533,6 +534,24 @@ def _format(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def hardware() -> str:
+    """The machine the figures come from: CPU model, cores, Python, numpy and numba versions."""
+    import os
+    import platform
+
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
+        model = names[0] if names else model
+    except OSError:
+        pass
+    import numba
+
+    return (f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+            f"numpy {np.__version__}, numba {numba.__version__}")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hri-games perf",
                                      description=__doc__.splitlines()[0])  # fmt: skip
@@ -546,6 +565,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{c.name:32s} {c.unit:12s} {c.target or '':9s} {c.description.splitlines()[0]}")
         return 0
     names = [n for n in CASES if not args.only or any(s in n for s in args.only)]
+    print(f"machine: {hardware()}")
     rows = run(names, args.quick)
     print(_format(rows))
     failed = any(r.get("ok") is False or "error" in r for r in rows)

@@ -119,10 +119,14 @@ def diagonal_zoh(mass, damping, stiffness, h: float) -> tuple[np.ndarray, ...]:
 
 
 @njit(cache=True)
-def _update_diagonal(mass, damping, h, stiffness, human_damping, seen_k, seen_d, P, Q, B):
+def _update_diagonal(mass, damping, h, K, K_h, D_h, seen_k, seen_d, P, Q, B):
     """Recompute the per-axis ZOH ``x <- P[0] x + Q[0] x' + B[0] r``, ``x' <- P[1] x + Q[1] x'
-    + B[1] r`` of the elements (env, axis) whose total stiffness or human damping changed.
-    All arrays are flat over ``(N, m)``; ``mass``, ``damping`` are the model's per element."""
+    + B[1] r`` of the (env, axis) elements whose total stiffness ``K + K_h`` or human damping
+    ``D_h`` changed; ``mass``, ``damping`` are the model's per element, all ``(N, m)``."""
+    stiffness = (K + K_h).reshape(-1)
+    human_damping, seen_k, seen_d = D_h.reshape(-1), seen_k.reshape(-1), seen_d.reshape(-1)
+    mass, damping = mass.reshape(-1), damping.reshape(-1)
+    P, Q, B = P.reshape(2, -1), Q.reshape(2, -1), B.reshape(2, -1)
     for e in range(stiffness.size):
         if stiffness[e] == seen_k[e] and human_damping[e] == seen_d[e]:
             continue
@@ -137,10 +141,15 @@ def _update_diagonal(mass, damping, h, stiffness, human_damping, seen_k, seen_d,
 def _advance_axes(P, Q, B, x, v, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel,
                   u, f):  # fmt: skip
     """``n = len(x_d)`` physics steps of a diagonal model: every (env, axis) element is its own
-    2x2 system. Arrays are flat over ``(N, m)`` (``(n, N m)`` along time); ``x``, ``v`` are
-    updated in place; each step's end state and starting forces are recorded. Time is the
-    outer loop and the elements the inner one, which the compiler vectorises."""
-    n, E = x_d.shape
+    2x2 system. ``(N, m)`` and ``(n, N, m)`` arrays, C-contiguous, read as flat elements;
+    ``x``, ``v`` are updated in place; each step's end state and starting forces are recorded.
+    Time is the outer loop and the elements the inner one, which the compiler vectorises."""
+    n = x_d.shape[0]
+    E = x.size
+    P, Q, B, x, v = P.reshape(2, E), Q.reshape(2, E), B.reshape(2, E), x.reshape(E), v.reshape(E)
+    robot_force, K, human_force = robot_force.reshape(E), K.reshape(E), human_force.reshape(E)
+    point, K_h, D_h, x_d = point.reshape(E), K_h.reshape(E), D_h.reshape(E), x_d.reshape(n, E)
+    pos, vel, u, f = pos.reshape(n, E), vel.reshape(n, E), u.reshape(n, E), f.reshape(n, E)
     for j in range(n):
         for e in range(E):
             xe, ve, target = x[e], v[e], x_d[j, e]
@@ -254,15 +263,9 @@ class PointBackend(Backend):
         return self._v.copy()
 
     # -- discretisation ----------------------------------------------------------------------
-    def _update_coefficients(self, stiffness: np.ndarray, human_damping: np.ndarray) -> None:
-        """Refresh the cached ZOH of the envs whose total stiffness or human damping changed."""
-        if self.diagonal:
-            flat = (a.reshape(-1) for a in (self._mass, self._damping))
-            _update_diagonal(*flat, self.physics_dt, stiffness.reshape(-1),
-                             human_damping.reshape(-1), self._seen_k.reshape(-1),
-                             self._seen_d.reshape(-1), *(a.reshape(2, -1) for a in
-                             (self._P, self._Q, self._B)))  # fmt: skip
-            return
+    def _update_full(self, stiffness: np.ndarray, human_damping: np.ndarray) -> None:
+        """Refresh the cached Van Loan maps of the envs whose total stiffness or human damping
+        changed (full ``M_d`` or ``C_d``)."""
         changed = np.flatnonzero(
             np.any((stiffness != self._seen_k) | (human_damping != self._seen_d), axis=1)
         )
@@ -284,18 +287,16 @@ class PointBackend(Backend):
     def simulate(self, command: PhysicsCommand, x_d: np.ndarray) -> StepTrace:
         """``len(x_d)`` exact physics steps under ``command`` (``(N, m)`` fields); ``x_d`` is
         ``(n, N, m)``."""
-        c = command
-        fields = [np.ascontiguousarray(getattr(c, name)) for name in COMMAND_FIELDS]
-        self._update_coefficients(fields[1] + fields[4], fields[5])  # K + K_h, D_h
+        fields = [np.ascontiguousarray(getattr(command, name)) for name in COMMAND_FIELDS]
+        K, K_h, D_h = fields[1], fields[4], fields[5]
         x_d = np.ascontiguousarray(x_d)
-        n = len(x_d)
-        trace = self._trace_buffers(n)
-        if self.diagonal:  # flat (N m) views of the same memory
-            _advance_axes(*(a.reshape(2, -1) for a in (self._P, self._Q, self._B)),
-                          self._x.reshape(-1), self._v.reshape(-1),
-                          *(a.reshape(-1) for a in fields), x_d.reshape(n, -1),
-                          *(a.reshape(n, -1) for a in trace))  # fmt: skip
+        trace = self._trace_buffers(len(x_d))
+        if self.diagonal:
+            _update_diagonal(self._mass, self._damping, self.physics_dt, K, K_h, D_h,
+                             self._seen_k, self._seen_d, self._P, self._Q, self._B)  # fmt: skip
+            _advance_axes(self._P, self._Q, self._B, self._x, self._v, *fields, x_d, *trace)
         else:
+            self._update_full(K + K_h, D_h)
             _advance_coupled(self._Ad, self._Bd, self._x, self._v, *fields, x_d, *trace)
         pos, vel, u, f = trace
         return StepTrace(position=pos, velocity=vel, robot_force=u, human_force=f, sensed_force=f)

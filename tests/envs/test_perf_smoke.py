@@ -17,6 +17,7 @@ def test_perf_quick_runs_every_case():
         check=False,
     )
     assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("machine: ")  # the figures name their hardware
     for name in perf.CASES:
         assert name in result.stdout
     assert "ERROR" not in result.stdout, result.stdout
