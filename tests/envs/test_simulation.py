@@ -1,0 +1,59 @@
+"""The simulation's step result and reference caching (envs/simulation.py, envs/references.py)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hri_games.envs.backends.point import PointBackend
+from hri_games.envs.config import config_from_kwargs
+from hri_games.envs.simulation import AGENTS, Simulation, StepResult
+
+
+def _snapshot(result: StepResult) -> dict:
+    out = {}
+    for field in dataclasses.fields(result):
+        value = getattr(result, field.name)
+        if isinstance(value, dict):
+            out.update({f"{field.name}/{k}": np.array(v, copy=True) for k, v in value.items()})
+        else:
+            out[field.name] = np.array(value, copy=True)
+    return out
+
+
+def test_step_result_is_frozen_and_kept_by_later_steps_and_resets():
+    sim = Simulation(config_from_kwargs({"control_dt": 1e-2}), num_envs=3)
+    for i in range(3):
+        sim.reset_env(i, seed=i)
+    rng = np.random.default_rng(0)
+    width = sim.robot_dim + sim.human_dim
+    result = sim.step(rng.uniform(-1, 1, (3, width)))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        result.state = None  # type: ignore[misc]
+    before = _snapshot(result)
+    assert set(result.reward) == set(AGENTS) and result.state.shape == (3, sim.state_size)
+    first = sim.reset_env(1, seed=9)  # a reset writes the current rows, not the result's
+    np.testing.assert_array_equal(sim.state[1], first)
+    sim.step(rng.uniform(-1, 1, (3, width)))
+    for key, value in _snapshot(result).items():
+        np.testing.assert_array_equal(value, before[key], err_msg=key)
+
+
+def test_reference_grid_of_a_fixed_scenario_is_reused_and_random_variants_are_not_kept():
+    fixed = Simulation(config_from_kwargs({}), num_envs=1)
+    fixed.reset_env(0, seed=0)
+    grid = fixed.references._grids[0]
+    fixed.reset_env(0, seed=1)
+    assert fixed.references._grids[0] is grid  # the unchanged scenario's samples, not rebuilt
+    random = Simulation(config_from_kwargs({"randomize": True}), num_envs=1)
+    random.reset_env(0, seed=0)
+    first = random.references._grids[0]
+    random.reset_env(0, seed=1)
+    assert random.references._grids[0] is not first
+    assert not random.references._cache  # variants are never seen again: not kept
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_point_backend_refuses_a_bad_batch_size(bad):
+    with pytest.raises((ValueError, TypeError), match="num_envs"):
+        PointBackend(1e-3, num_envs=bad)
