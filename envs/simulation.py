@@ -49,7 +49,6 @@ from hri_games.interface import (
     LOG_STIFFNESS_RANGE,
     MAX_HUMAN_FORCE,
     MAX_ROBOT_FORCE,
-    SAFETY,
     SAFETY_FORCE,
     SAFETY_OK,
     SAFETY_WORKSPACE,
@@ -57,17 +56,7 @@ from hri_games.interface import (
 )
 from hri_games.scenarios import Scenario, randomize
 
-__all__ = [
-    "AGENTS",
-    "COST_TERM_KEYS",
-    "SAFETY",
-    "SAFETY_FORCE",
-    "SAFETY_OK",
-    "SAFETY_WORKSPACE",
-    "TERMS",
-    "Simulation",
-    "StepResult",
-]
+__all__ = ["AGENTS", "COST_TERM_KEYS", "TERMS", "Simulation", "StepResult"]
 
 AGENTS = ("robot", "human")
 TERMS = ("tracking", "velocity", "robot_effort", "human_effort")
@@ -187,20 +176,17 @@ def _integrate(
             lowest[e] = min(lowest[e], px[j, e])  # the limits hold at every sample
             highest[e] = max(highest[e], px[j, e])
             strongest[e] = max(strongest[e], abs(ff[j, e]))
-    cross = np.zeros((5, N, m, m))
-    if _off_diagonal(weights):  # full weight matrices: the cross products of the samples too
+    cross = np.zeros((5, N, m, m))  # per env: off-diagonal sums of v v', for full weights
+    if _off_diagonal(weights):
         for j in range(n):
             for i in range(N):
                 for a in range(m):
                     for b in range(m):
                         if a != b:
-                            cross[0, i, a, b] += _sample(
-                                0, j, i, a, x, v, trace_x, trace_v, u, f, x_h, x_d
-                            ) * _sample(0, j, i, b, x, v, trace_x, trace_v, u, f, x_h, x_d)
-                            for t in range(1, 5):
-                                cross[t, i, a, b] += _sample(
-                                    t, j, i, a, x, v, trace_x, trace_v, u, f, x_h, x_d
-                                ) * _sample(t, j, i, b, x, v, trace_x, trace_v, u, f, x_h, x_d)
+                            va = _samples(j, i, a, x, v, trace_x, trace_v, u, f, x_h, x_d)
+                            vb = _samples(j, i, b, x, v, trace_x, trace_v, u, f, x_h, x_d)
+                            for t in range(5):
+                                cross[t, i, a, b] += va[t] * vb[t]
     for i in range(N):
         outside = forced = False
         for a in range(m):
@@ -230,31 +216,22 @@ def _integrate(
 
 
 @njit(cache=True, inline="always")
-def _off_diagonal(weights):
+def _off_diagonal(weights) -> bool:
     m = weights.shape[-1]
-    for agent in range(weights.shape[0]):
-        for t in range(weights.shape[1]):
-            for a in range(m):
-                for b in range(m):
-                    if a != b and weights[agent, t, a, b] != 0.0:
-                        return True
+    for a in range(m):
+        for b in range(m):
+            if a != b and np.any(weights[:, :, a, b] != 0.0):
+                return True
     return False
 
 
 @njit(cache=True, inline="always")
-def _sample(t, j, i, a, x, v, trace_x, trace_v, u, f, x_h, x_d):
-    """Sample ``t`` of the cost terms (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) at the
+def _samples(j, i, a, x, v, trace_x, trace_v, u, f, x_h, x_d):
+    """The samples of the cost terms (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) at the
     start of physics step ``j``, env ``i``, axis ``a``."""
     xj = x[i, a] if j == 0 else trace_x[j - 1, i, a]
-    if t == 0:
-        return xj - x_h[j, i, a]
-    if t == 1:
-        return v[i, a] if j == 0 else trace_v[j - 1, i, a]
-    if t == 2:
-        return u[j, i, a]
-    if t == 3:
-        return f[j, i, a]
-    return xj - x_d[j, i, a]
+    vj = v[i, a] if j == 0 else trace_v[j - 1, i, a]
+    return (xj - x_h[j, i, a], vj, u[j, i, a], f[j, i, a], xj - x_d[j, i, a])
 
 
 @njit(cache=True)
