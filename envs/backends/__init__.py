@@ -1,8 +1,8 @@
 """Physics backends of the CoAssembly env, chosen by name: ``point`` and ``kuka``.
 
-The env's simulation core works on batches ``(N, m)``. The point backend is natively batched;
-an unbatched backend (kuka, ``(m,)`` shapes) is wrapped in :class:`BatchOfOne`, which presents it
-as a batch of one. The kuka module needs PyBullet and is imported only when asked for.
+Every backend speaks the batched contract of :class:`Backend`: ``(N, m)`` commands and states,
+``(n, N, m)`` traces. The point backend steps ``N`` envs at once; the kuka backend is one arm in one
+PyBullet client, ``N = 1``. The kuka module needs PyBullet and is imported only when asked for.
 """
 
 from __future__ import annotations
@@ -11,21 +11,12 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
-
-from hri_games.envs.backends.base import (
-    COMMAND_FIELDS,
-    TRACE_FIELDS,
-    Backend,
-    PhysicsCommand,
-    StepTrace,
-)
+from hri_games.envs.backends.base import Backend, PhysicsCommand, StepTrace
 from hri_games.model import ImpedanceModel
 
 __all__ = [
     "BACKENDS",
     "Backend",
-    "BatchOfOne",
     "PhysicsCommand",
     "StepTrace",
     "check_backend_options",
@@ -33,38 +24,6 @@ __all__ = [
 ]
 
 BACKENDS = ("point", "kuka")
-
-
-class BatchOfOne:
-    """An unbatched :class:`Backend` seen as a batch of one: ``(1, m)`` in, ``(n, 1, m)`` out."""
-
-    batched = True
-    num_envs = 1
-
-    def __init__(self, backend: Backend) -> None:
-        self.backend = backend
-        self.m = backend.m
-        self.physics_dt = backend.physics_dt
-
-    def reset(self, position, velocity, envs=None) -> None:
-        self.backend.reset(np.asarray(position)[0].copy(), np.asarray(velocity)[0].copy())
-
-    def simulate(self, command: PhysicsCommand, x_d: np.ndarray) -> StepTrace:
-        row = PhysicsCommand(*(np.asarray(getattr(command, f))[0] for f in COMMAND_FIELDS))
-        trace = self.backend.simulate(row, x_d[:, 0, :])
-        return StepTrace(*(getattr(trace, f)[:, None, :] for f in TRACE_FIELDS))
-
-    def position(self) -> np.ndarray:
-        return self.backend.position()[None]
-
-    def velocity(self) -> np.ndarray:
-        return self.backend.velocity()[None]
-
-    def render(self, width: int, height: int) -> np.ndarray:
-        return self.backend.render(width, height)
-
-    def close(self) -> None:
-        self.backend.close()
 
 
 def _kuka_module():
@@ -133,5 +92,5 @@ def make_backend(
         if num_envs != 1:
             raise ValueError(f"num_envs: the kuka backend steps one env, got {num_envs}")
         kuka = _kuka_module()
-        return BatchOfOne(kuka.KukaBackend(physics_dt, impedance, render_gui=render_gui, **options))
+        return kuka.KukaBackend(physics_dt, impedance, render_gui=render_gui, **options)
     raise ValueError(f"unknown backend {name!r}; valid names: {list(BACKENDS)}")

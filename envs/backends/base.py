@@ -6,6 +6,10 @@ rendered *inside* every physics step by the backend, because a stiff spring fed 
 control rate is not the physics (docs/paper_notes.md, "Sampled-data caution"). The desired position
 ``x_d`` is sampled once per physics step (zero-order hold at the physics rate).
 
+The contract is batched: a backend steps ``N = num_envs`` envs (the point backend any ``N``, the
+kuka backend ``N = 1``, one arm per PyBullet client). Commands and states are ``(N, m)``, the
+desired positions and the trace time-major ``(n, N, m)``; there is no unbatched ``(m,)`` form.
+
 Forces inside one physics step (per axis, m axes):
 
     u = robot_force + robot_stiffness * (x_d - x)                       robot command
@@ -24,7 +28,7 @@ __all__ = ["COMMAND_FIELDS", "TRACE_FIELDS", "Backend", "PhysicsCommand", "StepT
 
 @dataclass(frozen=True)
 class PhysicsCommand:
-    """Inputs held over one control step; every field is ``(m,)`` float64 (``(N, m)`` batched)."""
+    """Inputs held over one control step; every field is ``(N, m)`` float64, one row per env."""
 
     robot_force: np.ndarray  # N, feed-forward robot force (force action mode)
     robot_stiffness: np.ndarray  # N/m, spring towards x_d (stiffness action mode)
@@ -36,7 +40,7 @@ class PhysicsCommand:
 
 @dataclass(frozen=True)
 class StepTrace:
-    """Per-physics-step record of one control step, time-major ``(n, m)`` (``(n, N, m)`` batched).
+    """Per-physics-step record of one control step, time-major: every field is ``(n, N, m)``.
 
     ``position`` and ``velocity`` are taken after each physics step; ``robot_force``,
     ``human_force`` and ``sensed_force`` at its start (the sample the physics step begins from).
@@ -57,26 +61,36 @@ TRACE_FIELDS = tuple(f.name for f in fields(StepTrace))
 
 
 class Backend(ABC):
-    """A physics engine for the planar end-effector. One instance per env; not shared."""
+    """A physics engine for ``num_envs`` planar end-effectors, batched (module docstring).
+
+    One instance per env (or vector env); not shared. Shapes: ``N = num_envs``, ``m`` axes,
+    ``n`` physics steps per call.
+    """
 
     m: int = 2
+    num_envs: int
     physics_dt: float
 
     @abstractmethod
-    def reset(self, position: np.ndarray, velocity: np.ndarray) -> None:
-        """Place the end-effector at ``position`` (m) with ``velocity`` (m/s), at rest otherwise."""
+    def reset(self, position: np.ndarray, velocity: np.ndarray, envs=None) -> None:
+        """Place end-effectors at ``position`` (m) with ``velocity`` (m/s), at rest otherwise.
+
+        ``envs``: None (all ``N``; ``position`` and ``velocity`` are ``(N, m)``) or an index
+        array / boolean mask selecting ``k`` envs (``(k, m)`` rows, in selection order).
+        """
 
     @abstractmethod
     def simulate(self, command: PhysicsCommand, x_d: np.ndarray) -> StepTrace:
-        """Run ``len(x_d)`` physics steps under ``command``; ``x_d`` is ``(n, m)`` (m)."""
+        """Run ``len(x_d)`` physics steps under ``command`` (``(N, m)`` fields); ``x_d`` is
+        ``(n, N, m)`` (m). Returns a :class:`StepTrace` of ``(n, N, m)`` fields."""
 
     @abstractmethod
     def position(self) -> np.ndarray:
-        """End-effector position in the plane (m), a copy."""
+        """End-effector positions in the plane (m), ``(N, m)``, a copy."""
 
     @abstractmethod
     def velocity(self) -> np.ndarray:
-        """End-effector velocity in the plane (m/s), a copy."""
+        """End-effector velocities in the plane (m/s), ``(N, m)``, a copy."""
 
     def render(self, width: int, height: int) -> np.ndarray:
         """An ``(height, width, 3)`` uint8 image; the env draws the point backend's top view."""

@@ -364,6 +364,17 @@ def quaternion_error(target, current) -> tuple[float, float, float]:
     )
 
 
+_EYE: dict[int, np.ndarray] = {}  # identity matrices by size, never written to
+
+
+def _eye(n: int) -> np.ndarray:
+    eye = _EYE.get(n)
+    if eye is None:
+        eye = _EYE[n] = np.eye(n)
+        eye.flags.writeable = False
+    return eye
+
+
 def capped_inverse(L_inv: np.ndarray, max_inertia: float) -> np.ndarray:
     """``L_inv^-1`` of a symmetric ``J M^-1 J'`` with its eigenvalues capped at ``max_inertia``.
 
@@ -371,8 +382,9 @@ def capped_inverse(L_inv: np.ndarray, max_inertia: float) -> np.ndarray:
     inertia diverges; the cap keeps the maps built on it bounded and is inactive elsewhere. Raw
     LAPACK because ``numpy.linalg`` costs several microseconds a call on these small systems.
     """
-    inverse, info = lapack.dposv(L_inv, np.eye(L_inv.shape[0]))[1:]
-    if info == 0 and np.trace(inverse) <= max_inertia:  # the common case: no eigenvalue capped
+    inverse, info = lapack.dposv(L_inv, _eye(L_inv.shape[0]))[1:]
+    # the trace bounds the largest eigenvalue: below the cap, no eigenvalue is capped
+    if info == 0 and inverse.trace() <= max_inertia:  # the common case
         return inverse
     w, V, info = lapack.dsyevd(L_inv)
     if info != 0:  # pragma: no cover - symmetric eigenproblems of this size converge
@@ -390,18 +402,19 @@ def task_maps(M: np.ndarray, J: np.ndarray, free: int, max_inertia: float) -> di
     - ``T_c = J_c' Lam_c``: acceleration of the held rows -> torque;
     - ``P = I - J' Lam A'``: nullspace projector of the whole task (posture torques);
     - ``G``: the free rows of ``Jbar' = Lam A'`` (joint torque -> task wrench, for sensing).
+
+    Computed as ``T_F = J_f' - T_c (J_c A_f)`` (``A_c' J_f' = J_c M^-1 J_f'``, a block of
+    ``J A``): the fewest small products, since this runs at every refresh of the controller.
     """
     A, info = lapack.dposv(M, J.T)[1:]
     if info != 0:  # pragma: no cover - a URDF's mass matrix is positive definite
         A = np.linalg.solve(M, J.T)
     L_inv = J @ A
     JbarT = capped_inverse(L_inv, max_inertia) @ A.T
-    Jc, Ac = J[free:], A[:, free:]
-    Lam_c = capped_inverse(L_inv[free:, free:], max_inertia)
-    eye = np.eye(M.shape[0])
+    T_c = J[free:].T @ capped_inverse(L_inv[free:, free:], max_inertia)
     return {
-        "T_F": (eye - Jc.T @ Lam_c @ Ac.T) @ J[:free].T,
-        "T_c": Jc.T @ Lam_c,
-        "P": eye - J.T @ JbarT,
+        "T_F": J[:free].T - T_c @ L_inv[free:, :free],
+        "T_c": T_c,
+        "P": _eye(M.shape[0]) - J.T @ JbarT,
         "G": JbarT[:free],
     }

@@ -85,7 +85,7 @@ from operator import gt, lt, sub
 
 import numpy as np
 
-from hri_games._validation import as_vector, check_positive_scalar
+from hri_games._validation import as_numbers, as_vector, check_positive_scalar
 from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.envs.backends.bullet import BulletSim, quaternion_error, task_maps
 from hri_games.errors import NonFiniteError
@@ -103,8 +103,6 @@ _BT_POSTURE_Q, _BT_POSTURE_QD, _BT_REST, _BT_GC = slice(6, 13), slice(13, 20), 2
 # Rows of the sensing map ``S``: the residual [q'_{k+1}, q'_k, (g + c)_k, tau_k] per step.
 _S_QD_NEXT, _S_QD, _S_GC, _S_TAU = slice(0, 7), slice(7, 14), slice(14, 21), slice(21, 28)
 _MAP_ROWS = 28
-# Columns of simulate()'s per-step record: position, velocity, robot force, human force.
-_REC_COLUMNS = (slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8))
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
 POINTING_DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about world Y: the tool axis along -Z
 REST_POSTURE = (0.0, 0.28, 0.0, -1.576, 0.0, 1.285, 0.0)  # IK at (0.5, 0, 0.55), elbow up
@@ -181,6 +179,7 @@ class KukaBackend(Backend):
     """
 
     m = 2
+    num_envs = 1  # the batch size of the batched contract: one arm per PyBullet client
 
     def __init__(
         self, physics_dt: float, impedance: ImpedanceModel, render_gui: bool = False, **options
@@ -203,7 +202,7 @@ class KukaBackend(Backend):
             self._build()
             self.reach_limits = opt.reach_limits or self._reachable_annulus()
             self._r_lo, self._r_hi = self.reach_limits
-            self.reset(np.array(opt.home_position), np.zeros(self.m))
+            self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
             self.sim.close()
             raise
@@ -237,8 +236,7 @@ class KukaBackend(Backend):
         client.setJointMotorControlArray(body, self._joints, pb.VELOCITY_CONTROL, forces=[0.0] * 7)
         self._com = list(client.getDynamicsInfo(body, EE_LINK)[3])  # the point, in link 7
         self._zeros = [0.0] * len(self._joints)
-        self._tau_max = np.array(opt.torque_limits)
-        self._tau_min = -self._tau_max
+        self._tau_lists = ([-t for t in opt.torque_limits], list(opt.torque_limits))
         self._Kq_rest = opt.posture_stiffness * np.array(opt.rest_posture)
         self._hold_kp = opt.hold_frequency**2
         self._height, self._orientation = opt.plane_height, opt.orientation
@@ -289,15 +287,13 @@ class KukaBackend(Backend):
             _ANNULUS_CACHE[key] = (_bisect(comfortable, home, 0.0), _bisect(comfortable, home, 1.5))
         return _ANNULUS_CACHE[key]
 
-    # -- readouts: the hot path, one simulator call each, plain Python values ---------------
+    # -- readouts: one simulator call each, plain Python values ------------------------------
     def _observe(self) -> None:
-        """Read the state once: what the next physics step and the trace need."""
+        """Read the state once (outside :meth:`simulate`, whose loop reads it inline)."""
         body = self._body
-        states = self._get_joint_states(body, self._joints)
-        self._q = q = [s[0] for s in states]
-        self._qd = qd = [s[1] for s in states]
+        self._q, self._qd, _, _ = zip(*self._get_joint_states(body, self._joints))
         link = self._get_link_state(body, EE_LINK, 1, 1)  # with velocity, forward kinematics
-        self._cg = self._inverse_dynamics(body, q, qd, self._zeros)  # g + c
+        self._cg = self._inverse_dynamics(body, self._q, self._qd, self._zeros)  # g + c
         self._x, self._quat, self._v, self._w = link[0], link[1], link[6], link[7]
         self._countdown -= 1
         if self._countdown <= 0:
@@ -333,12 +329,12 @@ class KukaBackend(Backend):
         return np.array(lin + ang)
 
     def position(self) -> np.ndarray:
-        """End-effector position in the plane (m), world X, Y, a copy."""
-        return np.array(self._x[:2])
+        """End-effector position in the plane (m), world X, Y: ``(1, 2)``, a copy."""
+        return np.array((self._x[:2],))
 
     def velocity(self) -> np.ndarray:
-        """End-effector velocity in the plane (m/s), a copy."""
-        return np.array(self._v[:2])
+        """End-effector velocity in the plane (m/s): ``(1, 2)``, a copy."""
+        return np.array((self._v[:2],))
 
     def end_effector_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """World position (m, 3) and orientation quaternion (x, y, z, w) of the point, copies."""
@@ -348,100 +344,135 @@ class KukaBackend(Backend):
         """Joint angles (rad, 7), a copy."""
         return np.array(self._q)
 
-    # -- control law -----------------------------------------------------------------------
-    def _torque(self, u0: float, u1: float) -> list[float]:
-        """Joint torques (N m) for the planar robot force ``u`` (N), clipped to the limits."""
-        x, v, w, ((C00, C01), (C10, C11)) = self._x, self._v, self._w, self._C
-        F0, F1 = u0 - (C00 * v[0] + C01 * v[1]), u1 - (C10 * v[0] + C11 * v[1])
-        r = hypot(x[0], x[1])
-        if not self._r_lo <= r <= self._r_hi:
-            F0, F1 = self._wall(r, F0, F1)
-        kp, kd = self._hold_kp, self._hold_kd
-        ex, ey, ez = quaternion_error(self._orientation, self._quat)
-        z = np.array(
-            (
-                F0,
-                F1,
-                kp * (self._height - x[2]) - kd * v[2],
-                kp * ex - kd * w[0],
-                kp * ey - kd * w[1],
-                kp * ez - kd * w[2],
-                *self._q,
-                *self._qd,
-                1.0,
-                *self._cg,
-            )
-        )
-        tau = z @ self._Bt
-        lo, hi = self._soft_lists
-        if self._limits_armed and (any(map(lt, self._q, lo)) or any(map(gt, self._q, hi))):
-            tau += self._limit_torque()
-        np.maximum(tau, self._tau_min, out=tau)
-        return np.minimum(tau, self._tau_max, out=tau).tolist()
-
-    def _wall(self, r: float, F0: float, F1: float) -> tuple[float, float]:
+    # -- control law: the guards, off the common path ----------------------------------------
+    def _wall(self, x, v, r: float, F0: float, F1: float) -> tuple[float, float]:
         """Add the reach wall: a radial spring-damper outside ``reach_limits``."""
-        x, v, opt = self._x, self._v, self.options
+        opt = self.options
         e0, e1 = x[0] / r, x[1] / r
         depth = (self._r_lo - r) if r < self._r_lo else (self._r_hi - r)  # signed, inwards
         push = opt.wall_stiffness * depth - opt.wall_damping * (v[0] * e0 + v[1] * e1)
         return F0 + push * e0, F1 + push * e1
 
-    def _limit_torque(self) -> np.ndarray:
+    def _limit_torque(self, q, qd) -> np.ndarray:
         """Spring-damper out of the ``joint_limit_margin`` band, not projected: near a limit the
         joint wins over the task, instead of the controller fighting the simulator's limit."""
-        q, qd, opt = np.array(self._q), np.array(self._qd), self.options
+        q, qd, opt = np.array(q), np.array(qd), self.options
         depth = np.minimum(q - self._soft[0], 0.0) + np.maximum(q - self._soft[1], 0.0)
         return -opt.joint_limit_stiffness * depth - opt.joint_limit_damping * (depth != 0.0) * qd
 
     # -- Backend API -----------------------------------------------------------------------
     def simulate(self, command: PhysicsCommand, x_d: np.ndarray) -> StepTrace:
-        """Run ``len(x_d)`` physics steps under ``command`` (base.py force law)."""
+        """Run ``len(x_d)`` physics steps under ``command`` (base.py force law).
+
+        ``command`` fields ``(1, 2)``, ``x_d`` ``(n, 1, 2)``; the trace fields are ``(n, 1, 2)``.
+        The control law of the module docstring, written out in one loop over plain floats:
+        at this size a numpy call costs more than the arithmetic it does, so numpy serves only
+        the one 28 x 7 product that gives the torques.
+        """
         (rf0, rf1), (K0, K1), (hf0, hf1), (hp0, hp1), (Kh0, Kh1), (Dh0, Dh1) = _unpack(command)
-        x_d = np.asarray(x_d, dtype=float)
-        if x_d.ndim != 2 or x_d.shape[1] != self.m or not isfinite(x_d.sum()):
-            raise ValueError(f"x_d must be a finite (n, {self.m}) array, got shape {x_d.shape}")
+        flat = _unpack_x_d(x_d)
+        if not self.sim.connected:
+            raise RuntimeError(
+                "simulate() on a closed kuka backend (env.close() was called): make a new env"
+            )
+        n = len(flat) // 2
         human = any((hf0, hf1, Kh0, Kh1, Dh0, Dh1))
         body, joints, motors, step = self._body, self._joints, self._motors, self._step
         push, mode, frame = self._external_force, self._torque_mode, self._world_frame
-        rec = np.empty((x_d.shape[0], _REC_COLUMNS[-1].stop))
-        residuals, segments = [], []  # sensing data, evaluated in one product per segment
-        S = None
+        joint_states, link_state = self._get_joint_states, self._get_link_state
+        inverse_dynamics, zeros = self._inverse_dynamics, self._zeros
+        (C00, C01), (C10, C11) = self._C
+        r_lo, r_hi, height, orientation = self._r_lo, self._r_hi, self._height, self._orientation
+        kp, kd, Bt = self._hold_kp, self._hold_kd, self._Bt
+        tau_lo, tau_hi = self._tau_lists
+        soft_lo, soft_hi = self._soft_lists
+        array = np.array
+        x, quat, v, w = self._x, self._quat, self._v, self._w
+        q, qd, cg = self._q, self._qd, self._cg
+        countdown, S = self._countdown, self._S
+        segments = [(0, S)]  # the sensing map in force from each step on
+        rows = []  # per step: the trace's x, v, u, f, then the sensing residual
         f0 = f1 = 0.0
-        for k, (xd0, xd1) in enumerate(x_d.tolist()):
-            x, v = self._x, self._v
-            u0, u1 = rf0 + K0 * (xd0 - x[0]), rf1 + K1 * (xd1 - x[1])
-            tau = self._torque(u0, u1)
-            motors(body, joints, mode, forces=tau)
-            if human:
-                f0 = hf0 + Kh0 * (hp0 - x[0]) - Dh0 * v[0]
-                f1 = hf1 + Kh1 * (hp1 - x[1]) - Dh1 * v[1]
-                push(body, EE_LINK, (f0, f1, 0.0), x, frame)
-            if self._S is not S:  # the sensing map in force for this step
-                S = self._S
-                segments.append((k, S))
-            qd, cg = self._qd, self._cg
-            step()
-            self._observe()
-            residuals.append((*self._qd, *qd, *cg, *tau))
-            x, v = self._x, self._v
-            rec[k] = (x[0], x[1], v[0], v[1], u0, u1, f0, f1)
-        position, velocity, robot_force, human_force = (rec[:, c] for c in _REC_COLUMNS)  # views
-        return StepTrace(position, velocity, robot_force, human_force, _sense(residuals, segments))
+        it = iter(flat)
+        try:
+            for k, (xd0, xd1) in enumerate(zip(it, it)):
+                u0, u1 = rf0 + K0 * (xd0 - x[0]), rf1 + K1 * (xd1 - x[1])
+                F0, F1 = u0 - (C00 * v[0] + C01 * v[1]), u1 - (C10 * v[0] + C11 * v[1])
+                r = hypot(x[0], x[1])
+                if not r_lo <= r <= r_hi:
+                    F0, F1 = self._wall(x, v, r, F0, F1)
+                ex, ey, ez = quaternion_error(orientation, quat)
+                z = array(
+                    (
+                        F0,
+                        F1,
+                        kp * (height - x[2]) - kd * v[2],
+                        kp * ex - kd * w[0],
+                        kp * ey - kd * w[1],
+                        kp * ez - kd * w[2],
+                        *q,
+                        *qd,
+                        1.0,
+                        *cg,
+                    )
+                )
+                tau = z @ Bt
+                if self._limits_armed and (any(map(lt, q, soft_lo)) or any(map(gt, q, soft_hi))):
+                    tau += self._limit_torque(q, qd)
+                tau = tau.tolist()
+                if any(map(lt, tau, tau_lo)) or any(map(gt, tau, tau_hi)):  # rare: clip
+                    tau = list(map(min, map(max, tau, tau_lo), tau_hi))
+                motors(body, joints, mode, forces=tau)
+                if human:
+                    f0 = hf0 + Kh0 * (hp0 - x[0]) - Dh0 * v[0]
+                    f1 = hf1 + Kh1 * (hp1 - x[1]) - Dh1 * v[1]
+                    push(body, EE_LINK, (f0, f1, 0.0), x, frame)
+                step()
+                q_next, qd_next, _, _ = zip(*joint_states(body, joints))
+                link = link_state(body, EE_LINK, 1, 1)
+                x, quat, v, w = link[0], link[1], link[6], link[7]
+                rows.append((x[0], x[1], v[0], v[1], u0, u1, f0, f1, *qd_next, *qd, *cg, *tau))
+                q, qd = q_next, qd_next
+                cg = inverse_dynamics(body, q, qd, zeros)
+                countdown -= 1
+                if countdown <= 0:
+                    self._q = q
+                    self._refresh()
+                    countdown, S = self._countdown, self._S
+                    if k + 1 < n:
+                        segments.append((k + 1, S))
+        finally:  # the state of the last step taken, even if PyBullet raised mid-way
+            self._x, self._quat, self._v, self._w = x, quat, v, w
+            self._q, self._qd, self._cg, self._countdown = q, qd, cg, countdown
+        R = np.array(rows)
+        return StepTrace(
+            R[:, None, 0:2], R[:, None, 2:4], R[:, None, 4:6], R[:, None, 6:8],
+            _sense(R[:, 8:], segments)[:, None, :],
+        )  # fmt: skip
 
-    def reset(self, position: np.ndarray, velocity: np.ndarray) -> None:
-        """Place the point at ``position`` (m), tool down, moving at ``velocity`` (m/s).
+    def reset(self, position: np.ndarray, velocity: np.ndarray, envs=None) -> None:
+        """Place the point at ``position`` (m, ``(1, 2)``), tool down, moving at ``velocity``.
 
-        Inverse kinematics from the saved home state (deterministic), or the cached state of an
-        earlier reset to the same position; joint rates are the least-norm ones for the planar
-        velocity with the height and orientation at rest.
+        ``envs``: None or a selection of the one env (``[0]``, ``0``, ``[True]``); an empty
+        selection does nothing. Inverse kinematics from the saved home state (deterministic),
+        or the cached state of an earlier reset to the same position; joint rates are the
+        least-norm ones for the planar velocity with the height and orientation at rest.
         """
         if not self.sim.connected:
             raise RuntimeError(
                 "reset() on a closed kuka backend (env.close() was called): make a new env"
             )
-        position = as_vector(position, "position", self.m)
-        velocity = as_vector(velocity, "velocity", self.m)
+        if envs is not None:
+            try:
+                selected = np.arange(self.num_envs)[envs]
+            except IndexError:
+                raise ValueError(
+                    f"envs must select among the kuka backend's {self.num_envs} env, got {envs!r}"
+                ) from None
+            if np.size(selected) == 0:
+                return
+        position = _row(position, "position", self.m)
+        velocity = _row(velocity, "velocity", self.m)
         key = (float(position[0]), float(position[1]))
         state = self._cache.get(key)
         if state is not None:
@@ -504,9 +535,8 @@ def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> flo
     return inside
 
 
-def _sense(residuals: list[tuple[float, ...]], segments: list[tuple[int, np.ndarray]]):
+def _sense(R: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
     """Sensed planar forces ``(n, 2)``: each step's ``[q'_{k+1}, q'_k, (g + c)_k, tau_k] @ S``."""
-    R = np.array(residuals)
     if len(segments) == 1:
         return R @ segments[0][1]
     out = np.empty((R.shape[0], 2))
@@ -517,22 +547,45 @@ def _sense(residuals: list[tuple[float, ...]], segments: list[tuple[int, np.ndar
 
 
 def _unpack(command: PhysicsCommand, m: int = 2) -> list[list[float]]:
-    """The command's six ``(m,)`` fields as float lists; batched commands are refused."""
-    try:  # fast path, ~1 us: float arrays of shape (m,)
+    """The command's six ``(1, m)`` fields as float lists ``[a_0, ..., a_{m-1}]``, checked."""
+    try:  # fast path, ~1 us: float arrays of shape (1, m)
         values = [getattr(command, name).tolist() for name in COMMAND_FIELDS]
-        if all(len(v) == m and type(v[0]) is float for v in values) and isfinite(
-            sum(map(sum, values))
-        ):
-            return values
+        if all(len(v) == 1 and len(v[0]) == m and type(v[0][0]) is float for v in values):
+            rows = [v[0] for v in values]
+            if isfinite(sum(map(sum, rows))):
+                return rows
     except (AttributeError, TypeError):
         pass
     for name in COMMAND_FIELDS:
         value = np.asarray(getattr(command, name), dtype=float)
-        if value.shape != (m,):
+        if value.shape != (1, m):
             raise ValueError(
-                f"command.{name} must have shape ({m},) (the kuka backend is not batched), "
-                f"got {value.shape}"
+                f"command.{name} must have shape (1, {m}) (a batch of the kuka backend's one "
+                f"env), got {value.shape}"
             )
         if not np.all(np.isfinite(value)):
             raise NonFiniteError(f"command.{name} must be finite, got {value}")
-    return np.array([getattr(command, name) for name in COMMAND_FIELDS], dtype=float).tolist()
+    return np.array([getattr(command, name)[0] for name in COMMAND_FIELDS], dtype=float).tolist()
+
+
+def _unpack_x_d(x_d: np.ndarray, m: int = 2) -> list[float]:
+    """``x_d`` ``(n, 1, m)``, finite, as the flat list ``[x_0, y_0, x_1, y_1, ...]``."""
+    x_d = np.asarray(x_d, dtype=float)
+    if x_d.ndim != 3 or x_d.shape[1:] != (1, m) or x_d.shape[0] == 0:
+        raise ValueError(f"x_d must have shape (n, 1, {m}) with n >= 1, got {x_d.shape}")
+    flat = x_d.ravel().tolist()
+    if not isfinite(sum(flat)):
+        # a ValueError, not NonFiniteError: x_d is the env's reference, never an agent's output
+        raise ValueError(f"x_d must be finite, got {x_d.reshape(-1, m).tolist()}")
+    return flat
+
+
+def _row(value, name: str, m: int = 2) -> np.ndarray:
+    """A ``(1, m)`` argument of the batched contract as its one finite ``(m,)`` row."""
+    array = as_numbers(value, name)
+    if array.shape != (1, m):
+        raise ValueError(
+            f"{name} must have shape (1, {m}) (a batch of the kuka backend's one env), "
+            f"got {array.shape}"
+        )
+    return as_vector(array[0], name, m)

@@ -14,9 +14,10 @@ import numpy as np
 import pybullet
 import pytest
 
-from hri_games.envs.backends.base import PhysicsCommand
+from hri_games.envs.backends.base import TRACE_FIELDS, PhysicsCommand, StepTrace
 from hri_games.envs.backends.bullet import quaternion_error
 from hri_games.envs.backends.kuka import KukaBackend
+from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel, zoh_discretize
 from hri_games.trajectory import MinimumJerkTrajectory
 
@@ -28,12 +29,26 @@ ZERO = np.zeros(2)
 
 
 def command(robot_force=ZERO, stiffness=ZERO, human_force=ZERO, point=ZERO, k_h=ZERO, d_h=ZERO):
+    """A command of the batched contract: every field ``(1, 2)``."""
     return PhysicsCommand(
         *(
-            np.asarray(a, dtype=float)
+            np.asarray(a, dtype=float).reshape(1, 2)
             for a in (robot_force, stiffness, human_force, point, k_h, d_h)
         )
     )
+
+
+def hold(point, n: int) -> np.ndarray:
+    """``x_d`` at ``point`` for ``n`` physics steps, ``(n, 1, 2)``."""
+    return np.tile(np.asarray(point, dtype=float), (n, 1, 1))
+
+
+def run(backend, cmd, x_d) -> StepTrace:
+    """``backend.simulate`` on an ``(n, 2)`` path; the trace of the one env, ``(n, 2)`` fields."""
+    trace = backend.simulate(cmd, np.asarray(x_d, dtype=float)[:, None, :])
+    for field in TRACE_FIELDS:
+        assert getattr(trace, field).shape == (len(x_d), 1, 2), field
+    return StepTrace(*(getattr(trace, field)[:, 0] for field in TRACE_FIELDS))
 
 
 @pytest.fixture
@@ -51,10 +66,10 @@ def hold_errors(backend: KukaBackend) -> tuple[float, float]:
 
 
 def test_urdf_loads_and_steps_one_second_without_nan(backend):
-    backend.reset(P0, ZERO)
+    backend.reset([P0], [ZERO])
     cmd = command(stiffness=[300.0, 300.0], point=[0.6, 0.1], k_h=[500.0, 500.0], d_h=[10.0, 10.0])
     for _ in range(10):  # 1 s in 100 ms control steps
-        trace = backend.simulate(cmd, np.tile(P1, (100, 1)))
+        trace = run(backend, cmd, np.tile(P1, (100, 1)))
         for field in ("position", "velocity", "robot_force", "human_force", "sensed_force"):
             arr = getattr(trace, field)
             assert arr.shape == (100, 2) and arr.dtype == np.float64
@@ -71,8 +86,8 @@ def test_urdf_loads_and_steps_one_second_without_nan(backend):
 
 
 def test_holds_position_height_and_orientation_at_rest_under_gravity(backend):
-    backend.reset(P0, ZERO)
-    trace = backend.simulate(command(), np.tile(P0, (1000, 1)))
+    backend.reset([P0], [ZERO])
+    trace = run(backend, command(), np.tile(P0, (1000, 1)))
     assert np.max(np.abs(trace.position - P0)) < 1e-6
     assert np.max(np.abs(trace.velocity)) < 1e-6
     height, tilt = hold_errors(backend)
@@ -90,8 +105,8 @@ def test_tracks_like_model_1_at_rest_points_with_the_arms_own_transient(backend)
     n, K = 6000, 300.0
     path = MinimumJerkTrajectory(np.array([P1, P0]), np.array([0.5, 2.5]))
     x_d = path(np.arange(n) * DT)[0]
-    backend.reset(P1, ZERO)
-    trace = backend.simulate(command(stiffness=[K, K]), x_d)
+    backend.reset([P1], [ZERO])
+    trace = run(backend, command(stiffness=[K, K]), x_d)
 
     model = ImpedanceModel.paper()
     m, c = model.M[0, 0], model.C[0, 0]
@@ -116,8 +131,8 @@ def test_constant_human_force_gives_static_deflection_and_is_sensed():
     b = KukaBackend(DT, ImpedanceModel.paper(), added_damping=60.0)
     try:
         f, K = np.array([10.0, -5.0]), np.array([300.0, 300.0])
-        b.reset(P1, ZERO)
-        trace = b.simulate(command(stiffness=K, human_force=f), np.tile(P1, (3000, 1)))
+        b.reset([P1], [ZERO])
+        trace = run(b, command(stiffness=K, human_force=f), np.tile(P1, (3000, 1)))
         np.testing.assert_allclose(trace.position[-1], P1 + f / K, rtol=0, atol=1e-4)
         np.testing.assert_allclose(trace.human_force, np.tile(f, (3000, 1)), rtol=0, atol=0)
         np.testing.assert_allclose(trace.sensed_force[-500:], np.tile(f, (500, 1)), atol=1e-3)
@@ -134,9 +149,9 @@ def test_sensed_force_follows_the_applied_force_in_transients(refresh, tolerance
     """
     b = KukaBackend(DT, ImpedanceModel.paper(), inertia_refresh_steps=refresh)
     try:
-        b.reset(P1, ZERO)
+        b.reset([P1], [ZERO])
         cmd = command(stiffness=[300.0, 300.0], point=[0.6, 0.1], k_h=[500.0, 500.0], d_h=[10, 10])
-        trace = b.simulate(cmd, np.tile(P1, (1000, 1)))
+        trace = run(b, cmd, np.tile(P1, (1000, 1)))
         scale = np.abs(trace.human_force).max()
         assert scale > 40.0
         assert np.abs(trace.sensed_force - trace.human_force).max() < tolerance * scale
@@ -151,8 +166,8 @@ def test_multi_rate_refresh_barely_changes_the_motion():
     for refresh in (1, 10):
         b = KukaBackend(DT, ImpedanceModel.paper(), inertia_refresh_steps=refresh)
         try:
-            b.reset(P1, ZERO)
-            paths.append(b.simulate(command(stiffness=[300.0, 300.0]), x_d).position)
+            b.reset([P1], [ZERO])
+            paths.append(run(b, command(stiffness=[300.0, 300.0]), x_d).position)
         finally:
             b.close()
     assert np.abs(paths[0] - paths[1]).max() < 1e-4
@@ -160,17 +175,24 @@ def test_multi_rate_refresh_barely_changes_the_motion():
 
 def test_reset_places_the_point_with_the_requested_velocity(backend):
     v = np.array([0.1, -0.05])
-    backend.reset(P0, v)
-    np.testing.assert_allclose(backend.position(), P0, atol=1e-9)
-    np.testing.assert_allclose(backend.velocity(), v, atol=1e-9)
+    backend.reset([P0], [v])
+    assert backend.num_envs == 1
+    assert backend.position().shape == backend.velocity().shape == (1, 2)
+    np.testing.assert_allclose(backend.position(), [P0], atol=1e-9)
+    np.testing.assert_allclose(backend.velocity(), [v], atol=1e-9)
     height, tilt = hold_errors(backend)
     assert height < 1e-9 and tilt < 1e-9
     linear, _ = backend.sim.link_velocity("arm", 6)  # the wrapper's typed getters agree
     np.testing.assert_allclose(backend.sim.link_position("arm", 6)[:2], P0, atol=1e-9)
     np.testing.assert_allclose(linear, [*v, 0.0], atol=1e-9)
     out = backend.position()
-    out[0] = 99.0  # a copy, not a view of the state
-    assert backend.position()[0] == pytest.approx(P0[0])
+    out[0, 0] = 99.0  # a copy, not a view of the state
+    assert backend.position()[0, 0] == pytest.approx(P0[0])
+    for envs in ([0], 0, [True], np.array([0])):  # the selections of the one env
+        backend.reset([P1], [ZERO], envs=envs)
+        np.testing.assert_allclose(backend.position(), [P1], atol=1e-9)
+    backend.reset([P0], [ZERO], envs=[])  # an empty selection leaves the env alone
+    np.testing.assert_allclose(backend.position(), [P1], atol=1e-9)
 
 
 def test_same_inputs_give_identical_traces_and_resets_do_not_depend_on_history():
@@ -178,13 +200,13 @@ def test_same_inputs_give_identical_traces_and_resets_do_not_depend_on_history()
     x_d = np.tile(P0, (300, 1))
     a, b = KukaBackend(DT, ImpedanceModel.paper()), KukaBackend(DT, ImpedanceModel.paper())
     try:
-        a.reset(P1, ZERO)
-        first = a.simulate(cmd, x_d)
-        b.simulate(command(robot_force=[20.0, 0.0]), np.tile(P1, (123, 1)))  # some history
-        b.reset(P1, ZERO)
-        second = b.simulate(cmd, x_d)
-        a.reset(P1, ZERO)  # from the cached state this time
-        third = a.simulate(cmd, x_d)
+        a.reset([P1], [ZERO])
+        first = run(a, cmd, x_d)
+        run(b, command(robot_force=[20.0, 0.0]), np.tile(P1, (123, 1)))  # some history
+        b.reset([P1], [ZERO])
+        second = run(b, cmd, x_d)
+        a.reset([P1], [ZERO])  # from the cached state this time
+        third = run(a, cmd, x_d)
         for field in ("position", "velocity", "sensed_force"):
             np.testing.assert_array_equal(getattr(first, field), getattr(second, field))
             np.testing.assert_array_equal(getattr(first, field), getattr(third, field))
@@ -201,8 +223,8 @@ def test_reach_wall_stops_the_point_inside_the_annulus_with_the_hold_intact(back
         (command(stiffness=[300.0, 300.0]), np.array([0.2, 0.0]), r_min),
     )
     for cmd, x_d, limit in pushes:
-        backend.reset(P1, ZERO)
-        trace = backend.simulate(cmd, np.tile(x_d, (1500, 1)))
+        backend.reset([P1], [ZERO])
+        trace = run(backend, cmd, np.tile(x_d, (1500, 1)))
         radius = np.hypot(*trace.position.T)
         assert np.all(np.abs(radius - limit)[-100:] < 0.01)
         q = backend.joint_positions()
@@ -239,13 +261,41 @@ def test_bad_arguments_name_the_argument(backend):
         KukaBackend(0.0, ImpedanceModel.paper())
     with pytest.raises(ValueError, match="hold_frequency"):
         KukaBackend(DT, ImpedanceModel.paper(), hold_frequency=-1.0)
-    with pytest.raises(ValueError, match="human_point"):  # a batched (N, m) field
-        backend.simulate(replace(command(), human_point=np.zeros((1, 2))), np.tile(P1, (1, 1)))
-    with pytest.raises(ValueError, match="robot_stiffness"):
-        backend.simulate(command(stiffness=[np.nan, 0.0]), np.tile(P1, (1, 1)))
-    with pytest.raises(ValueError, match="x_d"):
-        backend.simulate(command(), np.zeros((3, 3)))
-    with pytest.raises(ValueError, match="position"):
-        backend.reset(np.zeros(3), ZERO)
+    bad_commands = (  # each field must be (1, 2): unbatched (m,) and N > 1 are refused
+        (replace(command(), human_point=np.zeros(2)), r"command.human_point .*\(1, 2\).*\(2,\)"),
+        (replace(command(), robot_force=np.zeros((2, 2))), r"command.robot_force .*\(2, 2\)"),
+    )
+    for cmd, message in bad_commands:
+        with pytest.raises(ValueError, match=message):
+            backend.simulate(cmd, hold(P1, 1))
+    with pytest.raises(NonFiniteError, match="robot_stiffness"):
+        backend.simulate(command(stiffness=[np.nan, 0.0]), hold(P1, 1))
+    for x_d in (np.zeros((3, 2)), np.zeros((3, 2, 2)), np.zeros((3, 1, 3)), np.zeros((0, 1, 2))):
+        with pytest.raises(ValueError, match=r"x_d must have shape \(n, 1, 2\)"):
+            backend.simulate(command(), x_d)
+    bad = hold(P1, 3)
+    bad[1, 0, 1] = np.inf
+    before = backend.position()
+    with pytest.raises(ValueError, match="x_d must be finite"):
+        backend.simulate(command(), bad)
+    np.testing.assert_array_equal(backend.position(), before)  # refused before any step
+    for args, message in (
+        ((np.zeros(3), [ZERO]), r"position must have shape \(1, 2\)"),
+        (([P1], ZERO), r"velocity must have shape \(1, 2\)"),
+        (([[np.nan, 0.0]], [ZERO]), "position"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            backend.reset(*args)
+    with pytest.raises(ValueError, match="envs must select"):
+        backend.reset([P1], [ZERO], envs=[1])
     with pytest.raises(ValueError, match="not reachable"):
-        backend.reset(np.array([1.5, 0.0]), ZERO)
+        backend.reset([[1.5, 0.0]], [ZERO])
+
+
+def test_calls_after_close_name_the_cause():
+    b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False)
+    b.close()
+    with pytest.raises(RuntimeError, match=r"reset\(\) on a closed kuka backend"):
+        b.reset([P1], [ZERO])
+    with pytest.raises(RuntimeError, match=r"simulate\(\) on a closed kuka backend"):
+        b.simulate(command(), hold(P1, 1))

@@ -21,7 +21,7 @@ def test_create_close_cycles_leak_no_physics_client():
     ids = set()
     for _ in range(30):
         env = coassembly_v1.parallel_env(backend="kuka")
-        ids.add(env._sim.backend.backend.sim.client_id)
+        ids.add(env._sim.backend.sim.client_id)
         env.close()
         env.close()  # twice is harmless
     assert _free_client_id() == before
@@ -29,7 +29,7 @@ def test_create_close_cycles_leak_no_physics_client():
 
 
 def _kuka_options(env):
-    return env._sim.backend.backend.options
+    return env._sim.backend.options
 
 
 def test_backend_options_reach_the_kuka_backend_from_make_and_specs():
@@ -42,7 +42,7 @@ def test_backend_options_reach_the_kuka_backend_from_make_and_specs():
     env = coassembly_v1.parallel_env(backend="kuka", backend_options={"added_damping": 5.0})
     assert _kuka_options(env).added_damping == 5.0
     # the rendered damping is the model's C_d plus the added damping (N s/m)
-    assert env._sim.backend.backend._C[0][0] == env._sim.config.impedance.damping[0, 0] + 5.0
+    assert env._sim.backend._C[0][0] == env._sim.config.impedance.damping[0, 0] + 5.0
     env.close()
     view = gym.make(hri_games.ROBOT_VIEW_ID, backend="kuka", backend_options={"posture_damping": 3})
     assert _kuka_options(view.unwrapped.env).posture_damping == 3
