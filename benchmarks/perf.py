@@ -15,6 +15,7 @@ Times are the best of a few repeats (the least disturbed by other processes).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import operator
 import sys
 import time
@@ -248,9 +249,11 @@ def _native_1khz(quick: bool) -> float:
 
 
 # -- kuka -------------------------------------------------------------------------------------
-@case("kuka_raw_ceiling", "steps/s")
-def _kuka_ceiling(quick: bool) -> float:
-    """stepSimulation + joint states + link state + Jacobian of the same arm (no control)."""
+@case("kuka_bare_pybullet_loop", "steps/s")
+def _kuka_bare_loop(quick: bool) -> float:
+    """The bare PyBullet loop a joint-torque controller of the iiwa needs, nothing else:
+    getJointStates + calculateJacobian + calculateMassMatrix + setJointMotorControlArray
+    (TORQUE_CONTROL) + stepSimulation at 1 ms, the backend's arm, URDF, client and gravity."""
     from hri_games.envs.backends.kuka import EE_LINK, KukaBackend
     from hri_games.model import ImpedanceModel
 
@@ -261,37 +264,62 @@ def _kuka_ceiling(quick: bool) -> float:
         joints = list(range(client.getNumJoints(body)))
         com = list(client.getDynamicsInfo(body, EE_LINK)[3])
         zeros = [0.0] * len(joints)
-        sim.set_gravity(0.0)  # no controller: without gravity the arm stays put
+        states = client.getJointStates(body, joints)
+        q0, qd0 = [s[0] for s in states], [s[1] for s in states]
+        # A constant torque: gravity at the start posture (the arm at rest stays there, so
+        # the loop steps the same motion as the controller at rest); restored every 1000 steps
+        # so that a slow drift off that equilibrium does not change what is timed.
+        hold = list(client.calculateInverseDynamics(body, q0, qd0, zeros))
+        start = sim.save_state()
         # bound calls, as the backend's own loop (BulletClient builds a partial per access)
-        step_sim, joint_states = client.stepSimulation, client.getJointStates
-        link_state, jacobian = client.getLinkState, client.calculateJacobian
+        joint_states, jacobian = client.getJointStates, client.calculateJacobian
+        mass_matrix, motors = client.calculateMassMatrix, client.setJointMotorControlArray
+        step_sim, torque = client.stepSimulation, sim.pb.TORQUE_CONTROL
+        count = [0]
 
         def step():
-            step_sim()
-            q = [state[0] for state in joint_states(body, joints)]
-            link_state(body, EE_LINK, 1, 1)
+            states = joint_states(body, joints)
+            q, qd = [s[0] for s in states], [s[1] for s in states]
             jacobian(body, EE_LINK, com, q, zeros, zeros)
+            mass_matrix(body, q)
+            motors(body, joints, torque, forces=hold)
+            step_sim()
+            count[0] += 1
+            if count[0] % 1000 == 0:
+                sim.restore_state(start)
 
         return 1.0 / seconds_per_call(step, quick)
     finally:
         backend.close()
 
 
-@case("kuka_backend_step", "steps/s", reference="kuka_raw_ceiling")
-def _kuka_backend(quick: bool) -> float:
-    """KukaBackend.simulate alone, one physics step (the controller's share of kuka_env_step)."""
+def _kuka_backend_rate(quick: bool, n: int) -> float:
     from hri_games.envs.backends import PhysicsCommand
     from hri_games.envs.backends.kuka import KukaBackend
     from hri_games.model import ImpedanceModel
 
     backend = KukaBackend(1e-3, ImpedanceModel.paper())
-    zero, k = np.zeros(2), np.full(2, 300.0)
+    zero, k = np.zeros((1, 2)), np.full((1, 2), 300.0)
     command = PhysicsCommand(zero, k, zero, zero, zero, zero)
-    x_d = np.array([[0.5, 0.0]])
+    x_d = np.tile([[[0.5, 0.0]]], (n, 1, 1))
     try:
-        return 1.0 / seconds_per_call(lambda: backend.simulate(command, x_d), quick)
+        return n / seconds_per_call(lambda: backend.simulate(command, x_d), quick)
     finally:
         backend.close()
+
+
+@case("kuka_backend_step", "steps/s", reference="kuka_bare_pybullet_loop")
+def _kuka_backend(quick: bool) -> float:
+    """KukaBackend.simulate alone, one physics step per call (the backend's share of
+    kuka_env_step; the rest is the env's own work)."""
+    return _kuka_backend_rate(quick, 1)
+
+
+@case("kuka_backend_physics_step_10ms", "steps/s", reference="kuka_bare_pybullet_loop")
+def _kuka_backend_coarse(quick: bool) -> float:
+    """As kuka_backend_step with 10 physics steps per call (control_dt = 10 ms): physics steps
+    per second, the per-call work spread over 10 steps."""
+    return _kuka_backend_rate(quick, 10)
 
 
 def _kuka_env_rate(quick: bool, control_dt: float) -> float:
@@ -305,18 +333,50 @@ def _kuka_env_rate(quick: bool, control_dt: float) -> float:
         env.close()
 
 
-@case("kuka_env_step", "steps/s", reference="kuka_raw_ceiling", target=">= 0.6")
+@case("kuka_env_step", "steps/s", reference="kuka_bare_pybullet_loop", target=">= 0.6")
 def _kuka_env(quick: bool) -> float:
     """CoAssembly ParallelEnv on the kuka backend at 1 kHz (one physics step per env step),
     fixed impedances."""
     return _kuka_env_rate(quick, 1e-3)
 
 
-@case("kuka_env_physics_step_10ms", "steps/s", reference="kuka_raw_ceiling", target=">= 0.6")
+@case("kuka_env_physics_step_10ms", "steps/s", reference="kuka_bare_pybullet_loop",
+      target=">= 0.6")  # fmt: skip
 def _kuka_env_coarse(quick: bool) -> float:
     """As kuka_env_step at control_dt = 10 ms (the views' default): physics steps per second,
     the env's own work spread over 10 physics steps."""
     return _kuka_env_rate(quick, 1e-2)
+
+
+def _panda_gym_reach(quick: bool) -> float:
+    """A peer PyBullet robot env: panda-gym's PandaReach-v3 (Gymnasium; Franka Panda, joint
+    position motors, 20 physics steps of 2 ms per env step), a fixed random action (no target:
+    informational). Listed when panda-gym is installed: ``pip install 'hri-games[peers]'``."""
+    import gymnasium as gym
+    import panda_gym  # noqa: F401 - registers the ids
+
+    from hri_games.envs.backends.bullet import _quiet_c_output
+
+    with _quiet_c_output():  # PyBullet's connect banner
+        env = gym.make("PandaReach-v3")
+    try:
+        env.reset(seed=0)
+        action = env.action_space.sample()
+
+        def step():
+            if any(env.step(action)[2:4]):
+                env.reset()
+
+        return 1.0 / seconds_per_call(step, quick)
+    finally:
+        env.close()
+
+
+# An optional peer (the ``peers`` extra): registered only where it installs, so that a base
+# install's suite has no case bound to fail.
+if importlib.util.find_spec("panda_gym") is not None:
+    register(Case("kuka_peer_panda_gym_reach", _panda_gym_reach, "env-steps/s",
+                  description=_panda_gym_reach.__doc__ or ""))  # fmt: skip
 
 
 # -- resources ------------------------------------------------------------------------------

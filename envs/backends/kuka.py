@@ -103,6 +103,7 @@ _BT_POSTURE_Q, _BT_POSTURE_QD, _BT_REST, _BT_GC = slice(6, 13), slice(13, 20), 2
 # Rows of the sensing map ``S``: the residual [q'_{k+1}, q'_k, (g + c)_k, tau_k] per step.
 _S_QD_NEXT, _S_QD, _S_GC, _S_TAU = slice(0, 7), slice(7, 14), slice(14, 21), slice(21, 28)
 _MAP_ROWS = 28
+_FLOAT = np.dtype(np.float64)
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
 POINTING_DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about world Y: the tool axis along -Z
 REST_POSTURE = (0.0, 0.28, 0.0, -1.576, 0.0, 1.285, 0.0)  # IK at (0.5, 0, 0.55), elbow up
@@ -202,6 +203,13 @@ class KukaBackend(Backend):
             self._build()
             self.reach_limits = opt.reach_limits or self._reachable_annulus()
             self._r_lo, self._r_hi = self.reach_limits
+            self._loop_constants = (  # simulate()'s locals, unpacked from one tuple
+                self._body, self._joints, self._motors, self._step, self._external_force,
+                self._torque_mode, self._world_frame, self._get_joint_states,
+                self._get_link_state, self._inverse_dynamics, self._zeros, *self._C, self._r_lo,
+                self._r_hi, self._height, self._orientation, self._hold_kp, self._hold_kd,
+                self._Bt, *self._tau_lists, *self._soft_lists,
+            )  # fmt: skip
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
             self.sim.close()
@@ -237,7 +245,11 @@ class KukaBackend(Backend):
         self._com = list(client.getDynamicsInfo(body, EE_LINK)[3])  # the point, in link 7
         self._zeros = [0.0] * len(self._joints)
         self._tau_lists = ([-t for t in opt.torque_limits], list(opt.torque_limits))
-        self._Kq_rest = opt.posture_stiffness * np.array(opt.rest_posture)
+        eye = np.eye(len(self._joints))
+        self._posture_map = np.vstack(
+            (-opt.posture_stiffness * eye, -opt.posture_damping * eye,
+             opt.posture_stiffness * np.array(opt.rest_posture)),
+        )  # fmt: skip
         self._hold_kp = opt.hold_frequency**2
         self._height, self._orientation = opt.plane_height, opt.orientation
         self._hold_kd = 2.0 * opt.hold_damping_ratio * opt.hold_frequency
@@ -302,22 +314,18 @@ class KukaBackend(Backend):
     def _refresh(self) -> None:
         """Jacobian, mass matrix and the maps built on them (multi-rate, module docstring)."""
         opt, Bt = self.options, self._Bt
-        # new each time: a running simulate() keeps the old one
-        self._S = S = np.empty((_MAP_ROWS, 2))
         self._countdown = opt.inertia_refresh_steps
         M = np.array(self._mass_matrix(self._body, self._q))
         maps = task_maps(M, self._jacobian_matrix(), 2, opt.max_task_inertia)
-        P, G = maps["P"], maps["G"]
+        P, GT = maps["P"], maps["G"].T
         Bt[_BT_FORCE], Bt[_BT_HOLD] = maps["T_F"].T, maps["T_c"].T
-        np.multiply(P.T, -opt.posture_stiffness, out=Bt[_BT_POSTURE_Q])
-        np.multiply(P.T, -opt.posture_damping, out=Bt[_BT_POSTURE_QD])
-        np.matmul(P, self._Kq_rest, out=Bt[_BT_REST])
-        # sensed = [q'_{k+1}, q'_k, (g + c)_k, tau_k] @ S = G (M q'' + g + c + D_j q' - tau)
-        np.matmul(M, G.T, out=S[_S_QD_NEXT])  # M symmetric: (G M)' = M G'
-        S[_S_QD_NEXT] /= self.physics_dt
-        np.multiply(G.T, opt.joint_damping, out=S[_S_QD])
-        S[_S_QD] -= S[_S_QD_NEXT]
-        S[_S_GC], S[_S_TAU] = G.T, -G.T
+        # the posture rows [-K_q P'; -D_q P'; (P K_q q_rest)'] = W' P', W' constant (15 x 7)
+        np.matmul(self._posture_map, P.T, out=Bt[_BT_POSTURE_Q.start : _BT_REST + 1])
+        # sensed = [q'_{k+1}, q'_k, (g + c)_k, tau_k] @ S = G (M q'' + g + c + D_j q' - tau);
+        # a new array each time: a running simulate() keeps the old one for its earlier steps
+        MGT = M @ GT  # M symmetric: (G M)' = M G'
+        MGT /= self.physics_dt
+        self._S = np.concatenate((MGT, GT * opt.joint_damping - MGT, GT, -GT))
         lo, hi = self._limit_lists
         self._limits_armed = min(map(sub, self._q, lo)) < self._arm_band or (
             min(map(sub, hi, self._q)) < self._arm_band
@@ -377,15 +385,9 @@ class KukaBackend(Backend):
             )
         n = len(flat) // 2
         human = any((hf0, hf1, Kh0, Kh1, Dh0, Dh1))
-        body, joints, motors, step = self._body, self._joints, self._motors, self._step
-        push, mode, frame = self._external_force, self._torque_mode, self._world_frame
-        joint_states, link_state = self._get_joint_states, self._get_link_state
-        inverse_dynamics, zeros = self._inverse_dynamics, self._zeros
-        (C00, C01), (C10, C11) = self._C
-        r_lo, r_hi, height, orientation = self._r_lo, self._r_hi, self._height, self._orientation
-        kp, kd, Bt = self._hold_kp, self._hold_kd, self._Bt
-        tau_lo, tau_hi = self._tau_lists
-        soft_lo, soft_hi = self._soft_lists
+        (body, joints, motors, step, push, mode, frame, joint_states, link_state,
+         inverse_dynamics, zeros, (C00, C01), (C10, C11), r_lo, r_hi, height, (ax, ay, az, aw),
+         kp, kd, Bt, tau_lo, tau_hi, soft_lo, soft_hi) = self._loop_constants  # fmt: skip
         array = np.array
         x, quat, v, w = self._x, self._quat, self._v, self._w
         q, qd, cg = self._q, self._qd, self._cg
@@ -401,7 +403,12 @@ class KukaBackend(Backend):
                 r = hypot(x[0], x[1])
                 if not r_lo <= r <= r_hi:
                     F0, F1 = self._wall(x, v, r, F0, F1)
-                ex, ey, ez = quaternion_error(orientation, quat)
+                # quaternion_error(orientation, quat), inlined: a call costs as much as its body
+                bx, by, bz, bw = quat
+                sign = 2.0 if aw * bw + ax * bx + ay * by + az * bz >= 0.0 else -2.0
+                ex = sign * (-aw * bx + ax * bw - ay * bz + az * by)
+                ey = sign * (-aw * by + ax * bz + ay * bw - az * bx)
+                ez = sign * (-aw * bz - ax * by + ay * bx + az * bw)
                 z = array(
                     (
                         F0,
@@ -548,13 +555,16 @@ def _sense(R: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
 
 def _unpack(command: PhysicsCommand, m: int = 2) -> list[list[float]]:
     """The command's six ``(1, m)`` fields as float lists ``[a_0, ..., a_{m-1}]``, checked."""
-    try:  # fast path, ~1 us: float arrays of shape (1, m)
-        values = [getattr(command, name).tolist() for name in COMMAND_FIELDS]
-        if all(len(v) == 1 and len(v[0]) == m and type(v[0][0]) is float for v in values):
-            rows = [v[0] for v in values]
-            if isfinite(sum(map(sum, rows))):
-                return rows
-    except (AttributeError, TypeError):
+    try:  # fast path, ~1.5 us: float64 arrays of shape (1, 2); the loop below has the last word
+        c = command
+        fields = (c.robot_force, c.robot_stiffness, c.human_force, c.human_point,
+                  c.human_stiffness, c.human_damping)  # fmt: skip
+        if m == 2 and all(f.shape == (1, 2) and f.dtype == _FLOAT for f in fields):
+            (a,), (b,), (d,), (e,), (g,), (h,) = [f.tolist() for f in fields]
+            if isfinite(a[0] + a[1] + b[0] + b[1] + d[0] + d[1] + e[0] + e[1] + g[0] + g[1]
+                        + h[0] + h[1]):  # fmt: skip
+                return [a, b, d, e, g, h]
+    except AttributeError:
         pass
     for name in COMMAND_FIELDS:
         value = np.asarray(getattr(command, name), dtype=float)
