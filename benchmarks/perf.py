@@ -278,8 +278,7 @@ def _kuka_bare_loop(quick: bool) -> float:
         count = [0]
 
         def step():
-            states = joint_states(body, joints)
-            q, qd = [s[0] for s in states], [s[1] for s in states]
+            q = [s[0] for s in joint_states(body, joints)]
             jacobian(body, EE_LINK, com, q, zeros, zeros)
             mass_matrix(body, q)
             motors(body, joints, torque, forces=hold)

@@ -21,12 +21,27 @@ damping ``C_d``, but the arm's own inertia (``Lam_xy``, 3 to 9 kg here, not ``M_
 mismatch is intended** (model (1) is the designer's model, not the plant). With ``C_d = 10 N s/m``
 the arm is lightly damped (damping ratio ~0.1 at 300 N/m), unlike model (1) (ratio ~5);
 ``added_damping`` can add more. Multi-rate, as on real arms: ``J``, ``M`` and the maps are refreshed
-every ``inertia_refresh_steps`` (10 ms), the state and ``g + c`` every step (the refresh changes the
-trajectories by < 0.03 mm, see the tests). Not compensated: the ``(dJ/dt) q'`` term (small at hand
-speeds). Near the limits of the arm two guards act, neither part of ``u``: a radial *reach wall*
+every ``inertia_refresh_steps`` (10 ms), the state and ``g + c`` every step (the refresh changes a
+minimum-jerk path by 0.06 mm, see the tests). Not compensated: the ``(dJ/dt) q'`` term (small at
+hand speeds). Near the limits of the arm two guards act, neither part of ``u``: a radial *reach wall*
 (spring-damper) keeps the point inside the comfortably reachable annulus ``reach_limits``
 (``r`` in [0.36, 0.74] m from the base axis at this height), and a joint-space barrier keeps each
 joint ``joint_limit_margin`` inside its limits; near a singularity ``Lam`` is capped.
+
+PyBullet calls per physics step: ``setJointMotorControlArray`` (torques), ``applyExternalForce``
+(with a human force), ``stepSimulation``, ``getJointStates`` (``q``, ``q'``), ``getLinkState``
+(the point's true pose and velocity, from the simulator's forward kinematics: never integrated
+from ``J q'``) and ``calculateInverseDynamics`` (``g + c``); ``calculateJacobian`` and
+``calculateMassMatrix`` only at a refresh. The per-step ``g + c`` is kept on measurement: held
+from one refresh to the next instead, it would save one call (~1.3 us of a ~25 us step) but
+raise the sensing error in a human arm's pull from 1.0 % to 2.7 % of the force and the
+refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (a gravity torque 10 ms old is
+up to ~1 N m off at hand speeds). Every other term of the law is linear in what these calls
+return once the quaternion's sign is chosen, so one ``(37,) @ (37, 7)`` product per step gives
+``tau`` (the refresh folds the damping, the hold gains and the rotation error into the map).
+
+Batched contract (:class:`~hri_games.envs.backends.base.Backend`) with ``N = num_envs = 1``: one
+arm per PyBullet client; commands and states ``(1, 2)``, ``x_d`` and the trace ``(n, 1, 2)``.
 
 Human force, every physics step: ``f = human_force + human_stiffness (human_point - x) -
 human_damping x'`` on link 7 at the point (``applyExternalForce``, WORLD_FRAME).
@@ -87,7 +102,7 @@ import numpy as np
 
 from hri_games._validation import as_numbers, as_vector, check_positive_scalar
 from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
-from hri_games.envs.backends.bullet import BulletSim, quaternion_error, task_maps
+from hri_games.envs.backends.bullet import BulletSim, task_maps
 from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel
 
@@ -95,13 +110,14 @@ __all__ = ["EE_LINK", "IIWA14_TORQUE_LIMITS", "KukaBackend", "KukaOptions"]
 
 URDF = "kuka_iiwa/model.urdf"
 EE_LINK = 6  # lbr_iiwa_link_7
-# Rows of the torque map ``Bt`` (``tau = z @ Bt``), z = [F_xy, a_c, q, q', 1, g + c]: the planar
-# force, the hold accelerations (height, orientation), the posture stiffness and damping terms,
-# the posture's rest offset and the gravity/Coriolis feed-forward.
-_BT_FORCE, _BT_HOLD = slice(0, 2), slice(2, 6)
-_BT_POSTURE_Q, _BT_POSTURE_QD, _BT_REST, _BT_GC = slice(6, 13), slice(13, 20), 20, slice(21, 28)
+# Rows of the torque map ``Bt`` (``tau = z @ Bt``), z = [u_xy, x, x', quat, omega, q, q', 1, g + c]
+# (37 entries): every term of the control law is linear in the state the simulator reports
+# (module docstring), so the refresh folds the damping, the hold gains and the orientation error
+# into ``Bt`` and a physics step does one product instead of scalar arithmetic in Python.
+_BT_FORCE, _BT_STATE = slice(0, 2), slice(2, 15)  # u_xy; x (3), x' (3), quat (4), omega (3)
+_BT_POSTURE, _BT_REST, _BT_GC = slice(15, 30), 29, slice(30, 37)  # q, q', 1 (rows 15-29); g + c
+_BT_ROWS = 37
 # Rows of the sensing map ``S``: the residual [q'_{k+1}, q'_k, (g + c)_k, tau_k] per step.
-_S_QD_NEXT, _S_QD, _S_GC, _S_TAU = slice(0, 7), slice(7, 14), slice(14, 21), slice(21, 28)
 _MAP_ROWS = 28
 _FLOAT = np.dtype(np.float64)
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
@@ -206,9 +222,8 @@ class KukaBackend(Backend):
             self._loop_constants = (  # simulate()'s locals, unpacked from one tuple
                 self._body, self._joints, self._motors, self._step, self._external_force,
                 self._torque_mode, self._world_frame, self._get_joint_states,
-                self._get_link_state, self._inverse_dynamics, self._zeros, *self._C, self._r_lo,
-                self._r_hi, self._height, self._orientation, self._hold_kp, self._hold_kd,
-                self._Bt, *self._tau_lists, *self._soft_lists,
+                self._get_link_state, self._inverse_dynamics, self._zeros, self._r_lo,
+                self._r_hi, self._orientation, self._Bt, *self._tau_lists, *self._soft_lists,
             )  # fmt: skip
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
@@ -253,8 +268,9 @@ class KukaBackend(Backend):
         self._hold_kp = opt.hold_frequency**2
         self._height, self._orientation = opt.plane_height, opt.orientation
         self._hold_kd = 2.0 * opt.hold_damping_ratio * opt.hold_frequency
-        self._Bt = np.zeros((_MAP_ROWS, 7))  # torque map (rows: the _BT_* slices)
+        self._Bt = np.zeros((_BT_ROWS, 7))  # torque map (rows: the _BT_* slices)
         self._Bt[_BT_GC] = np.eye(7)
+        self._state_map = _state_map(self._C, self._hold_kp, self._hold_kd, self._orientation)
         # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each).
         self._get_joint_states = client.getJointStates
         self._get_link_state = client.getLinkState
@@ -303,7 +319,7 @@ class KukaBackend(Backend):
     def _observe(self) -> None:
         """Read the state once (outside :meth:`simulate`, whose loop reads it inline)."""
         body = self._body
-        self._q, self._qd, _, _ = zip(*self._get_joint_states(body, self._joints))
+        self._q, self._qd, _, _ = zip(*self._get_joint_states(body, self._joints), strict=True)
         link = self._get_link_state(body, EE_LINK, 1, 1)  # with velocity, forward kinematics
         self._cg = self._inverse_dynamics(body, self._q, self._qd, self._zeros)  # g + c
         self._x, self._quat, self._v, self._w = link[0], link[1], link[6], link[7]
@@ -318,9 +334,12 @@ class KukaBackend(Backend):
         M = np.array(self._mass_matrix(self._body, self._q))
         maps = task_maps(M, self._jacobian_matrix(), 2, opt.max_task_inertia)
         P, GT = maps["P"], maps["G"].T
-        Bt[_BT_FORCE], Bt[_BT_HOLD] = maps["T_F"].T, maps["T_c"].T
+        T = np.concatenate((maps["T_F"].T, maps["T_c"].T))  # [T_F'; T_c'], 6 x 7
+        Bt[_BT_FORCE] = T[:2]
+        np.matmul(self._state_map, T, out=Bt[_BT_STATE])
         # the posture rows [-K_q P'; -D_q P'; (P K_q q_rest)'] = W' P', W' constant (15 x 7)
-        np.matmul(self._posture_map, P.T, out=Bt[_BT_POSTURE_Q.start : _BT_REST + 1])
+        np.matmul(self._posture_map, P.T, out=Bt[_BT_POSTURE])
+        Bt[_BT_REST] += (self._hold_kp * self._height) * T[2]  # the height set-point
         # sensed = [q'_{k+1}, q'_k, (g + c)_k, tau_k] @ S = G (M q'' + g + c + D_j q' - tau);
         # a new array each time: a running simulate() keeps the old one for its earlier steps
         MGT = M @ GT  # M symmetric: (G M)' = M G'
@@ -386,8 +405,8 @@ class KukaBackend(Backend):
         n = len(flat) // 2
         human = any((hf0, hf1, Kh0, Kh1, Dh0, Dh1))
         (body, joints, motors, step, push, mode, frame, joint_states, link_state,
-         inverse_dynamics, zeros, (C00, C01), (C10, C11), r_lo, r_hi, height, (ax, ay, az, aw),
-         kp, kd, Bt, tau_lo, tau_hi, soft_lo, soft_hi) = self._loop_constants  # fmt: skip
+         inverse_dynamics, zeros, r_lo, r_hi, (ax, ay, az, aw), Bt, tau_lo, tau_hi, soft_lo,
+         soft_hi) = self._loop_constants  # fmt: skip
         array = np.array
         x, quat, v, w = self._x, self._quat, self._v, self._w
         q, qd, cg = self._q, self._qd, self._cg
@@ -397,32 +416,17 @@ class KukaBackend(Backend):
         f0 = f1 = 0.0
         it = iter(flat)
         try:
-            for k, (xd0, xd1) in enumerate(zip(it, it)):
+            for k, (xd0, xd1) in enumerate(zip(it, it, strict=True)):
                 u0, u1 = rf0 + K0 * (xd0 - x[0]), rf1 + K1 * (xd1 - x[1])
-                F0, F1 = u0 - (C00 * v[0] + C01 * v[1]), u1 - (C10 * v[0] + C11 * v[1])
+                F0, F1 = u0, u1
                 r = hypot(x[0], x[1])
                 if not r_lo <= r <= r_hi:
                     F0, F1 = self._wall(x, v, r, F0, F1)
-                # quaternion_error(orientation, quat), inlined: a call costs as much as its body
-                bx, by, bz, bw = quat
-                sign = 2.0 if aw * bw + ax * bx + ay * by + az * bz >= 0.0 else -2.0
-                ex = sign * (-aw * bx + ax * bw - ay * bz + az * by)
-                ey = sign * (-aw * by + ax * bz + ay * bw - az * bx)
-                ez = sign * (-aw * bz - ax * by + ay * bx + az * bw)
-                z = array(
-                    (
-                        F0,
-                        F1,
-                        kp * (height - x[2]) - kd * v[2],
-                        kp * ex - kd * w[0],
-                        kp * ey - kd * w[1],
-                        kp * ez - kd * w[2],
-                        *q,
-                        *qd,
-                        1.0,
-                        *cg,
-                    )
-                )
+                # q and -q are one orientation: take the one on the target's side (the error
+                # the short way round, quaternion_error's sign)
+                if ax * quat[0] + ay * quat[1] + az * quat[2] + aw * quat[3] < 0.0:
+                    quat = (-quat[0], -quat[1], -quat[2], -quat[3])
+                z = array((F0, F1, *x, *v, *quat, *w, *q, *qd, 1.0, *cg))
                 tau = z @ Bt
                 if self._limits_armed and (any(map(lt, q, soft_lo)) or any(map(gt, q, soft_hi))):
                     tau += self._limit_torque(q, qd)
@@ -435,7 +439,7 @@ class KukaBackend(Backend):
                     f1 = hf1 + Kh1 * (hp1 - x[1]) - Dh1 * v[1]
                     push(body, EE_LINK, (f0, f1, 0.0), x, frame)
                 step()
-                q_next, qd_next, _, _ = zip(*joint_states(body, joints))
+                q_next, qd_next, _, _ = zip(*joint_states(body, joints), strict=True)
                 link = link_state(body, EE_LINK, 1, 1)
                 x, quat, v, w = link[0], link[1], link[6], link[7]
                 rows.append((x[0], x[1], v[0], v[1], u0, u1, f0, f1, *qd_next, *qd, *cg, *tau))
@@ -532,6 +536,26 @@ class KukaBackend(Backend):
     def close(self) -> None:
         """Disconnect the PyBullet client; calling it twice is harmless."""
         self.sim.close()
+
+
+def _state_map(C, kp: float, kd: float, target) -> np.ndarray:
+    """``H`` (13 x 6) with ``[x, x', quat, omega] @ H @ [T_F'; T_c'] = T_F (-C x'_xy) + T_c a_c``.
+
+    ``a_c = [-kp z - kd z'; kp e - kd omega]`` (the set-point ``kp h`` is a constant row), where
+    the rotation error ``e = E quat`` of :func:`~hri_games.envs.backends.bullet.quaternion_error`
+    is linear in the current quaternion once its sign is chosen on the target's side.
+    """
+    ax, ay, az, aw = target
+    E = 2.0 * np.array(  # e = E [bx, by, bz, bw] (quaternion_error, its sign s = 2)
+        [[-aw, az, -ay, ax], [-az, -aw, ax, ay], [ay, -ax, -aw, az]]
+    )
+    H = np.zeros((13, 6))  # rows: x (3), x' (3), quat (4), omega (3); columns: F_xy, a_c
+    H[2, 2] = -kp  # height
+    H[3:5, 0:2] = -np.asarray(C).T  # planar damping: F = u - C x'_xy
+    H[5, 2] = -kd
+    H[6:10, 3:6] = kp * E.T  # orientation
+    H[10:13, 3:6] = -kd * np.eye(3)
+    return H
 
 
 def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> float:

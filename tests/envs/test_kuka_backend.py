@@ -15,7 +15,7 @@ import pybullet
 import pytest
 
 from hri_games.envs.backends.base import TRACE_FIELDS, PhysicsCommand, StepTrace
-from hri_games.envs.backends.bullet import quaternion_error
+from hri_games.envs.backends.bullet import quaternion_error, task_maps
 from hri_games.envs.backends.kuka import KukaBackend
 from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel, zoh_discretize
@@ -160,7 +160,7 @@ def test_sensed_force_follows_the_applied_force_in_transients(refresh, tolerance
 
 
 def test_multi_rate_refresh_barely_changes_the_motion():
-    """Refreshing J, M and the maps every 10 steps instead of every step: measured 0.024 mm."""
+    """Refreshing J, M and the maps every 10 steps instead of every step: measured 0.06 mm."""
     x_d = MinimumJerkTrajectory(np.array([P1, P0]), np.array([0.0, 1.5]))(np.arange(2000) * DT)[0]
     paths = []
     for refresh in (1, 10):
@@ -299,3 +299,61 @@ def test_calls_after_close_name_the_cause():
         b.reset([P1], [ZERO])
     with pytest.raises(RuntimeError, match=r"simulate\(\) on a closed kuka backend"):
         b.simulate(command(), hold(P1, 1))
+
+
+def test_task_maps_match_their_definitions_with_explicit_inverses():
+    """The maps of the refresh against their textbook forms (``numpy.linalg.inv``)."""
+    rng = np.random.default_rng(3)
+    root = rng.normal(size=(7, 7))
+    M = root @ root.T + 7.0 * np.eye(7)  # a mass matrix: symmetric positive definite
+    J = rng.normal(size=(6, 7))
+    maps = task_maps(M, J, 2, max_inertia=1e9)  # no eigenvalue near the cap
+    A = np.linalg.solve(M, J.T)
+    Lam = np.linalg.inv(J @ A)
+    Jc, Ac = J[2:], A[:, 2:]
+    Lam_c = np.linalg.inv(Jc @ Ac)
+    eye = np.eye(7)
+    np.testing.assert_allclose(maps["T_F"], (eye - Jc.T @ Lam_c @ Ac.T) @ J[:2].T, atol=1e-12)
+    np.testing.assert_allclose(maps["T_c"], Jc.T @ Lam_c, atol=1e-12)
+    np.testing.assert_allclose(maps["P"], eye - J.T @ Lam @ A.T, atol=1e-12)
+    np.testing.assert_allclose(maps["G"], (Lam @ A.T)[:2], atol=1e-12)
+
+
+def test_applied_torques_are_the_control_law_term_by_term():
+    """The torques a step applied (read back from the simulator's dynamics) against the law of
+    the module docstring evaluated term by term from the simulator's state: the folded torque
+    map (damping, hold gains and rotation error inside one product) is the same law."""
+    b = KukaBackend(DT, ImpedanceModel.paper(), inertia_refresh_steps=1, added_damping=4.0)
+    try:
+        b.reset([P1], [[0.1, -0.05]])
+        kick = command(robot_force=[30.0, -20.0], stiffness=[300.0, 200.0])
+        run(b, kick, np.tile(P0, (40, 1)))  # moving, the tool slightly off its hold
+        opt, client, body = b.options, b.sim.client, b._body
+        joints = list(range(7))
+        states = client.getJointStates(body, joints)
+        q, qd = [s[0] for s in states], [s[1] for s in states]
+        link = client.getLinkState(body, 6, 1, 1)
+        x, quat, v, w = (np.array(link[i]) for i in (0, 1, 6, 7))
+        e = np.array(quaternion_error(opt.orientation, quat))
+        assert 1e-6 < np.linalg.norm(e) < 0.05 and np.linalg.norm(v) > 0.01  # a real test case
+        M = np.array(client.calculateMassMatrix(body, q))
+        lin, ang = client.calculateJacobian(body, 6, b._com, q, [0.0] * 7, [0.0] * 7)
+        maps = task_maps(M, np.array(lin + ang), 2, opt.max_task_inertia)
+        cg = np.array(client.calculateInverseDynamics(body, q, qd, [0.0] * 7))
+        C = ImpedanceModel.paper().damping + opt.added_damping * np.eye(2)
+        u = np.array([30.0, -20.0]) + np.array([300.0, 200.0]) * (P0 - x[:2])
+        F = u - C @ v[:2]
+        kp, kd = opt.hold_frequency**2, 2.0 * opt.hold_damping_ratio * opt.hold_frequency
+        a_c = kp * np.array([opt.plane_height - x[2], *e]) - kd * np.array([v[2], *w])
+        q, qd = np.array(q), np.array(qd)
+        tau0 = opt.posture_stiffness * (np.array(opt.rest_posture) - q) - opt.posture_damping * qd
+        expected = cg + maps["T_F"] @ F + maps["T_c"] @ a_c + maps["P"] @ tau0
+        expected = np.clip(expected, -np.array(opt.torque_limits), opt.torque_limits)
+        run(b, kick, P0[None])
+        # the torque the step applied, from the simulator's own dynamics over that step (no
+        # external force, no joint damping): M (q'_{k+1} - q'_k) / dt + g + c
+        qd_next = np.array([s[1] for s in client.getJointStates(body, joints)])
+        applied = M @ (qd_next - qd) / DT + cg
+        np.testing.assert_allclose(applied, expected, rtol=0, atol=1e-6)
+    finally:
+        b.close()
