@@ -23,8 +23,8 @@ the arm is lightly damped (damping ratio ~0.1 at 300 N/m), unlike model (1) (rat
 ``added_damping`` can add more. Multi-rate, as on real arms: ``J``, ``M`` and the maps are refreshed
 every ``inertia_refresh_steps`` (10 ms), the state and ``g + c`` every step (the refresh changes a
 minimum-jerk path by 0.06 mm, see the tests). Not compensated: the ``(dJ/dt) q'`` term (small at
-hand speeds). Near the limits of the arm two guards act, neither part of ``u``: a radial *reach wall*
-(spring-damper) keeps the point inside the comfortably reachable annulus ``reach_limits``
+hand speeds). Near the limits of the arm two guards act, neither part of ``u``: a radial *reach
+wall* (spring-damper) keeps the point inside the comfortably reachable annulus ``reach_limits``
 (``r`` in [0.36, 0.74] m from the base axis at this height), and a joint-space barrier keeps each
 joint ``joint_limit_margin`` inside its limits; near a singularity ``Lam`` is capped.
 
