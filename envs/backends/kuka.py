@@ -394,9 +394,9 @@ class KukaBackend(Backend):
         ``command`` fields ``(1, 2)``, ``x_d`` ``(n, 1, 2)``; the trace fields are ``(n, 1, 2)``.
         The control law of the module docstring, written out in one loop over plain floats:
         at this size a numpy call costs more than the arithmetic it does, so numpy serves only
-        the one 28 x 7 product that gives the torques.
+        the one 37 x 7 product that gives the torques.
         """
-        (rf0, rf1), (K0, K1), (hf0, hf1), (hp0, hp1), (Kh0, Kh1), (Dh0, Dh1) = _unpack(command)
+        rf0, rf1, K0, K1, hf0, hf1, hp0, hp1, Kh0, Kh1, Dh0, Dh1 = _unpack(command)
         flat = _unpack_x_d(x_d)
         if not self.sim.connected:
             raise RuntimeError(
@@ -458,7 +458,7 @@ class KukaBackend(Backend):
         R = np.array(rows)
         return StepTrace(
             R[:, None, 0:2], R[:, None, 2:4], R[:, None, 4:6], R[:, None, 6:8],
-            _sense(R[:, 8:], segments)[:, None, :],
+            (R[:, 8:] @ S if len(segments) == 1 else _sense(R[:, 8:], segments))[:, None, :],
         )  # fmt: skip
 
     def reset(self, position: np.ndarray, velocity: np.ndarray, envs=None) -> None:
@@ -577,18 +577,19 @@ def _sense(R: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
     return out
 
 
-def _unpack(command: PhysicsCommand, m: int = 2) -> list[list[float]]:
-    """The command's six ``(1, m)`` fields as float lists ``[a_0, ..., a_{m-1}]``, checked."""
-    try:  # fast path, ~1.5 us: float64 arrays of shape (1, 2); the loop below has the last word
-        c = command
-        fields = (c.robot_force, c.robot_stiffness, c.human_force, c.human_point,
-                  c.human_stiffness, c.human_damping)  # fmt: skip
-        if m == 2 and all(f.shape == (1, 2) and f.dtype == _FLOAT for f in fields):
-            (a,), (b,), (d,), (e,), (g,), (h,) = [f.tolist() for f in fields]
-            if isfinite(a[0] + a[1] + b[0] + b[1] + d[0] + d[1] + e[0] + e[1] + g[0] + g[1]
-                        + h[0] + h[1]):  # fmt: skip
-                return [a, b, d, e, g, h]
-    except AttributeError:
+def _unpack(command: PhysicsCommand, m: int = 2) -> tuple[float, ...]:
+    """The command's six ``(1, m)`` fields as 12 plain floats, field after field, checked."""
+    c = command
+    try:  # fast path, ~1 us: real arrays of shape (1, 2); the loop below has the last word
+        ((a0, a1),), ((b0, b1),), ((c0, c1),), ((d0, d1),), ((e0, e1),), ((f0, f1),) = (
+            c.robot_force.tolist(), c.robot_stiffness.tolist(), c.human_force.tolist(),
+            c.human_point.tolist(), c.human_stiffness.tolist(), c.human_damping.tolist(),
+        )  # fmt: skip
+        values = (a0, a1, b0, b1, c0, c1, d0, d1, e0, e1, f0, f1)
+        # sum() refuses complex and str; ints and bools are the floats asarray would give
+        if m == 2 and isfinite(sum(values)):
+            return values
+    except (AttributeError, TypeError, ValueError):  # not arrays, another shape, not real
         pass
     for name in COMMAND_FIELDS:
         value = np.asarray(getattr(command, name), dtype=float)
@@ -599,7 +600,8 @@ def _unpack(command: PhysicsCommand, m: int = 2) -> list[list[float]]:
             )
         if not np.all(np.isfinite(value)):
             raise NonFiniteError(f"command.{name} must be finite, got {value}")
-    return np.array([getattr(command, name)[0] for name in COMMAND_FIELDS], dtype=float).tolist()
+    rows = np.array([getattr(command, name)[0] for name in COMMAND_FIELDS], dtype=float)
+    return tuple(rows.ravel().tolist())
 
 
 def _unpack_x_d(x_d: np.ndarray, m: int = 2) -> list[float]:

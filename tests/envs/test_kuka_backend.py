@@ -292,6 +292,25 @@ def test_bad_arguments_name_the_argument(backend):
         backend.reset([[1.5, 0.0]], [ZERO])
 
 
+def test_commands_of_other_real_types_act_as_their_float_values():
+    """int arrays, float32 arrays and nested lists: the same trace as float64 arrays."""
+    traces = []
+    as_ints = (np.array([[20, 0]]), np.array([[300, 300]]))
+    as_f32 = tuple(a.astype(np.float32) for a in as_ints)
+    as_lists = tuple(a.tolist() for a in as_ints)
+    for robot_force, stiffness in (tuple(a.astype(float) for a in as_ints), as_ints, as_f32,
+                                   as_lists):  # fmt: skip
+        b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False)
+        try:
+            b.reset([P1], [ZERO])
+            cmd = replace(command(), robot_force=robot_force, robot_stiffness=stiffness)
+            traces.append(b.simulate(cmd, hold(P0, 20)).position)
+        finally:
+            b.close()
+    for other in traces[1:]:
+        np.testing.assert_array_equal(other, traces[0])
+
+
 def test_calls_after_close_name_the_cause():
     b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False)
     b.close()
