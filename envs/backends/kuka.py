@@ -33,10 +33,10 @@ PyBullet calls per physics step: ``setJointMotorControlArray`` (torques), ``appl
 (the point's true pose and velocity, from the simulator's forward kinematics: never integrated
 from ``J q'``) and ``calculateInverseDynamics`` (``g + c``); ``calculateJacobian`` and
 ``calculateMassMatrix`` only at a refresh. The per-step ``g + c`` is kept on measurement: held
-from one refresh to the next instead, it would save one call (~1.3 us of a ~25 us step) but
+from one refresh to the next instead, it would save one call (~1.3 us, 5 % of a step) but
 raise the sensing error in a human arm's pull from 1.0 % to 2.7 % of the force and the
-refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (a gravity torque 10 ms old is
-up to ~1 N m off at hand speeds). Every other term of the law is linear in what these calls
+refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (in that pull, at up to 0.7 m/s,
+``g + c`` moves by up to 0.42 N m between refreshes). Every other term of the law is linear in what these calls
 return once the quaternion's sign is chosen, so one ``(37,) @ (37, 7)`` product per step gives
 ``tau`` (the refresh folds the damping, the hold gains and the rotation error into the map).
 
