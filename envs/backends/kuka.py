@@ -36,9 +36,10 @@ from ``J q'``) and ``calculateInverseDynamics`` (``g + c``); ``calculateJacobian
 from one refresh to the next instead, it would save one call (~1.3 us, 5 % of a step) but
 raise the sensing error in a human arm's pull from 1.0 % to 2.7 % of the force and the
 refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (in that pull, at up to 0.7 m/s,
-``g + c`` moves by up to 0.42 N m between refreshes). Every other term of the law is linear in what these calls
-return once the quaternion's sign is chosen, so one ``(37,) @ (37, 7)`` product per step gives
-``tau`` (the refresh folds the damping, the hold gains and the rotation error into the map).
+``g + c`` moves by up to 0.42 N m between refreshes). Every other term of the law is linear in
+what these calls return once the quaternion's sign is chosen, so one ``(37,) @ (37, 7)`` product
+per step gives ``tau`` (the refresh folds the damping, the hold gains and the rotation error into
+the map).
 
 Batched contract (:class:`~hri_games.envs.backends.base.Backend`) with ``N = num_envs = 1``: one
 arm per PyBullet client; commands and states ``(1, 2)``, ``x_d`` and the trace ``(n, 1, 2)``.
