@@ -428,10 +428,10 @@ class KukaBackend(Backend):
                 if ax * quat[0] + ay * quat[1] + az * quat[2] + aw * quat[3] < 0.0:
                     quat = (-quat[0], -quat[1], -quat[2], -quat[3])
                 z = array((F0, F1, *x, *v, *quat, *w, *q, *qd, 1.0, *cg))
-                tau = z @ Bt
+                torque = z @ Bt
                 if self._limits_armed and (any(map(lt, q, soft_lo)) or any(map(gt, q, soft_hi))):
-                    tau += self._limit_torque(q, qd)
-                tau = tau.tolist()
+                    torque += self._limit_torque(q, qd)
+                tau = torque.tolist()
                 if any(map(lt, tau, tau_lo)) or any(map(gt, tau, tau_hi)):  # rare: clip
                     tau = list(map(min, map(max, tau, tau_lo), tau_hi))
                 motors(body, joints, mode, forces=tau)
