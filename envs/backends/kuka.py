@@ -459,7 +459,7 @@ class KukaBackend(Backend):
         R = np.array(rows)
         return StepTrace(
             R[:, None, 0:2], R[:, None, 2:4], R[:, None, 4:6], R[:, None, 6:8],
-            (R[:, 8:] @ S if len(segments) == 1 else _sense(R[:, 8:], segments))[:, None, :],
+            _sense(R[:, 8:], segments)[:, None, :],
         )  # fmt: skip
 
     def reset(self, position: np.ndarray, velocity: np.ndarray, envs=None) -> None:

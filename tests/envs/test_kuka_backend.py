@@ -215,6 +215,26 @@ def test_same_inputs_give_identical_traces_and_resets_do_not_depend_on_history()
         b.close()
 
 
+def test_a_trace_does_not_depend_on_how_the_steps_are_split_into_calls():
+    """One call of 35 steps against 35 calls of one step and calls of 7 (refreshes of J, M and
+    the sensing map fall inside, at the end and at the start of calls): identical traces, the
+    sensed force to rounding (its products run over blocks of other sizes)."""
+    cmd = command(stiffness=[300.0, 300.0], point=[0.6, 0.1], k_h=[500.0, 500.0], d_h=[10, 10])
+    x_d = np.tile(P0, (35, 1))
+    traces = []
+    for chunk in (35, 1, 7):
+        b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False)
+        try:
+            b.reset([P1], [ZERO])
+            parts = [run(b, cmd, x_d[i : i + chunk]) for i in range(0, 35, chunk)]
+            traces.append([np.concatenate([getattr(p, f) for p in parts]) for f in TRACE_FIELDS])
+        finally:
+            b.close()
+    for other in traces[1:]:
+        for field, a, b in zip(TRACE_FIELDS, traces[0], other, strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 if field == "sensed_force" else 0)
+
+
 def test_reach_wall_stops_the_point_inside_the_annulus_with_the_hold_intact(backend):
     r_min, r_max = backend.reach_limits
     assert 0.30 < r_min < 0.40 < 0.72 < r_max < 0.78  # the scenarios' points lie inside
