@@ -47,9 +47,7 @@ class Grid:
         paths = ScenarioBatch(1, scenario.reference.m)
         paths.set(0, scenario)
         t = (np.arange(length) * physics_dt)[:, None]
-        self.x_d, self.x_d_dot, self.x_h, self.x_h_dot, self.engaged = paths.evaluate(
-            t, increasing=True
-        )
+        self.x_d, self.x_d_dot, self.x_h, self.x_h_dot, self.engaged = paths.evaluate(t)
         self.length = length
         self.users = 0  # envs whose current episode reads this grid
 
@@ -132,7 +130,7 @@ class References:
     def _live(self, k: np.ndarray, n: int, rows) -> Window:
         """The window ``k .. k + n`` evaluated from the paths."""
         t = (k + np.arange(n + 1)[:, None]) * self.physics_dt  # (n + 1, N)
-        x_d, v_d, x_h, v_h, engaged = self.paths.evaluate(t, rows, "last", increasing=True)
+        x_d, v_d, x_h, v_h, engaged = self.paths.evaluate(t, rows, velocity="last")
         return Window(x_d=x_d, x_h=x_h, x_d_dot=v_d[-1], x_h_dot=v_h[-1], engaged=engaged[-1])
 
     @staticmethod

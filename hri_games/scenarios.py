@@ -167,14 +167,13 @@ class ScenarioBatch:
             assert path is not None  # a scenario with an intervention has an intent path
             self.intent.set(i, path)
 
-    def evaluate(self, t: np.ndarray, rows=None, velocity: str = "all", increasing=False):
+    def evaluate(self, t: np.ndarray, rows=None, velocity: str = "all"):
         """``x_d, x_d', x_h, x_h', engaged`` at times ``t`` ``(T, N)``: positions ``(T, N, m)``,
         velocities as :meth:`PathBatch.__call__` gives them, ``engaged`` ``(T, N)``; ``x_h`` is
-        the intent where engaged and ``x_d`` elsewhere; ``increasing`` as for
-        :meth:`PathBatch.__call__`."""
+        the intent where engaged and ``x_d`` elsewhere."""
         rows = np.arange(len(self.start)) if rows is None else np.asarray(rows)
         engaged = ((t >= self.start[rows]) & (t < self.release[rows])).astype(float)
-        x_d, v_d, _ = self.reference(t, rows, velocity, increasing=increasing)
+        x_d, v_d, _ = self.reference(t, rows, velocity)
         # The intent differs from x_d only where engaged: evaluate it for those rows only.
         # Without any, x_h is x_d itself (read-only by convention).
         on = engaged > 0
@@ -182,14 +181,14 @@ class ScenarioBatch:
         x_h, v_h = x_d, v_d
         on_v = on if velocity == "all" else on[-1:]
         if 2 * busy.size >= len(rows):  # most rows: all of them, without gathers and scatters
-            x_i, v_i, _ = self.intent(t, rows, velocity, increasing=increasing)
+            x_i, v_i, _ = self.intent(t, rows, velocity)
             if np.logical_and.reduce(on, axis=None):  # engaged throughout: x_h is the intent
                 return x_d, v_d, x_i, v_i, engaged
             x_h = np.where(on[..., None], x_i, x_d)
             v_h = np.where(on_v[..., None], v_i, v_d)
         elif busy.size:
             x_h, v_h = x_d.copy(), v_d.copy()
-            x_i, v_i, _ = self.intent(t[:, busy], rows[busy], velocity, increasing=increasing)
+            x_i, v_i, _ = self.intent(t[:, busy], rows[busy], velocity)
             on_busy = on[:, busy]
             x_h[:, busy] = np.where(on_busy[..., None], x_i, x_d[:, busy])
             on_v = on_busy if velocity == "all" else on_busy[-1:]

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 
 from hri_games._validation import as_matrix, as_vector
 
@@ -28,22 +29,50 @@ __all__ = ["MinimumJerkTrajectory", "PathBatch", "minimum_jerk"]
 
 def minimum_jerk(tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``s, ds/dtau, d2s/dtau2`` of the minimum-jerk profile, ``tau`` clipped to [0, 1]."""
-    s, ds, dds = _profile(np.asarray(tau, dtype=float), acceleration=True)
-    assert dds is not None
+    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    t2 = tau * tau
+    s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+    ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
     return s, ds, dds
 
 
-def _profile(tau: np.ndarray, tau_v: np.ndarray | None = None, acceleration: bool = False):
-    """``s`` at ``tau``, ``ds/dtau`` at ``tau_v`` (default ``tau``; a window needs the velocity
-    of its last sample only) and, if asked, ``d2s/dtau2`` at ``tau``."""
-    tau = np.clip(tau, 0.0, 1.0)
-    t2 = tau * tau
-    s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
-    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2) if acceleration else None
-    if tau_v is not None:
-        tau = np.clip(tau_v, 0.0, 1.0)
-        t2 = tau * tau
-    return s, 30.0 * t2 * (1.0 - 2.0 * tau + t2), dds
+@njit(cache=True)
+def _evaluate(times, points, last, rows, t, velocity_last, pos, vel, acc):
+    """The segment polynomials at times ``t`` ``(T, R)`` of knot rows ``rows``: positions
+    ``pos`` ``(T, R, m)``, velocities ``vel`` (``(1, R, m)``, the last time only, if
+    ``velocity_last``) and accelerations ``acc`` (skipped if it has no rows); the arithmetic of
+    :func:`minimum_jerk` and the module docstring, time for time."""
+    T, R = t.shape
+    m = points.shape[2]
+    for k in range(R):
+        row = rows[k]
+        for i in range(T):
+            time = t[i, k]
+            # searchsorted(times, time, side="right") - 1, clipped to the real segments (the
+            # padding is +inf, never <= time)
+            seg = -1
+            for j in range(times.shape[1]):
+                if times[row, j] <= time:
+                    seg += 1
+            seg = min(max(seg, 0), last[row])
+            t0 = times[row, seg]
+            duration = times[row, seg + 1] - t0
+            tau = min(max((time - t0) / duration, 0.0), 1.0)
+            t2 = tau * tau
+            s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+            ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+            dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
+            for a in range(m):
+                p0 = points[row, seg, a]
+                delta = points[row, seg + 1, a] - p0
+                pos[i, k, a] = p0 + delta * s
+                if not velocity_last:
+                    vel[i, k, a] = delta * ds / duration
+                elif i == T - 1:
+                    vel[0, k, a] = delta * ds / duration
+                if acc.shape[0]:
+                    acc[i, k, a] = delta * dds / (duration * duration)
 
 
 class PathBatch:
@@ -53,9 +82,9 @@ class PathBatch:
         num_paths: ``N``; every row starts as the constant path at the origin.
         m: Cartesian axes.
 
-    Row ``i`` is (re)filled by :meth:`set`. Times are time-major ``(T, N)``, so the env axis is
-    innermost, where numpy is fast; :meth:`__call__` is the arithmetic of
-    :meth:`MinimumJerkTrajectory.__call__`, which is its one-row case.
+    Row ``i`` is (re)filled by :meth:`set`. Times are time-major ``(T, N)``. :meth:`__call__` is
+    one compiled loop over rows and times; :meth:`MinimumJerkTrajectory.__call__` is its one-row
+    case.
     """
 
     def __init__(self, num_paths: int, m: int) -> None:
@@ -87,66 +116,20 @@ class PathBatch:
         self.points[i, :J] = points
         self.last[i] = J - 2
 
-    def __call__(
-        self, t: np.ndarray, rows=None, velocity: str = "all", acceleration=False,
-        increasing: bool = False,
-    ):  # fmt: skip
+    def __call__(self, t: np.ndarray, rows=None, velocity: str = "all", acceleration=False):
         """``(pos, vel, acc)`` at times ``t`` ``(T, N)`` of rows ``rows`` (all by default).
 
         ``pos`` is ``(T, N, m)``; ``vel`` is ``(T, N, m)``, or ``(1, N, m)`` at the last time only
         with ``velocity="last"``; ``acc`` is ``(T, N, m)`` if ``acceleration`` else None.
-        ``increasing``: the times increase along the first axis (a window, a grid), so a
-        column whose first and last times share a segment lies in it entirely.
         """
-        rows = np.arange(len(self.times)) if rows is None else np.asarray(rows)
-        times, last = self.times[rows], self.last[rows]
+        rows = np.arange(len(self.times)) if rows is None else np.asarray(rows, dtype=np.intp)
+        t = np.ascontiguousarray(t, dtype=float)
+        T, R, m = t.shape[0], t.shape[1], self.points.shape[2]
         last_only = velocity == "last"
-        if not increasing:
-            return self._evaluate(t, rows, _segment(times, t, last), last_only, acceleration)
-        # The segment of each time: searchsorted(times, t, side="right") - 1, clipped to the
-        # real segments. A control step's window rarely crosses a knot: one segment per row
-        # from its first time, and a per-time search only for the rows whose last time lies in
-        # another segment.
-        seg = _segment(times, t[:1], last)[0]
-        across = seg != _segment(times, t[-1:], last)[0]
-        out = self._evaluate(t, rows, seg, last_only, acceleration)
-        if across.any():
-            sub = _segment(times[across], t[:, across], last[across])
-            parts = self._evaluate(t[:, across], rows[across], sub, last_only, acceleration)
-            for whole, part in zip(out, parts, strict=True):
-                if whole is not None:
-                    whole[:, across] = part
-        return out
-
-    def _evaluate(self, t, rows, seg, last_only: bool, acceleration: bool):
-        """The segment polynomial; ``seg`` is ``(N,)`` (one per row) or ``(T, N)``."""
-        t0, t1 = self.times[rows, seg], self.times[rows, seg + 1]  # (N,) or (T, N)
-        tau = (t - t0) / (t1 - t0)
-        p0 = self.points[rows, seg]  # (N, m) or (T, N, m)
-        delta = self.points[rows, seg + 1] - p0
-        delta_v, duration = delta, t1 - t0
-        if last_only and seg.ndim == 2:
-            delta_v, duration = delta[-1:], duration[-1:]
-        s, ds, dds = _profile(tau, tau[-1:] if last_only else None, acceleration)
-        m = p0.shape[-1]
-        pos, vel = np.empty((*t.shape, m)), np.empty((*ds.shape, m))
-        acc = None if dds is None else np.empty((*t.shape, m))
-        for a in range(m):  # per axis: (T, N) arrays, the env axis innermost
-            pos[..., a] = p0[..., a] + delta[..., a] * s
-            vel[..., a] = delta_v[..., a] * ds / duration
-            if acc is not None:
-                acc[..., a] = delta[..., a] * dds / duration**2
-        return pos, vel, acc
-
-
-def _segment(times: np.ndarray, t: np.ndarray, last: np.ndarray) -> np.ndarray:
-    """Segment indices ``(T, N)`` of times ``t`` ``(T, N)`` in knot rows ``times`` ``(N, J)``."""
-    # Column by column: a count over the short knot axis innermost is slow for large N.
-    seg = np.less_equal(times[:, 0], t).astype(np.intp)
-    for j in range(1, times.shape[1]):
-        seg += times[:, j] <= t
-    seg -= 1
-    return np.clip(seg, 0, last)
+        pos, vel = np.empty((T, R, m)), np.empty((1 if last_only else T, R, m))
+        acc = np.empty((T if acceleration else 0, R, m))
+        _evaluate(self.times, self.points, self.last, rows, t, last_only, pos, vel, acc)
+        return pos, vel, (acc if acceleration else None)
 
 
 @dataclass(frozen=True)
