@@ -26,7 +26,7 @@ zero-order hold holds): ``cost = sum_k c(x_k, x'_k, target_k, u_k, f_k) physics_
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -64,9 +64,9 @@ COST_TERM_KEYS = tuple(f"cost_{term}" for term in TERMS)  # info keys of the int
 _OK, _WORKSPACE, _FORCE = SAFETY_OK, SAFETY_WORKSPACE, SAFETY_FORCE  # compile-time constants
 
 
-@dataclass(frozen=True)
-class StepResult:
-    """What one control step of ``N`` envs produced; every array has the env axis first.
+class StepResult(NamedTuple):
+    """What one control step of ``N`` envs produced (immutable); every array has the env axis
+    first, and none is written after the step returns.
 
     Attributes:
         state: ``(N, size)`` float64 global state rows after the step (spaces.py layout).

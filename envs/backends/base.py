@@ -19,16 +19,16 @@ Forces inside one physics step (per axis, m axes):
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
 __all__ = ["COMMAND_FIELDS", "TRACE_FIELDS", "Backend", "PhysicsCommand", "StepTrace"]
 
 
-@dataclass(frozen=True)
-class PhysicsCommand:
-    """Inputs held over one control step; every field is ``(N, m)`` float64, one row per env."""
+class PhysicsCommand(NamedTuple):
+    """Inputs held over one control step; every field is ``(N, m)`` float64, one row per env.
+    Immutable (a named tuple: built once per control step, at a third of a dataclass's cost)."""
 
     robot_force: np.ndarray  # N, feed-forward robot force (force action mode)
     robot_stiffness: np.ndarray  # N/m, spring towards x_d (stiffness action mode)
@@ -38,8 +38,7 @@ class PhysicsCommand:
     human_damping: np.ndarray  # N s/m, human arm damping
 
 
-@dataclass(frozen=True)
-class StepTrace:
+class StepTrace(NamedTuple):
     """Per-physics-step record of one control step, time-major: every field is ``(n, N, m)``.
 
     ``position`` and ``velocity`` are taken after each physics step; ``robot_force``,
@@ -56,8 +55,8 @@ class StepTrace:
 
 
 # The field names in order (positional construction, batch slicing, validation).
-COMMAND_FIELDS = tuple(f.name for f in fields(PhysicsCommand))
-TRACE_FIELDS = tuple(f.name for f in fields(StepTrace))
+COMMAND_FIELDS: tuple[str, ...] = PhysicsCommand._fields
+TRACE_FIELDS: tuple[str, ...] = StepTrace._fields
 
 
 class Backend(ABC):

@@ -8,8 +8,6 @@ test, and ``pybullet.isConnected`` for the client life cycle.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pybullet
 import pytest
@@ -282,8 +280,8 @@ def test_bad_arguments_name_the_argument(backend):
     with pytest.raises(ValueError, match="hold_frequency"):
         KukaBackend(DT, ImpedanceModel.paper(), hold_frequency=-1.0)
     bad_commands = (  # each field must be (1, 2): unbatched (m,) and N > 1 are refused
-        (replace(command(), human_point=np.zeros(2)), r"command.human_point .*\(1, 2\).*\(2,\)"),
-        (replace(command(), robot_force=np.zeros((2, 2))), r"command.robot_force .*\(2, 2\)"),
+        (command()._replace(human_point=np.zeros(2)), r"command.human_point .*\(1, 2\).*\(2,\)"),
+        (command()._replace(robot_force=np.zeros((2, 2))), r"command.robot_force .*\(2, 2\)"),
     )
     for cmd, message in bad_commands:
         with pytest.raises(ValueError, match=message):
@@ -323,7 +321,7 @@ def test_commands_of_other_real_types_act_as_their_float_values():
         b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False)
         try:
             b.reset([P1], [ZERO])
-            cmd = replace(command(), robot_force=robot_force, robot_stiffness=stiffness)
+            cmd = command()._replace(robot_force=robot_force, robot_stiffness=stiffness)
             traces.append(b.simulate(cmd, hold(P0, 20)).position)
         finally:
             b.close()

@@ -1,7 +1,5 @@
 """The simulation's step result and reference caching (envs/simulation.py, envs/references.py)."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -12,12 +10,11 @@ from hri_games.envs.simulation import AGENTS, Simulation, StepResult
 
 def _snapshot(result: StepResult) -> dict:
     out = {}
-    for field in dataclasses.fields(result):
-        value = getattr(result, field.name)
+    for name, value in result._asdict().items():
         if isinstance(value, dict):
-            out.update({f"{field.name}/{k}": np.array(v, copy=True) for k, v in value.items()})
+            out.update({f"{name}/{k}": np.array(v, copy=True) for k, v in value.items()})
         else:
-            out[field.name] = np.array(value, copy=True)
+            out[name] = np.array(value, copy=True)
     return out
 
 
@@ -28,7 +25,7 @@ def test_step_result_is_frozen_and_kept_by_later_steps_and_resets():
     rng = np.random.default_rng(0)
     width = sim.robot_dim + sim.human_dim
     result = sim.step(rng.uniform(-1, 1, (3, width)))
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(AttributeError):
         result.state = None  # type: ignore[misc]
     before = _snapshot(result)
     assert set(result.reward) == set(AGENTS) and result.state.shape == (3, sim.state_size)
