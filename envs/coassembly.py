@@ -172,7 +172,9 @@ class CoAssemblyEnv(ParallelEnv):
         the two agents' dicts); the cost terms are flat keys ``cost_<term>``."""
         sl = self._slices
         row = row.copy()
-        common = {name: row[sl[name]] for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h")}
+        common: dict[str, object] = {
+            name: row[sl[name]] for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h")
+        }
         common.update(
             t=float(row[sl["t"].start]),
             engaged=float(row[sl["engaged"].start]),
