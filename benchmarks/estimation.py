@@ -12,10 +12,17 @@ gives the ratios of the X-axis weights at chosen times, :func:`plot_estimation` 
 scenario. ``python -m hri_games.benchmarks.estimation --out DIR`` writes both (about a minute
 of CPU on the point backend, a few on kuka).
 
-Two humans by default: ``lq_optimal`` with the paper's weights, which are also the controller's
-initial estimates (does the estimate stay at the truth?), and one whose weights differ from the
-initial guess (Q1 x 3, R2 / 3: does it move towards them?). Corrective (spring-damper) humans are
-left out: their equivalent LQ weights are not derived here.
+Three humans by default: ``lq_optimal`` with the paper's weights, which are also the controller's
+initial estimates (does the estimate stay at the truth?), one whose weights differ from the
+initial guess (Q1 x 3, R2 / 3: does it move towards them?), and the corrective arm (300 N/m,
+6 N s/m, rendered continuously) with its equivalent weights as the truth:
+:func:`~hri_games.agents.equivalent_cost.equivalent_cost` against the robot's initial 300 N/m
+spring in continuous time (the arm and the robot's stiffness are both rendered inside the physics
+step, and (31) is a continuous-time estimate), exact there: ``Q1 = 80.1``, ``Q2 = 0.0463`` with
+``R1 = 1e-5``, ``R2 = 3e-4`` fixed at the initial estimates (a cost's scale and its ``R1`` / state
+split are not identifiable from a gain, so for this human only ``Q1`` and ``Q2`` are informative).
+The per-axis ``corrective_x`` is left out: its compliant Y axis has zero equivalent weights (no
+finite ratio), and no exact ones since the robot's force costs it ``R1 > 0`` there.
 """
 
 from __future__ import annotations
@@ -27,17 +34,32 @@ from pathlib import Path
 import numpy as np
 
 from hri_games.agents import make_human, make_robot
+from hri_games.agents.equivalent_cost import equivalent_cost
 from hri_games.cost import QuadraticCost
 from hri_games.envs.coassembly import CoAssemblyEnv
 
-__all__ = ["EstimationRun", "estimation_runs", "estimation_table", "plot_estimation"]
+__all__ = [
+    "EstimationRun",
+    "estimation_runs",
+    "estimation_table",
+    "plot_estimation",
+    "true_theta",
+]
 
 LAWS = {"adaptive_optimal": "literal", "adaptive_robust": "stabilised"}
+# name -> (registered human, its kwargs)
 HUMANS = {
-    "lq_paper": {},
+    "lq_paper": ("lq_optimal", {}),
     # Remark 1's theta = [diag Q1, diag Q2, diag R1, diag R2]: Q1 x 3 and R2 / 3 of the paper's.
-    "lq_shifted": {"cost": QuadraticCost.from_theta([300, 300, 1, 1, 1e-5, 1e-5, 1e-4, 1e-4])},
+    "lq_shifted": (
+        "lq_optimal",
+        {"cost": QuadraticCost.from_theta([300, 300, 1, 1, 1e-5, 1e-5, 1e-4, 1e-4])},
+    ),
+    "corrective_300": ("corrective", {"stiffness": 300.0}),
 }
+# The robot spring the corrective human's equivalent weights are derived against: the adaptive
+# controllers' initial 300 N/m per axis (u = K (x_d - x), no damping).
+DESIGN_ROBOT_GAIN = np.hstack([300.0 * np.eye(2), np.zeros((2, 2))])
 WEIGHTS = ("Q1_x", "Q1_y", "Q2_x", "Q2_y", "R1_x", "R1_y", "R2_x", "R2_y")
 TIMES = (0.0, 2.0, 4.5, 7.0, 12.0)  # s: start, engagement, P1' reached, release, end (case 2)
 
@@ -65,7 +87,8 @@ class EstimationRun:
 
 def _run(scenario, backend, robot_name, human_name, seed, control_dt) -> EstimationRun:
     robot = make_robot(robot_name, dt=control_dt, record_history=True)
-    human = make_human("lq_optimal", dt=control_dt, **HUMANS[human_name])
+    registered, kwargs = HUMANS[human_name]
+    human = make_human(registered, dt=control_dt, **kwargs)
     env = CoAssemblyEnv(backend=backend, scenario=scenario, control_dt=control_dt,
                         robot_action=robot.action_mode, human_action=human.action_mode)  # fmt: skip
     obs, _ = env.reset(seed=seed)
@@ -80,7 +103,21 @@ def _run(scenario, backend, robot_name, human_name, seed, control_dt) -> Estimat
     hist = robot.history
     label = scenario if isinstance(scenario, str) else scenario.name
     return EstimationRun(label, backend, robot_name, human_name, hist["t"],
-                         hist["theta"] / human.theta, terminated)  # fmt: skip
+                         hist["theta"] / true_theta(human), terminated)  # fmt: skip
+
+
+def true_theta(human) -> np.ndarray:
+    """Remark 1's ``theta`` of a human with known weights: its own (LQ humans) or, for a
+    corrective arm, the equivalent weights of the module docstring."""
+    if hasattr(human, "theta"):
+        return np.asarray(human.theta, dtype=float)
+    out = equivalent_cost(human, DESIGN_ROBOT_GAIN, None)
+    if not out.exact:
+        raise ValueError(
+            f"human: {type(human).__name__} has no exact equivalent weights against the design "
+            f"robot (gain error {out.gain_error:.3g}); no truth to score an estimate against"
+        )
+    return out.cost.to_theta()
 
 
 def estimation_runs(
@@ -127,7 +164,7 @@ def plot_estimation(runs: list[EstimationRun], scenario: str, path: Path) -> Pat
     mine = [r for r in runs if r.scenario == scenario]
     panels = sorted({(r.backend, r.robot) for r in mine})
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
-    styles = dict(zip(HUMANS, ("-", "--"), strict=False))
+    styles = dict(zip(HUMANS, ("-", "--", "-."), strict=False))
     for ax, (backend, robot) in zip(axes[0], panels, strict=True):
         for run in (r for r in mine if (r.backend, r.robot) == (backend, robot)):
             for i, color in zip((0, 2, 4, 6), ("C0", "C1", "C2", "C3"), strict=True):

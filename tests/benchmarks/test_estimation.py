@@ -1,10 +1,17 @@
-"""Estimation accuracy: the adaptive controller's cost estimate against the LQ human's truth."""
+"""Estimation accuracy: the adaptive controller's cost estimate against the human's truth."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from hri_games.benchmarks.estimation import estimation_runs, estimation_table, plot_estimation
+from hri_games.agents.humans import CorrectiveHuman
+from hri_games.benchmarks.estimation import (
+    estimation_runs,
+    estimation_table,
+    plot_estimation,
+    true_theta,
+)
 from hri_games.scenarios import CASE2
 
 SHORT = CASE2.with_changes(name="case2_short", duration=2.5)
@@ -19,8 +26,20 @@ def test_ratios_start_at_the_initial_guess_over_the_truth(tmp_path):
     shifted = np.array([100 / 300, 100 / 300, 1, 1, 1, 1, 3e-4 / 1e-4, 3e-4 / 1e-4])
     np.testing.assert_allclose(by_human["lq_shifted"].ratio[0], shifted, rtol=1e-3)
     assert np.all(np.isfinite(by_human["lq_shifted"].worst_log_error))
+    # The corrective arm's truth: the closed form of inverse LQR against the robot's initial
+    # 300 N/m spring (M 3 g, C 10, arm 300 N/m and 6 N s/m, R1 1e-5, R2 3e-4 fixed).
+    q1 = 3e-4 * (300.0**2 + 2 * 300.0 * 300.0) - 1e-5 * 300.0**2
+    q2 = 3e-4 * (6.0**2 + 2 * 10.0 * 6.0 - 2 * 3e-3 * 300.0)
+    expected = np.array([100 / q1, 100 / q1, 1 / q2, 1 / q2, 1, 1, 1, 1])
+    np.testing.assert_allclose(by_human["corrective_300"].ratio[0], expected, rtol=1e-3)
     table = estimation_table(runs, times=(0.0, 2.0))
-    assert table.count("\n") == 2 + 2 * 2  # header, rule, two times per run
+    assert table.count("\n") == 2 + 3 * 2  # header, rule, two times per run
     assert "| case2_short | point | stabilised | lq_shifted | 0.00 | 0.333 |" in table
     path = plot_estimation(runs, "case2_short", tmp_path / "est.png")
     assert path.stat().st_size > 1000
+
+
+def test_a_human_without_exact_equivalent_weights_has_no_truth():
+    assert true_theta(CorrectiveHuman()).shape == (8,)
+    with pytest.raises(ValueError, match="human"):  # the compliant Y axis: not exact
+        true_theta(CorrectiveHuman(engaged_axes=(True, False)))
