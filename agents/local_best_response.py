@@ -5,13 +5,30 @@ played episodes are fitted by least squares as an affine law of the error state 
 :func:`hri_games.games.coassembly_game`, ``e = [x - x_h; x']`` (``x_h``: the human's intent, the
 target of the coordination cost (5); equal to ``x_d`` outside an intervention)::
 
-    u_k ~ -K1 e_k + G1 r_k + c1,   f_k ~ -K2 e_k + G2 r_k + c2
+    u_k ~ -K1 e_k + G1 r_k + c1,   f_k ~ -K2 e_k + G2 r_k + c2,   r = [x_d - x_h; x_h'; x_d']
 
 (``k``: control steps, forces averaged over the step), with the exogenous offset
-``r = x_d - x_h`` between the robot's path and the human's intent as a regressor of its own: a
+``x_d - x_h`` between the robot's path and the human's intent as a regressor of its own: a
 robot spring ``K (x_d - x) = -K e + K r`` is then fitted as the feedback gain ``K`` it is, not
 confounded with the human's pull (without it, the fit of case 2 mistakes the two agents' balance
-``u + f ~ 0`` for gains). ``(K1, K2)`` is the pair's local linearisation; the feedforward parts
+``u + f ~ 0`` for gains). The intent's and the path's velocities are exogenous too: the
+corrective arm's damping acts on ``x_h' - x'`` (``D x_h'`` is a feedforward, ``-D x'`` the
+feedback on ``e``'s velocity block); without them the moving intent's pull is attributed to
+the state. ``x_h'`` is the human's observation (recorded by
+:func:`hri_games.agents.exploitability.play_pair`); step records without it use the forward
+difference of ``x_h`` over the step (an approximation).
+
+``coupling="per_axis"`` (default) fits each axis's force on that axis's regressors only
+(diagonal gain blocks): the designer's game is decoupled per axis (diagonal ``M_d``, ``C_d`` and
+cost weights) and cross-axis gains are identified only when the episodes move the axes
+independently. One straight intervention (case 2: the intent runs along a line, so ``e_x`` and
+``e_y`` stay proportional) does not: the full fit (``coupling="full"``) then returns gains of
+hundreds of N/m from one axis's error to the other's force with ``R^2 ~ 1`` (a collinear
+regressor split arbitrarily), and the fitted loop is not stable (``unstable_fit``, the
+corrective pairs' failure before this fit). For a pair whose laws do couple the axes use
+``"full"`` with episodes that excite each axis.
+
+``(K1, K2)`` is the pair's local linearisation; the feedforward parts
 are exogenous and do not change when one agent deviates. On the exact sampled game at the
 control period (:func:`hri_games.games.discretize_lq_game`, the designer's model ``M_d = 3 g``,
 ``C_d = 10 N s/m`` and the human's weights) the deviator's exploitability is its cost under
@@ -45,6 +62,7 @@ from hri_games.model import ImpedanceModel
 __all__ = ["LocalFit", "fit_local_pair", "local_exploitability"]
 
 AT = ("start", "visited")
+COUPLINGS = ("per_axis", "full")
 
 
 @dataclass(frozen=True)
@@ -62,37 +80,62 @@ class LocalFit:
 
 def episode_arrays(reset_info: dict, infos: list[dict]) -> tuple[np.ndarray, ...]:
     """``(e, u, f, r)`` of one episode from the env's infos: the error at each step's start,
-    the robot's and human's forces averaged over the step (N), and the offset ``x_d - x_h``
-    at the step's start, each ``(steps, .)``."""
+    the robot's and human's forces averaged over the step (N), and the exogenous
+    ``r = [x_d - x_h; x_h'; x_d']`` at the step's start (module docstring), each
+    ``(steps, .)``."""
     states = [reset_info, *infos[:-1]]
     e = np.array([np.r_[np.subtract(s["x"], s["x_h"]), s["x_dot"]] for s in states], float)
     u = np.array([s["u"] for s in infos], float)
     f = np.array([s["f"] for s in infos], float)
-    r = np.array([np.subtract(s["x_d"], s["x_h"]) for s in states], float)
-    return e, u, f, r
+    offset = np.array([np.subtract(s["x_d"], s["x_h"]) for s in states], float)
+    x_h = np.array([s["x_h"] for s in [reset_info, *infos]], float)
+    if all("x_h_dot" in s for s in states):
+        intent_velocity = np.array([s["x_h_dot"] for s in states], float)
+    else:
+        dt = float(infos[0]["t"]) - float(reset_info.get("t", 0.0)) if infos else 1.0
+        intent_velocity = np.diff(x_h, axis=0) / (dt if dt > 0 else 1.0)
+    path_velocity = np.array([s.get("x_d_dot", np.zeros_like(s["x"])) for s in states], float)
+    return e, u, f, np.hstack([offset, intent_velocity, path_velocity])
 
 
-def _fit(e: np.ndarray, r: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least squares ``y ~ -K e + G r + c`` (numpy lstsq, minimum norm where ``r`` is
-    constant): ``K`` and ``R^2`` (1 if ``y`` is constant and exactly fitted)."""
-    X = np.hstack([e, r, np.ones((len(e), 1))])
+def _lstsq(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-    resid = y - X @ coef
+    return coef, y - X @ coef
+
+
+def _fit(e: np.ndarray, r: np.ndarray, y: np.ndarray, coupling: str) -> tuple[np.ndarray, float]:
+    """Least squares ``y ~ -K e + G r + c`` (numpy lstsq, minimum norm where a regressor is
+    constant): ``K`` and ``R^2`` (1 if ``y`` is constant and exactly fitted). ``e = [p; v]``
+    and ``r`` (``k`` blocks of ``m`` columns) are per axis for ``coupling="per_axis"``."""
+    ones = np.ones((len(e), 1))
+    if coupling == "full":
+        coef, resid = _lstsq(np.hstack([e, r, ones]), y)
+        K = -coef[: e.shape[1]].T
+    else:
+        m = y.shape[1]
+        K, resid = np.zeros((m, 2 * m)), np.zeros_like(y)
+        for i in range(m):
+            X = np.column_stack([e[:, i], e[:, m + i], r[:, i::m], ones])
+            coef, resid[:, i] = _lstsq(X, y[:, i])
+            K[i, i], K[i, m + i] = -coef[0], -coef[1]
     total = float(np.sum((y - y.mean(axis=0)) ** 2))
     r2 = 1.0 - float(np.sum(resid**2)) / total if total > 0 else 1.0
-    return -coef[: e.shape[1]].T, r2
+    return K, r2
 
 
-def fit_local_pair(episodes: list[tuple[np.ndarray, ...]]) -> LocalFit:
-    """The fit of the module docstring over ``episodes`` of :func:`episode_arrays`."""
+def fit_local_pair(episodes: list[tuple[np.ndarray, ...]], coupling: str = "per_axis") -> LocalFit:
+    """The fit of the module docstring over ``episodes`` of :func:`episode_arrays`;
+    ``coupling``: ``"per_axis"`` (default) or ``"full"`` (module docstring)."""
     if not episodes:
         raise ValueError("fit_local_pair needs at least one episode, got none")
+    if coupling not in COUPLINGS:
+        raise ValueError(f"coupling must be one of {COUPLINGS}, got {coupling!r}")
     e = np.vstack([ep[0] for ep in episodes])
     u = np.vstack([ep[1] for ep in episodes])
     f = np.vstack([ep[2] for ep in episodes])
     r = np.vstack([ep[3] for ep in episodes])
-    K1, r2_robot = _fit(e, r, u)
-    K2, r2_human = _fit(e, r, f)
+    K1, r2_robot = _fit(e, r, u, coupling)
+    K2, r2_human = _fit(e, r, f, coupling)
     starts = np.array([ep[0][0] for ep in episodes])
     return LocalFit(
         K1=K1,
