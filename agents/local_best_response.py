@@ -91,9 +91,11 @@ def episode_arrays(reset_info: dict, infos: list[dict]) -> tuple[np.ndarray, ...
     x_h = np.array([s["x_h"] for s in [reset_info, *infos]], float)
     if all("x_h_dot" in s for s in states):
         intent_velocity = np.array([s["x_h_dot"] for s in states], float)
-    else:
-        dt = float(infos[0]["t"]) - float(reset_info.get("t", 0.0)) if infos else 1.0
-        intent_velocity = np.diff(x_h, axis=0) / (dt if dt > 0 else 1.0)
+    else:  # forward difference over each step (zero where the step's times are not recorded)
+        t = np.array([s.get("t", np.nan) for s in [reset_info, *infos]], float)
+        step = np.diff(t)[:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            intent_velocity = np.where(step > 0, np.diff(x_h, axis=0) / step, 0.0)
     path_velocity = np.array([s.get("x_d_dot", np.zeros_like(s["x"])) for s in states], float)
     return e, u, f, np.hstack([offset, intent_velocity, path_velocity])
 

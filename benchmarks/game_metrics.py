@@ -40,19 +40,26 @@ arm's 3-9 kg replace the 3 g the eigenvalue assumes.
 
 The tables aggregate them over seeds with bootstrap intervals like every metric; NaN (no
 number: a diverged episode, or the trained metric not requested) is left out and counted in no
-mean. The local metric uses the human's ``true_cost`` if it has one, else the paper's weights,
+mean. The local metric fits per-axis gains and uses an agent's exact gain where its held law is
+known (:func:`~hri_games.agents.exploitability.known_gain`: force-mode corrective humans, fixed
+impedance, LQ agents). It uses the human's ``true_cost`` if it has one, else the paper's weights,
 and the designer's model ``M_d = 3 g`` on every backend (an approximation on kuka).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from hri_games.agents.adaptive_law import AdaptiveConfig, fast_loop_jacobian
-from hri_games.agents.exploitability import BestResponseBudget, trained_exploitability
+from hri_games.agents.exploitability import (
+    BestResponseBudget,
+    known_gain,
+    trained_exploitability,
+)
 from hri_games.agents.local_best_response import (
     episode_arrays,
     fit_local_pair,
@@ -64,7 +71,7 @@ __all__ = ["fast_loop_at_peak", "game_metrics"]
 AGENTS = ("robot", "human")
 
 
-def _local(steps: list[dict], human, dt: float, diverged: bool) -> dict[str, Any]:
+def _local(steps: list[dict], robot, human, dt: float, diverged: bool) -> dict[str, Any]:
     nan = math.nan
     if diverged or len(steps) < 3:
         status = "diverged" if diverged else "too_short"
@@ -72,6 +79,10 @@ def _local(steps: list[dict], human, dt: float, diverged: bool) -> dict[str, Any
                 **{f"exploitability_local_{a}": nan for a in AGENTS}}  # fmt: skip
     # The first step's starting state is the reset's: start the fit at the second step.
     fit = fit_local_pair([episode_arrays(steps[0], steps[1:])])
+    # Known held laws enter with their exact gains (one episode does not identify feedback
+    # from feedforward in a quasi-static pull: hri_games.agents.exploitability.known_gain).
+    K1, K2 = known_gain(robot), known_gain(human)
+    fit = replace(fit, K1=fit.K1 if K1 is None else K1, K2=fit.K2 if K2 is None else K2)
     out = local_exploitability(fit, dt=dt, cost=getattr(human, "true_cost", None), at="visited")
     statuses = {status for status, _, _ in out.values()}
     return {
@@ -125,7 +136,7 @@ def fast_loop_at_peak(robot, human, played: dict) -> tuple[float, float, dict]:
 def game_metrics(cell, robot, human, played: dict, build_agents) -> dict[str, Any]:
     """The metrics of the module docstring for one cell's played episode."""
     diverged = played["status"] != "ok" or bool(played["terminated"])
-    record = _local(played["steps"], human, cell.control_dt, diverged)
+    record = _local(played["steps"], robot, human, cell.control_dt, diverged)
     margin, fast, _ = fast_loop_at_peak(robot, human, played)
     record["fast_loop_eigenvalue"], record["fast_loop_fast_eigenvalue"] = margin, fast
     if cell.exploitability is not None:
