@@ -30,16 +30,22 @@ of a cost is not identifiable (``c`` and ``2c`` give the same gain), nor is the 
 Feasibility: an exact solution exists iff the least-squares solution has zero residual with
 ``theta >= 0``. When it does not (for instance an axis the human leaves compliant, ``K_h = 0``,
 against a robot spring that it pays for through ``R1 > 0``: it would rather help), the result is
-the nearest in the gain: ``theta >= 0`` minimising ``||K*(theta) - K_h||_F`` (``K*``: the optimal
-gain of the derived cost, a forward Riccati solve; :func:`scipy.optimize.least_squares` on
-``ln theta`` from the bounded least-squares solution), flagged ``exact=False``, with the gain it
-does produce and the relative error.
+the nearest in the gain: ``theta >= 0`` minimising the sum of squares of ``K*(theta) - K_h``,
+each entry divided by the norm of its block of ``K_h`` (stiffness or damping; ``K*``: the
+optimal gain of the derived cost, a forward Riccati solve; :func:`scipy.optimize.least_squares`
+on ``ln theta`` from the bounded least-squares solution, ``ln theta`` within 30 of its start),
+flagged ``exact=False``, with the gain it does produce and the relative error.
 
 Measured (``python -m hri_games.agents.equivalent_cost``): the paper's arm (300 N/m, 6 N s/m)
 against the 300 N/m robot is exactly inverse-optimal in continuous time (closed form below), but
 not as a force held over 1 ms or 10 ms: there the unconstrained solution has ``Q1, Q2 < 0`` (even
 with ``R1 = 0`` and a free cross term ``e x'``); a held 6 N s/m is more velocity feedback than any
-(5) cost asks for at those rates (the sampled-damping limit is 10.7 N s/m at 1 ms).
+(5) cost asks for at those rates (the sampled-damping limit is 10.7 N s/m at 1 ms). The
+nearest then lies at the cheap-control limit (``Q / R2`` without bound: the weights returned are
+where the search stopped, ~1e9, and mean only "as cheap as possible"): its optimal gain at
+``K ~ 300 N/m`` has ``D ~ 2.1 N s/m`` at 1 ms and ``0.2-0.25 N s/m`` at 10 ms, the most velocity
+feedback a held LQ-optimal force uses there. Use ``dt=None`` for the impedance-mode arm, which
+the env renders continuously: there the weights are exact.
 
 Closed form, continuous time, one decoupled axis (``M``, ``C``: mass and damping of (1); robot
 ``u = -k1 p - d1 v``, human ``f = -K p - D v``): matching the entries of the Riccati equation
