@@ -54,12 +54,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import block_diag
 
 from hri_games import games
 from hri_games.cost import QuadraticCost
+from hri_games.games.continuous import _van_loan_doubling
 from hri_games.model import ImpedanceModel
 
-__all__ = ["LocalFit", "fit_local_pair", "local_exploitability"]
+__all__ = ["LocalFit", "fit_local_pair", "local_exploitability", "rendered_arm_game"]
 
 AT = ("start", "visited")
 COUPLINGS = ("per_axis", "full")
@@ -148,6 +150,33 @@ def fit_local_pair(episodes: list[tuple[np.ndarray, ...]], coupling: str = "per_
     )
 
 
+def rendered_arm_game(model: ImpedanceModel, cost: QuadraticCost, arm_gain, dt: float):
+    """The sampled game of a human whose arm ``f = -K_a e + f_c`` the env renders inside each
+    step (impedance actions), ``f_c`` the held correction it plays on top (a shift of the arm's
+    virtual point by ``f_c / K``), the robot's force ``u`` held.
+
+    Exact: the arm is folded into (2) before sampling, ``e' = (A - B K_a) e + B u + B f_c``, and
+    each player's cost (5) (coordination: the human's ``cost`` for both) is integrated over the
+    step by Van Loan on ``w = [e; u; f_c]`` with ``[e; u; f] = L w``,
+    ``L = [[I, 0, 0], [0, I, 0], [-K_a, 0, I]]``, so the arm's own force, its state-input cross
+    term included, is paid exactly. Player 2's input is the correction: its gain ``0`` is the arm
+    as played, and a best response is the best held correction, the deviations its impedance
+    action allows at a fixed stiffness."""
+    A, B = model.state_space()
+    n, m = B.shape
+    K_a = np.asarray(arm_gain, dtype=float)
+    if K_a.shape != (m, n):
+        raise ValueError(f"arm_gain must be ({m}, {n}), got shape {K_a.shape}")
+    F = np.zeros((n + 2 * m, n + 2 * m))
+    F[:n] = np.hstack([A - B @ K_a, B, B])
+    L = np.eye(n + 2 * m)
+    L[n + m :, :n] = -K_a
+    W = L.T @ block_diag(cost.Q1, cost.Q2, cost.R1, cost.R2) @ L
+    Phi, (S,) = _van_loan_doubling(F, [W], dt)
+    S = 0.5 * (S + S.T)
+    return games.DiscreteLQGame(Phi[:n, :n], Phi[:n, n : n + m], Phi[:n, n + m :], S, S, dt)
+
+
 def local_exploitability(
     fit: LocalFit,
     *,
@@ -155,18 +184,24 @@ def local_exploitability(
     cost: QuadraticCost | None = None,
     model: ImpedanceModel | None = None,
     at: str = "start",
+    arm_gain=None,
 ) -> dict[str, tuple[str, float, float]]:
     """Per agent ``(status, gain, cost)``: the deviator's LQ cost gain over ``Sigma`` of ``at``
     and its cost under the fitted pair (module docstring); NaN numbers unless status ``"ok"``.
 
     ``cost``: the human's weights (coordination: both agents' cost; default the paper's);
-    ``model``: the designer's impedance model (default ``M_d = 3e-3``, ``C_d = 10``)."""
+    ``model``: the designer's impedance model (default ``M_d = 3e-3``, ``C_d = 10``);
+    ``arm_gain``: a rendered human arm's known gain ``K_a`` (:func:`rendered_arm_game`; ``fit.K2``
+    is then the correction's gain, 0 for the arm as played), else None (held forces)."""
     if at not in AT:
         raise ValueError(f"at must be one of {AT}, got {at!r}")
     m = fit.K1.shape[0]
     cost = QuadraticCost.paper() if cost is None else cost
     model = ImpedanceModel.paper(m) if model is None else model
-    game = games.discretize_lq_game(games.coassembly_game(model, cost), dt)
+    if arm_gain is None:
+        game = games.discretize_lq_game(games.coassembly_game(model, cost), dt)
+    else:
+        game = rendered_arm_game(model, cost, arm_gain, dt)
     sigma = fit.sigma_start if at == "start" else fit.sigma_visited
     nan = math.nan
     if games.spectral_radius(game.closed_loop(fit.K1, fit.K2)) >= 1.0:
