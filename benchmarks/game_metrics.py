@@ -43,8 +43,9 @@ number: a diverged episode, or the trained metric not requested) is left out and
 mean. The local metric fits per-axis gains and uses an agent's exact gain where its held law is
 known (:func:`~hri_games.agents.exploitability.known_gain`: force-mode corrective humans, fixed
 impedance, LQ agents; an impedance-mode corrective arm as part of the plant,
-:func:`~hri_games.agents.local_best_response.rendered_arm_game`). It uses the human's ``true_cost`` if it has one, else the paper's weights,
-and the designer's model ``M_d = 3 g`` on every backend (an approximation on kuka).
+:func:`~hri_games.agents.local_best_response.rendered_arm_game`). It uses the human's
+``true_cost`` if it has one, else the paper's weights, and the designer's model ``M_d = 3 g`` on
+every backend (an approximation on kuka).
 """
 
 from __future__ import annotations
