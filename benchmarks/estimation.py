@@ -21,6 +21,9 @@ spring in continuous time (the arm and the robot's stiffness are both rendered i
 step, and (31) is a continuous-time estimate), exact there: ``Q1 = 80.1``, ``Q2 = 0.0463`` with
 ``R1 = 1e-5``, ``R2 = 3e-4`` fixed at the initial estimates (a cost's scale and its ``R1`` / state
 split are not identifiable from a gain, so for this human only ``Q1`` and ``Q2`` are informative).
+Measured (case 2, seed 0, 1 ms): neither law moves ``Q1_hat`` or ``Q2_hat`` from the initial
+guess under this human (ratios 1.25 and 21.6 throughout, on both backends); only ``R1_hat`` and
+``R2_hat`` move (stabilised law: ``R1`` x 4 by the end; literal law on kuka: ``R1_hat < 0``).
 The per-axis ``corrective_x`` is left out: its compliant Y axis has zero equivalent weights (no
 finite ratio), and no exact ones since the robot's force costs it ``R1 > 0`` there.
 """
