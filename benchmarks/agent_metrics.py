@@ -15,7 +15,10 @@ metric                             unit   definition
 =================================  =====  =======================================================
 
 NaN where it does not apply: estimation needs a robot with ``estimated_cost`` (a
-:class:`~hri_games.cost.QuadraticCost` or a ``(4m,)`` vector) and a human with ``theta``.
+:class:`~hri_games.cost.QuadraticCost` or a ``(4m,)`` vector) and a human with ``theta``, or a
+corrective arm with exact equivalent weights (:func:`hri_games.benchmarks.estimation.true_theta`:
+continuous-time inverse LQR against the 300 N/m design spring; none for an arm with integral
+action or a compliant axis).
 Exploitability needs linear policies on ``e = [x - x_d; x']``: a robot with ``gain`` (``u = -K1
 e``) or a fixed ``stiffness`` (``K1 = [diag K, diag D]`` with its ``damping``, if any) and a
 human with ``gain`` (``f = -K2 e``). Only :class:`~hri_games.agents.impedance.FixedImpedance`
@@ -34,6 +37,7 @@ from __future__ import annotations
 import numpy as np
 
 from hri_games import games
+from hri_games.agents.humans import CorrectiveHuman
 from hri_games.cost import QuadraticCost
 from hri_games.model import ImpedanceModel
 
@@ -96,11 +100,24 @@ def exploitability(robot, human, dt: float, m: int) -> tuple[float, float]:
         return nan
 
 
+def _true_theta(human):
+    """The human's ``theta``, or a corrective arm's exact equivalent weights (None without)."""
+    truth = getattr(human, "theta", None)
+    if truth is not None or not isinstance(human, CorrectiveHuman):
+        return truth
+    from hri_games.benchmarks.estimation import true_theta  # imports the env: only when needed
+
+    try:
+        return true_theta(human)
+    except ValueError:  # integral action, a compliant axis, or not two axes: no exact truth
+        return None
+
+
 def agent_metrics(robot, human, dt: float, m: int) -> dict[str, float]:
     """The metrics of the module docstring for one episode's agents (at its end)."""
     nan = float("nan")
     out = {"cost_estimation_error": nan, "cost_estimation_max_rel_error": nan}
-    estimate, truth = getattr(robot, "estimated_cost", None), getattr(human, "theta", None)
+    estimate, truth = getattr(robot, "estimated_cost", None), _true_theta(human)
     if estimate is not None and truth is not None:
         try:
             err = estimation_error(estimate, truth)

@@ -250,3 +250,15 @@ def test_series_round_trip(tmp_path):
     back = TimeSeries.load(tmp_path / "s.npz")
     for key, value in ts.to_dict().items():
         np.testing.assert_array_equal(getattr(back, key), value)
+
+
+def test_estimation_error_against_a_corrective_arms_equivalent_weights():
+    # A fresh adaptive robot holds the paper's initial weights; the arm's truth is the closed
+    # form of inverse LQR against the 300 N/m spring: Q1 = 80.1, Q2 = 0.04626 (R1, R2 fixed at
+    # 1e-5, 3e-4), so the worst relative error is Q2's, (1 - q2) / q2.
+    q2 = 3e-4 * (6.0**2 + 2 * 10.0 * 6.0 - 2 * 3e-3 * 300.0)
+    robot, arm = make_robot("adaptive_robust", dt=DT), make_human("corrective", dt=DT)
+    out = agent_metrics(robot, arm, DT, 2)
+    assert out["cost_estimation_max_rel_error"] == pytest.approx((1 - q2) / q2, rel=1e-6)
+    with_integral = make_human("corrective", dt=DT, integral_gain=100.0)
+    assert math.isnan(agent_metrics(robot, with_integral, DT, 2)["cost_estimation_error"])
