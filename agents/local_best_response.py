@@ -150,10 +150,16 @@ def fit_local_pair(episodes: list[tuple[np.ndarray, ...]], coupling: str = "per_
     )
 
 
-def rendered_arm_game(model: ImpedanceModel, cost: QuadraticCost, arm_gain, dt: float):
+def rendered_arm_game(
+    model: ImpedanceModel, cost: QuadraticCost, arm_gain, dt: float, robot_spring=None
+):
     """The sampled game of a human whose arm ``f = -K_a e + f_c`` the env renders inside each
     step (impedance actions), ``f_c`` the held correction it plays on top (a shift of the arm's
-    virtual point by ``f_c / K``), the robot's force ``u`` held.
+    virtual point by ``f_c / K``), the robot's force ``u`` held. ``robot_spring``: a robot
+    spring ``u = -K_r e + u_c`` the env renders too (stiffness actions), folded in the same way
+    (``arm_gain`` may then be None: a held human force), its held correction ``u_c`` player 1's
+    input; a stiffness-mode robot cannot play such a correction, so its best response is a bound
+    for the force-mode robot with the same spring.
 
     Exact: the arm is folded into (2) before sampling, ``e' = (A - B K_a) e + B u + B f_c``, and
     each player's cost (5) (coordination: the human's ``cost`` for both) is integrated over the
@@ -164,12 +170,16 @@ def rendered_arm_game(model: ImpedanceModel, cost: QuadraticCost, arm_gain, dt: 
     action allows at a fixed stiffness."""
     A, B = model.state_space()
     n, m = B.shape
-    K_a = np.asarray(arm_gain, dtype=float)
-    if K_a.shape != (m, n):
-        raise ValueError(f"arm_gain must be ({m}, {n}), got shape {K_a.shape}")
+    gains = {}
+    for name, value in (("arm_gain", arm_gain), ("robot_spring", robot_spring)):
+        gains[name] = np.zeros((m, n)) if value is None else np.asarray(value, dtype=float)
+        if gains[name].shape != (m, n):
+            raise ValueError(f"{name} must be ({m}, {n}), got shape {gains[name].shape}")
+    K_a, K_r = gains["arm_gain"], gains["robot_spring"]
     F = np.zeros((n + 2 * m, n + 2 * m))
-    F[:n] = np.hstack([A - B @ K_a, B, B])
+    F[:n] = np.hstack([A - B @ K_a - B @ K_r, B, B])
     L = np.eye(n + 2 * m)
+    L[n : n + m, :n] = -K_r
     L[n + m :, :n] = -K_a
     W = L.T @ block_diag(cost.Q1, cost.Q2, cost.R1, cost.R2) @ L
     Phi, (S,) = _van_loan_doubling(F, [W], dt)
@@ -185,6 +195,7 @@ def local_exploitability(
     model: ImpedanceModel | None = None,
     at: str = "start",
     arm_gain=None,
+    robot_spring=None,
 ) -> dict[str, tuple[str, float, float]]:
     """Per agent ``(status, gain, cost)``: the deviator's LQ cost gain over ``Sigma`` of ``at``
     and its cost under the fitted pair (module docstring); NaN numbers unless status ``"ok"``.
@@ -192,16 +203,17 @@ def local_exploitability(
     ``cost``: the human's weights (coordination: both agents' cost; default the paper's);
     ``model``: the designer's impedance model (default ``M_d = 3e-3``, ``C_d = 10``);
     ``arm_gain``: a rendered human arm's known gain ``K_a`` (:func:`rendered_arm_game`; ``fit.K2``
-    is then the correction's gain, 0 for the arm as played), else None (held forces)."""
+    is then the correction's gain, 0 for the arm as played), else None (held forces);
+    ``robot_spring``: the same for a rendered robot spring (``fit.K1`` its correction's gain)."""
     if at not in AT:
         raise ValueError(f"at must be one of {AT}, got {at!r}")
     m = fit.K1.shape[0]
     cost = QuadraticCost.paper() if cost is None else cost
     model = ImpedanceModel.paper(m) if model is None else model
-    if arm_gain is None:
+    if arm_gain is None and robot_spring is None:
         game = games.discretize_lq_game(games.coassembly_game(model, cost), dt)
     else:
-        game = rendered_arm_game(model, cost, arm_gain, dt)
+        game = rendered_arm_game(model, cost, arm_gain, dt, robot_spring=robot_spring)
     sigma = fit.sigma_start if at == "start" else fit.sigma_visited
     nan = math.nan
     if games.spectral_radius(game.closed_loop(fit.K1, fit.K2)) >= 1.0:

@@ -42,7 +42,8 @@ The tables aggregate them over seeds with bootstrap intervals like every metric;
 number: a diverged episode, or the trained metric not requested) is left out and counted in no
 mean. The local metric fits per-axis gains and uses an agent's exact gain where its held law is
 known (:func:`~hri_games.agents.exploitability.known_gain`: force-mode corrective humans, fixed
-impedance, LQ agents; an impedance-mode corrective arm as part of the plant,
+impedance, LQ agents; an impedance-mode corrective arm or a stiffness-mode fixed spring as
+part of the plant,
 :func:`~hri_games.agents.local_best_response.rendered_arm_game`). It uses the human's
 ``true_cost`` if it has one, else the paper's weights, and the designer's model ``M_d = 3 g`` on
 every backend (an approximation on kuka).
@@ -61,6 +62,7 @@ from hri_games.agents.exploitability import (
     BestResponseBudget,
     known_gain,
     rendered_arm,
+    rendered_spring,
     trained_exploitability,
 )
 from hri_games.agents.local_best_response import (
@@ -85,10 +87,12 @@ def _local(steps: list[dict], robot, human, dt: float, diverged: bool) -> dict[s
     # Known held laws enter with their exact gains (one episode does not identify feedback
     # from feedforward in a quasi-static pull: hri_games.agents.exploitability.known_gain).
     K1, K2, arm = known_gain(robot), known_gain(human), rendered_arm(human)
+    spring = rendered_spring(robot)
     K2 = np.zeros_like(arm) if arm is not None else K2  # a rendered arm: the plant's, no correction
+    K1 = np.zeros_like(spring) if spring is not None else K1
     fit = replace(fit, K1=fit.K1 if K1 is None else K1, K2=fit.K2 if K2 is None else K2)
     out = local_exploitability(fit, dt=dt, cost=getattr(human, "true_cost", None), at="visited",
-                               arm_gain=arm)  # fmt: skip
+                               arm_gain=arm, robot_spring=spring)  # fmt: skip
     statuses = {status for status, _, _ in out.values()}
     return {
         "exploitability_local_status": "ok" if statuses == {"ok"} else "/".join(sorted(statuses)),
