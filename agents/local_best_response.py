@@ -24,9 +24,13 @@ cost weights) and cross-axis gains are identified only when the episodes move th
 independently. One straight intervention (case 2: the intent runs along a line, so ``e_x`` and
 ``e_y`` stay proportional) does not: the full fit (``coupling="full"``) then returns gains of
 hundreds of N/m from one axis's error to the other's force with ``R^2 ~ 1`` (a collinear
-regressor split arbitrarily), and the fitted loop is not stable (``unstable_fit``, the
-corrective pairs' failure before this fit). For a pair whose laws do couple the axes use
-``"full"`` with episodes that excite each axis.
+regressor split arbitrarily), and the fitted loop is not stable (``unstable_fit``, one cause
+of the corrective pairs' failure). For a pair whose laws do couple the axes use ``"full"`` with
+episodes that excite each axis. Within an axis, a quasi-static pull keeps ``e`` proportional to
+``x_d - x_h`` too, and a corrective human's law switches with engagement; there the fit alone
+cannot identify the gains, so :func:`hri_games.agents.exploitability.local_lq_exploitability`
+uses the exact gains of agents whose laws are known, and folds laws the env renders inside the
+step (an impedance-mode arm, a stiffness-mode spring) into the plant (:func:`rendered_arm_game`).
 
 ``(K1, K2)`` is the pair's local linearisation; the feedforward parts
 are exogenous and do not change when one agent deviates. On the exact sampled game at the
