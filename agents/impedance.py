@@ -66,6 +66,12 @@ class _ImpedanceRobot(Agent):
                 "stiffness action space has no damping channel; use action_mode='force'"
             )
 
+    def _check_stiffness(self, value, name: str, low: float = 0.0) -> np.ndarray:
+        """A per-axis stiffness (N/m) >= ``low``: at most the stiffness action's top in stiffness
+        mode (the action cannot ask for more), unbounded as a force-mode spring."""
+        high = STIFFNESS_RANGE[1] if self.action_mode == "stiffness" else np.inf
+        return per_axis(value, name, self.m, low=low, high=high)
+
     def _action(self, obs: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
         if self.action_mode == "stiffness":
             return np.broadcast_to(stiffness_to_action(stiffness), (obs.shape[0], self.m))
@@ -99,8 +105,7 @@ class FixedImpedance(_ImpedanceRobot):
         m: int = 2,
     ) -> None:
         super().__init__(action_mode=action_mode, damping=damping, dt=dt, m=m)
-        high = STIFFNESS_RANGE[1] if self.action_mode == "stiffness" else np.inf
-        self._stiffness = per_axis(stiffness, "stiffness", m, low=STIFFNESS_RANGE[0], high=high)
+        self._stiffness = self._check_stiffness(stiffness, "stiffness", low=STIFFNESS_RANGE[0])
 
     @property
     def stiffness(self) -> np.ndarray:
@@ -161,11 +166,8 @@ class HandGuiding(_ImpedanceRobot):
         m: int = 2,
     ) -> None:
         super().__init__(action_mode=action_mode, damping=damping, dt=dt, m=m)
-        high = STIFFNESS_RANGE[1] if self.action_mode == "stiffness" else np.inf
-        self.nominal_stiffness = per_axis(stiffness, "stiffness", m, high=high)
-        self.compliant_stiffness = per_axis(
-            compliant_stiffness, "compliant_stiffness", m, high=high
-        )
+        self.nominal_stiffness = self._check_stiffness(stiffness, "stiffness")
+        self.compliant_stiffness = self._check_stiffness(compliant_stiffness, "compliant_stiffness")
         if np.any(self.compliant_stiffness > self.nominal_stiffness):
             raise ValueError(
                 f"compliant_stiffness {self.compliant_stiffness} must not exceed stiffness "

@@ -24,7 +24,10 @@ from hri_games.benchmarks.cli import main
 from hri_games.interface import stiffness_to_action
 from hri_games.scenarios import get_scenario
 
-pytestmark = pytest.mark.filterwarnings("ignore:.*infinity")
+pytestmark = [
+    pytest.mark.filterwarnings("ignore:.*infinity"),
+    pytest.mark.usefixtures("one_torch_thread"),
+]
 
 HELD_OUT_SEED = 7 * EVAL_SEED_OFFSET  # disjoint from every training (0..) and evaluation seed
 TINY = {
@@ -32,14 +35,6 @@ TINY = {
     "sac": {"learning_starts": 64, "batch_size": 32},
     "td3": {"learning_starts": 64, "batch_size": 32},
 }
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 def _tiny(algo: str, seed: int, **kwargs):

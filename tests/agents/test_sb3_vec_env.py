@@ -21,6 +21,8 @@ from hri_games.agents.sb3_vec_env import SB3VectorEnv
 from hri_games.agents.training import make_training_env
 from hri_games.scenarios import CASE2
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 SHORT = CASE2.with_changes(
     name="short",
     move_durations=(0.3, 0.3),
@@ -33,14 +35,6 @@ SHORT = CASE2.with_changes(
 )
 KW = dict(scenario=SHORT, randomize=True, force_noise_std=0.5)
 LOG_STIFFNESS = {"name": "log_stiffness", "low": 10.0, "high": 3000.0}
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 def ppo(env):
