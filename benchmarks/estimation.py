@@ -51,7 +51,7 @@ __all__ = [
 
 LAWS = {"adaptive_optimal": "literal", "adaptive_robust": "stabilised"}
 # name -> (registered human, its kwargs)
-HUMANS = {
+HUMANS: dict[str, tuple[str, dict[str, object]]] = {
     "lq_paper": ("lq_optimal", {}),
     # Remark 1's theta = [diag Q1, diag Q2, diag R1, diag R2]: Q1 x 3 and R2 / 3 of the paper's.
     "lq_shifted": (
