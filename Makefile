@@ -19,7 +19,9 @@ PIP_INSTALL := $(BIN)/python -m pip install --quiet --disable-pip-version-check 
 RLLIB_VENV ?= .venv-rllib
 RLLIB_BIN := $(RLLIB_VENV)/bin
 RLLIB_PIP := $(RLLIB_BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt
-TEST_ENV := HRI_GAMES_TEST_INSTALLED=1 MPLBACKEND=Agg OPENBLAS_NUM_THREADS=1
+# NUMBA_BOUNDSCHECK=1: the tests run the compiled loops with index checks (an out-of-bounds
+# access raises IndexError instead of reading memory); the arithmetic is the same.
+TEST_ENV := HRI_GAMES_TEST_INSTALLED=1 MPLBACKEND=Agg OPENBLAS_NUM_THREADS=1 NUMBA_BOUNDSCHECK=1
 
 .PHONY: bench test install install-rllib dev lint perf clean
 

@@ -103,8 +103,8 @@ class References:
         grid = grids[0]
         if grid is None or (len(grids) > 1 and grid.users != self.N):  # not all on one grid
             return self._live(k, n, rows)
-        if len(grids) == 1:
-            return self._slice(grid, int(k[0]), n)
+        if len(grids) == 1:  # a finished env (vector env, about to be reset) reads the last
+            return self._slice(grid, min(int(k[0]), grid.length - 1 - n), n)
         if k.min() == k.max():  # all envs in lockstep: one slice, repeated
             # Finished envs (vector env, about to be reset: their step is discarded) read the
             # last samples. Repeated, not broadcast: stride-0 operands slow numpy down.

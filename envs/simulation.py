@@ -61,7 +61,9 @@ __all__ = ["AGENTS", "COST_TERM_KEYS", "TERMS", "Simulation", "StepResult"]
 AGENTS = ("robot", "human")
 TERMS = ("tracking", "velocity", "robot_effort", "human_effort")
 COST_TERM_KEYS = tuple(f"cost_{term}" for term in TERMS)  # info keys of the integrated terms
-_OK, _WORKSPACE, _FORCE = SAFETY_OK, SAFETY_WORKSPACE, SAFETY_FORCE  # compile-time constants
+_HUMAN, _ROBOT = 0, 1  # the agent axis of the integration's arrays
+# The codes (ok, workspace, force) the integration writes (an argument: see _command).
+_SAFETY_CODES = (SAFETY_OK, SAFETY_WORKSPACE, SAFETY_FORCE)
 
 
 class StepResult(NamedTuple):
@@ -69,12 +71,13 @@ class StepResult(NamedTuple):
     first, and none is written after the step returns.
 
     Attributes:
-        state: ``(N, size)`` float64 global state rows after the step (spaces.py layout).
+        state: ``(N, size)`` float64 global state rows after the step
+            (:mod:`hri_games.envs.spaces`).
         reward, cost: per agent ``(N,)``; ``reward = -(cost + penalty)``, the termination
             penalty counted only on a safety stop.
         terms: per agent ``(N, 4)``, the integrated cost terms in :data:`TERMS` order.
         terminated, truncated: ``(N,)`` bool.
-        safety: ``(N,)`` int64 codes (:data:`SAFETY`; the workspace first).
+        safety: ``(N,)`` int64 codes (:data:`~hri_games.interface.SAFETY`; the workspace first).
         u_mean, f_mean: ``(N, m)`` robot and human forces averaged over the physics steps.
     """
 
@@ -106,7 +109,7 @@ def _put(out, i, column, field):
 @njit(cache=True, inline="always")
 def _write_state(out, i, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f, last_u,
                  K, K_h, point, drift, t, remaining):  # fmt: skip
-    """Row ``i`` of the global state ``out``, in the order of hri_games/envs/spaces.py."""
+    """Row ``i`` of the global state ``out``, in the order of :mod:`hri_games.envs.spaces`."""
     column = _put(out, i, 0, x)
     column = _put(out, i, column, v)
     column = _put(out, i, column, x_d)
@@ -124,7 +127,7 @@ def _write_state(out, i, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, 
     out[i, column], out[i, column + 1] = t[i], remaining[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _state_rows(out, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f, last_u, K,
                 K_h, point, drift, t, remaining):  # fmt: skip
     """Every row of ``out`` by :func:`_write_state`."""
@@ -133,17 +136,19 @@ def _state_rows(out, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last
                      last_u, K, K_h, point, drift, t, remaining)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _integrate(
-    x, v, trace_x, trace_v, u, f, x_h, x_d, weights, general, low, high, force_limit, penalty, out
-):
+    x, v, trace_x, trace_v, u, f, x_h, x_d, weights, general, low, high, force_limit, penalty,
+    codes, out,
+):  # fmt: skip
     """Costs, mean forces and safety of one control step, per env ``i`` (module docstring).
 
     ``x, v``: ``(N, m)`` states the step started from; ``trace_*``, ``u``, ``f``: the backend's
     ``(n, N, m)`` trace; ``x_h``, ``x_d``: ``(n + 1, N, m)`` window; ``weights``: ``(2, 4, m, m)``
     (human, robot); ``general``: the robot's tracking term is on ``x - x_d`` (general sum), else
     the robot bears the human's cost (coordination); ``penalty`` ``(2, N)``: charged on a safety
-    stop. ``out`` is ``(reward, cost, terms, u_mean, f_mean, safety)``: ``(2, N)``, ``(2, N)``,
+    stop; ``codes``: the safety codes (ok, workspace, force). ``out`` is ``(reward, cost, terms,
+    u_mean, f_mean, safety)``: ``(2, N)``, ``(2, N)``,
     ``(2, N, 4)``, ``(N, m)``, ``(N, m)``, ``(N,)``, written in place; agent 0 is the human.
 
     The samples of each term (``x - x_h``, ``x'``, ``u``, ``f`` and ``x - x_d``) are summed over
@@ -176,8 +181,9 @@ def _integrate(
             lowest[e] = min(lowest[e], px[j, e])  # the limits hold at every sample
             highest[e] = max(highest[e], px[j, e])
             strongest[e] = max(strongest[e], abs(ff[j, e]))
-    cross = np.zeros((5, N, m, m))  # per env: off-diagonal sums of v v', for full weights
-    if _off_diagonal(weights):
+    full = _off_diagonal(weights)  # per env: off-diagonal sums of v v', for full weights only
+    cross = np.zeros((5, N if full else 0, m, m))
+    if full:
         for j in range(n):
             for i in range(N):
                 for a in range(m):
@@ -194,25 +200,28 @@ def _integrate(
             u_mean[i, a], f_mean[i, a] = sums[0, e] / n, sums[1, e] / n
             outside = outside or lowest[e] < low[i, a] or highest[e] > high[i, a]
             forced = forced or strongest[e] > force_limit[i]
-        safety[i] = _WORKSPACE if outside else (_FORCE if forced else _OK)
-        for agent in range(2 if general else 1):  # human: e = x - x_h; robot: e = x - x_d
+        safety[i] = codes[1] if outside else (codes[2] if forced else codes[0])
+        for agent in range(2 if general else 1):  # _HUMAN: e = x - x_h; _ROBOT: e = x - x_d
             total = 0.0
             for t in range(4):
-                source = 4 if (agent == 1 and t == 0) else t
+                source = 4 if (agent == _ROBOT and t == 0) else t
                 term = 0.0
                 for a in range(m):
                     for b in range(m):
-                        value = squares[source, i * m + a] if a == b else cross[source, i, a, b]
-                        term += weights[agent, t, a, b] * value
+                        if a == b:
+                            term += weights[agent, t, a, b] * squares[source, i * m + a]
+                        elif full:
+                            term += weights[agent, t, a, b] * cross[source, i, a, b]
                 terms[agent, i, t] = term
                 total += term
             cost[agent, i] = total
-        if not general:
+        if not general:  # coordination: the robot bears the human's cost
             for t in range(4):
-                terms[1, i, t] = terms[0, i, t]
-            cost[1, i] = cost[0, i]
+                terms[_ROBOT, i, t] = terms[_HUMAN, i, t]
+            cost[_ROBOT, i] = cost[_HUMAN, i]
+        stopped = safety[i] != codes[0]
         for agent in range(2):  # a safety stop costs the agent its penalty on top
-            reward[agent, i] = -(cost[agent, i] + (penalty[agent, i] if safety[i] else 0.0))
+            reward[agent, i] = -(cost[agent, i] + (penalty[agent, i] if stopped else 0.0))
 
 
 @njit(cache=True, inline="always")
@@ -234,14 +243,17 @@ def _samples(j, i, a, x, v, trace_x, trace_v, u, f, x_h, x_d):
     return (xj - x_h[j, i, a], vj, u[j, i, a], f[j, i, a], xj - x_d[j, i, a])
 
 
-@njit(cache=True)
-def _command(actions, scale, offset, log_stiffness, robot_force, human_force, x, out):
+@njit(cache=True, error_model="numpy")
+def _command(actions, scale, offset, log_stiffness, robot_force, human_force, damping_time, x,
+             out):  # fmt: skip
     """Joint actions ``(N, width)`` -> the command fields ``out`` ``(6, N, m)`` (the order of
     :class:`PhysicsCommand`), clipped to [-1, 1] then scaled (hri_games/interface.py):
     ``physical = a scale + offset`` per column; columns are ``[robot | human]`` blocks of ``m``:
-    the robot's force or (log) stiffness, then the human's force, or arm offset and stiffness."""
+    the robot's force or (log) stiffness, then the human's force, or arm offset and stiffness;
+    the arm's damping is ``damping_time`` times its stiffness. (Constants enter as arguments:
+    numba's cache would keep the value of an imported global after it changed.)"""
     N, m = x.shape
-    values = np.empty(3)
+    values = np.empty(actions.shape[1] // m)
     for i in range(N):
         for a in range(m):
             for block in range(actions.shape[1] // m):
@@ -256,7 +268,7 @@ def _command(actions, scale, offset, log_stiffness, robot_force, human_force, x,
                 out[4, i, a] = out[5, i, a] = 0.0
             else:
                 out[2, i, a], out[3, i, a] = 0.0, x[i, a] + values[1]
-                out[4, i, a], out[5, i, a] = values[2], HUMAN_DAMPING_TIME * values[2]
+                out[4, i, a], out[5, i, a] = values[2], damping_time * values[2]
 
 
 def _action_scales(config: CoAssemblyConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -423,9 +435,13 @@ class Simulation:
         Rows not ``active`` (vector env: about to be reset) are simulated but draw no noise.
         """
         N, m = self.N, self.m
+        width = self.robot_dim + self.human_dim
+        if np.shape(actions) != (N, width):
+            raise ValueError(f"actions must have shape {(N, width)}, got {np.shape(actions)}")
         c = self._command_fields
-        _command(actions, self._scale, self._offset, self._log_stiffness, self._robot_force,
-                 self._human_force, self.x, c)  # fmt: skip
+        _command(np.ascontiguousarray(actions, dtype=np.float64), self._scale, self._offset,
+                 self._log_stiffness, self._robot_force, self._human_force, HUMAN_DAMPING_TIME,
+                 self.x, c)  # fmt: skip
         command = PhysicsCommand(*c)
         win = self.references.window(self.k)
         trace = self.backend.simulate(command, win.x_d[:-1])
@@ -436,7 +452,7 @@ class Simulation:
             win.x_h, win.x_d, trace.position, trace.velocity, trace.robot_force,
             trace.human_force))  # fmt: skip
         _integrate(self.x, self.v, pos, vel, u, f, x_h, x_d, self._weights, self._general, self.low,
-                   self.high, self.force_limit, self._penalty,
+                   self.high, self.force_limit, self._penalty, _SAFETY_CODES,
                    (reward, cost, terms, u_mean, f_mean, safety))  # fmt: skip
         measured = trace.sensed_force[-1]
         if self.noise.enabled:
@@ -466,7 +482,7 @@ class Simulation:
 
     def _write_state_rows(self, out, rows, win: Window, measured, last_f, last_u, impedance):
         """The global state rows ``out`` of the envs ``rows`` (a slice) after a step or a
-        reset (hri_games/envs/spaces.py layout): ``last_f``, ``last_u`` the last physics
+        reset (:mod:`hri_games.envs.spaces` layout): ``last_f``, ``last_u`` the last physics
         samples of the forces, ``impedance`` (robot stiffness, human stiffness, human point)."""
         dt, steps = self.config.control_dt, self.steps[rows]
         remaining = (self.horizon[rows] - steps) * dt

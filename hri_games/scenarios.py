@@ -124,6 +124,8 @@ class Scenario:
     def intent(self, t) -> tuple[np.ndarray, np.ndarray]:
         """``(x_h, x_h')``: the human's wanted position, ``x_d`` outside the intervention."""
         t = np.asarray(t, dtype=float)
+        if not np.all(np.isfinite(t)):
+            raise ValueError("t must be finite")
         _, _, x_h, v_h, _ = self._batch.evaluate(t.reshape(-1, 1))
         if t.ndim == 0:
             return x_h[0, 0], v_h[0, 0]

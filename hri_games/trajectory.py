@@ -37,12 +37,13 @@ def minimum_jerk(tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, ds, dds
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _evaluate(times, points, last, rows, t, velocity_last, pos, vel, acc):
     """The segment polynomials at times ``t`` ``(T, R)`` of knot rows ``rows``: positions
     ``pos`` ``(T, R, m)``, velocities ``vel`` (``(1, R, m)``, the last time only, if
-    ``velocity_last``) and accelerations ``acc`` (skipped if it has no rows); the arithmetic of
-    :func:`minimum_jerk` and the module docstring, time for time."""
+    ``velocity_last``) and accelerations ``acc`` (skipped if it has no rows). The profile is
+    :func:`minimum_jerk`'s, written out in the loop (a call per time would cost more than the
+    arithmetic); tests hold the two, and the textbook formula, equal."""
     T, R = t.shape
     m = points.shape[2]
     for k in range(R):
@@ -122,8 +123,15 @@ class PathBatch:
         ``pos`` is ``(T, N, m)``; ``vel`` is ``(T, N, m)``, or ``(1, N, m)`` at the last time only
         with ``velocity="last"``; ``acc`` is ``(T, N, m)`` if ``acceleration`` else None.
         """
-        rows = np.arange(len(self.times)) if rows is None else np.asarray(rows, dtype=np.intp)
+        N = len(self.times)
+        rows = np.arange(N) if rows is None else np.asarray(rows, dtype=np.intp)
         t = np.ascontiguousarray(t, dtype=float)
+        if rows.ndim != 1 or np.any((rows < 0) | (rows >= N)):
+            raise ValueError(f"rows must be indices in [0, {N}), got {rows}")
+        if t.ndim != 2 or t.shape[1] != len(rows):
+            raise ValueError(
+                f"t must have shape (T, {len(rows)}) (one column per row), got {t.shape}"
+            )
         T, R, m = t.shape[0], t.shape[1], self.points.shape[2]
         last_only = velocity == "last"
         pos, vel = np.empty((T, R, m)), np.empty((1 if last_only else T, R, m))

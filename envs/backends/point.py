@@ -14,7 +14,8 @@ force law of ``base.py`` at the start of each physics step.
 ``Ad`` and ``Bd`` are cached per env and recomputed only for the envs whose stiffness or damping
 changed. Diagonal ``M_d`` and ``C_d`` (the paper's) decouple the axes into 2x2 systems whose
 exponential has a closed form (:func:`diagonal_zoh`); a full ``M_d`` or ``C_d`` couples the axes
-and takes ``scipy.linalg.expm`` of the Van Loan block. The step is one loop compiled by numba:
+and takes ``scipy.linalg.expm`` of the Van Loan block. The step is one loop compiled by numba (with
+numpy's error model: a division by zero gives inf or NaN, as numpy would, not an exception):
 per physics step, per element, the forces of ``base.py``, then the exact map;
 :func:`_advance_axes` for the decoupled axes (every (env, axis) element a 2x2 system, a loop the
 compiler vectorises) and :func:`_advance_coupled` for the coupled ones.
@@ -39,7 +40,7 @@ __all__ = ["PointBackend", "diagonal_zoh"]
 _POLE_GAP = 1e-3
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _b1_series(s, k_over_m, h):
     """``int_0^h g`` for ``g'' = 2 s g' - (k/M) g``, ``g(0) = 0``, ``g'(0) = 1`` (Taylor, 24
     terms)."""
@@ -53,7 +54,7 @@ def _b1_series(s, k_over_m, h):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _zoh_2x2(mass, damping, stiffness, h):
     """Exact ZOH ``(a11, a12, a21, a22, b1, b2)`` of ``mass x'' + damping x' + stiffness x = r``.
 
@@ -95,7 +96,7 @@ def _zoh_2x2(mass, damping, stiffness, h):
     return a11, a12, -(stiffness / mass) * a12, es * (C + s * S), b1, a12 / mass
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _diagonal_zoh_flat(mass, damping, stiffness, h, out):
     for e in range(mass.size):
         coefficients = _zoh_2x2(mass[e], damping[e], stiffness[e], h)
@@ -118,7 +119,7 @@ def diagonal_zoh(mass, damping, stiffness, h: float) -> tuple[np.ndarray, ...]:
     return tuple(row.reshape(shape) for row in out)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _update_diagonal(mass, damping, h, K, K_h, D_h, seen_k, seen_d, P, Q, B):
     """Recompute the per-axis ZOH ``x <- P[0] x + Q[0] x' + B[0] r``, ``x' <- P[1] x + Q[1] x'
     + B[1] r`` of the (env, axis) elements whose total stiffness ``K + K_h`` or human damping
@@ -137,7 +138,7 @@ def _update_diagonal(mass, damping, h, K, K_h, D_h, seen_k, seen_d, P, Q, B):
         P[1, e], Q[1, e], B[1, e] = a21, a22, b2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _advance_axes(P, Q, B, x, v, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel,
                   u, f):  # fmt: skip
     """``n = len(x_d)`` physics steps of a diagonal model: every (env, axis) element is its own
@@ -162,7 +163,7 @@ def _advance_axes(P, Q, B, x, v, robot_force, K, human_force, point, K_h, D_h, x
             pos[j, e], vel[j, e] = x[e], v[e]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _advance_coupled(Ad, Bd, x, v, robot_force, K, human_force, point, K_h, D_h, x_d, pos,
                      vel, u, f):  # fmt: skip
     """As :func:`_advance_axes` for a full ``M_d`` or ``C_d``: per env, ``z = [x; x']`` steps
@@ -287,9 +288,17 @@ class PointBackend(Backend):
     def simulate(self, command: PhysicsCommand, x_d: np.ndarray) -> StepTrace:
         """``len(x_d)`` exact physics steps under ``command`` (``(N, m)`` fields); ``x_d`` is
         ``(n, N, m)``."""
-        fields = [np.ascontiguousarray(getattr(command, name)) for name in COMMAND_FIELDS]
+        shape = (self.num_envs, self.m)
+        fields = []
+        for name in COMMAND_FIELDS:
+            value = np.ascontiguousarray(getattr(command, name), dtype=np.float64)
+            if value.shape != shape:
+                raise ValueError(f"command.{name} must have shape {shape}, got {value.shape}")
+            fields.append(value)
         K, K_h, D_h = fields[1], fields[4], fields[5]
-        x_d = np.ascontiguousarray(x_d)
+        x_d = np.ascontiguousarray(x_d, dtype=np.float64)
+        if x_d.ndim != 3 or x_d.shape[1:] != shape:
+            raise ValueError(f"x_d must have shape (n, {shape[0]}, {shape[1]}), got {x_d.shape}")
         trace = self._trace_buffers(len(x_d))
         if self.diagonal:
             _update_diagonal(self._mass, self._damping, self.physics_dt, K, K_h, D_h,

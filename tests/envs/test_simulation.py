@@ -54,3 +54,45 @@ def test_reference_grid_of_a_fixed_scenario_is_reused_and_random_variants_are_no
 def test_point_backend_refuses_a_bad_batch_size(bad):
     with pytest.raises((ValueError, TypeError), match="num_envs"):
         PointBackend(1e-3, num_envs=bad)
+
+
+def test_bad_shapes_are_refused_with_the_argument_named():
+    from hri_games.envs.backends import PhysicsCommand
+    from hri_games.scenarios import SCENARIOS
+    from hri_games.trajectory import PathBatch
+
+    backend = PointBackend(1e-3, num_envs=2)
+    good = PhysicsCommand(*(np.zeros((2, 2)) for _ in range(6)))
+    with pytest.raises(ValueError, match=r"command.human_point must have shape \(2, 2\)"):
+        backend.simulate(good._replace(human_point=np.zeros((1, 2))), np.zeros((3, 2, 2)))
+    with pytest.raises(ValueError, match=r"x_d must have shape \(n, 2, 2\)"):
+        backend.simulate(good, np.zeros((3, 5000, 2)))
+    batch = PathBatch(3, 2)
+    with pytest.raises(ValueError, match=r"t must have shape \(T, 3\)"):
+        batch(np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="rows must be indices"):
+        batch(np.zeros((2, 1)), rows=[7])
+    with pytest.raises(ValueError, match="t must be finite"):
+        SCENARIOS["case2"].intent(np.nan)
+    sim = Simulation(config_from_kwargs({}), num_envs=1)
+    sim.reset_env(0, seed=0)
+    with pytest.raises(ValueError, match=r"actions must have shape \(1, 6\)"):
+        sim.step(np.zeros((1, 8)))
+
+
+def test_a_one_env_native_vector_env_steps_past_truncation():
+    """Next-step autoreset with N = 1: the step after a truncation resets (it read past the
+    reference grid once)."""
+    import gymnasium as gym
+
+    import hri_games
+
+    vec = gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=1, vectorization_mode="vector_entry_point",
+                       randomize=False, max_cycles=2)  # fmt: skip
+    try:
+        vec.reset(seed=0)
+        action = np.zeros(vec.action_space.shape, np.float32)
+        truncated = [bool(vec.step(action)[3][0]) for _ in range(5)]
+        assert truncated == [False, True, False, False, True]  # the third step is the reset's
+    finally:
+        vec.close()
