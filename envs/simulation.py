@@ -92,12 +92,6 @@ class StepResult(NamedTuple):
     f_mean: np.ndarray
 
 
-def _weights(cost, physics_dt: float) -> np.ndarray:
-    """The weight matrices (Q1, Q2, R1, R2) of a QuadraticCost, ``(4, m, m)``, in :data:`TERMS`
-    order, times ``physics_dt`` (so the sums of squares come out integrated)."""
-    return np.stack([cost.Q1, cost.Q2, cost.R1, cost.R2]) * physics_dt
-
-
 @njit(cache=True, inline="always")
 def _put(out, i, column, field):
     """``out[i, column : column + m] = field[i]``; returns the next column."""
@@ -106,34 +100,19 @@ def _put(out, i, column, field):
     return column + field.shape[1]
 
 
-@njit(cache=True, inline="always")
-def _write_state(out, i, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f, last_u,
-                 K, K_h, point, drift, t, remaining):  # fmt: skip
-    """Row ``i`` of the global state ``out``, in the order of :mod:`hri_games.envs.spaces`."""
-    column = _put(out, i, 0, x)
-    column = _put(out, i, column, v)
-    column = _put(out, i, column, x_d)
-    column = _put(out, i, column, x_d_dot)
-    column = _put(out, i, column, f_measured)
-    column = _put(out, i, column, x_h)
-    column = _put(out, i, column, x_h_dot)
-    out[i, column] = engaged[i]
-    column = _put(out, i, column + 1, last_f)
-    column = _put(out, i, column, last_u)
-    column = _put(out, i, column, K)
-    column = _put(out, i, column, K_h)
-    column = _put(out, i, column, point)
-    column = _put(out, i, column, drift)
-    out[i, column], out[i, column + 1] = t[i], remaining[i]
-
-
 @njit(cache=True, error_model="numpy")
 def _state_rows(out, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f, last_u, K,
                 K_h, point, drift, t, remaining):  # fmt: skip
-    """Every row of ``out`` by :func:`_write_state`."""
+    """The global state rows ``out`` ``(N, size)``, in the order of :mod:`hri_games.envs.spaces`."""
     for i in range(out.shape[0]):
-        _write_state(out, i, x, v, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f,
-                     last_u, K, K_h, point, drift, t, remaining)  # fmt: skip
+        column = _put(out, i, 0, x)
+        for field in (v, x_d, x_d_dot, f_measured, x_h, x_h_dot):
+            column = _put(out, i, column, field)
+        out[i, column] = engaged[i]
+        column = _put(out, i, column + 1, last_f)
+        for field in (last_u, K, K_h, point, drift):
+            column = _put(out, i, column, field)
+        out[i, column], out[i, column + 1] = t[i], remaining[i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -148,8 +127,8 @@ def _integrate(
     (human, robot); ``general``: the robot's tracking term is on ``x - x_d`` (general sum), else
     the robot bears the human's cost (coordination); ``penalty`` ``(2, N)``: charged on a safety
     stop; ``codes``: the safety codes (ok, workspace, force). ``out`` is ``(reward, cost, terms,
-    u_mean, f_mean, safety)``: ``(2, N)``, ``(2, N)``,
-    ``(2, N, 4)``, ``(N, m)``, ``(N, m)``, ``(N,)``, written in place; agent 0 is the human.
+    u_mean, f_mean, safety)``: ``(2, N)``, ``(2, N)``, ``(2, N, 4)``, ``(N, m)``, ``(N, m)``,
+    ``(N,)``, written in place; agent 0 is the human.
 
     The samples of each term (``x - x_h``, ``x'``, ``u``, ``f`` and ``x - x_d``) are summed over
     the physics steps in time order, as squares per (env, axis) element and, where a weight
@@ -351,9 +330,9 @@ class Simulation:
         # Full (N, width) arrays: a (width,) vector broadcast along N would be slower.
         self._scale = np.tile(scale, (num_envs, 1))
         self._offset = np.tile(offset, (num_envs, 1))
-        self._weights = np.stack(
-            [_weights(c.human_cost, c.physics_dt), _weights(c.robot_cost, c.physics_dt)]
-        )
+        # (human, robot) x (Q1, Q2, R1, R2), times physics_dt: the sums come out integrated
+        costs = (c.human_cost, c.robot_cost)
+        self._weights = np.array([[q.Q1, q.Q2, q.R1, q.R2] for q in costs]) * c.physics_dt
 
     @property
     def state(self) -> np.ndarray:
@@ -454,7 +433,7 @@ class Simulation:
         _integrate(self.x, self.v, pos, vel, u, f, x_h, x_d, self._weights, self._general, self.low,
                    self.high, self.force_limit, self._penalty, _SAFETY_CODES,
                    (reward, cost, terms, u_mean, f_mean, safety))  # fmt: skip
-        measured = trace.sensed_force[-1]
+        measured = np.ascontiguousarray(trace.sensed_force[-1])  # one C layout per field
         if self.noise.enabled:
             measured = measured + self.noise.sample(self.rngs, active)
         self.k += self.substeps
@@ -465,7 +444,7 @@ class Simulation:
         point = self.x if self._human_force else command.human_point
         state = np.empty((N, self.state_size))
         impedance = (command.robot_stiffness, command.human_stiffness, point)
-        last_f, last_u = trace.human_force[-1], trace.robot_force[-1]
+        last_f, last_u = f[-1], u[-1]
         self._write_state_rows(state, slice(None), win, measured, last_f, last_u, impedance)
         self._state = self._result_state = state
         return StepResult(
