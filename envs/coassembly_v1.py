@@ -182,7 +182,10 @@ Version History
   the whole scenario); ``max_cycles``; numeric infos (``safety`` an integer code, the cost
   terms as flat ``cost_*`` keys, ``termination_penalty``); the native vector env seeds sub-env
   ``i`` with ``seed + i`` like Gymnasium's vector envs; a ``"log_stiffness"`` robot action mode
-  (10-3000 N/m on a log scale, for learners). Results differ from v0.
+  (10-3000 N/m on a log scale, for learners). Results differ from v0. Later in v1, with
+  the same behaviour: the step compiled by numba (exp of the exact discretisation now from the
+  system's libm: results agree with the first v1 to about 1e-11, no episode ends otherwise on
+  the tested set) and a same-step autoreset mode for the native vector env.
 - v0: initial release (point and kuka backends, coordination and general-sum games).
 """
 

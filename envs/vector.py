@@ -1,4 +1,4 @@
-"""Native vector env of the point backend: N single-agent views stepped in one numpy call.
+"""Native vector env of the point backend: N single-agent views stepped as one batch.
 
 :class:`CoAssemblyVectorEnv` is a ``gymnasium.vector.VectorEnv`` equal, sub-env for sub-env, to
 ``num_envs`` :class:`~hri_games.envs.views.SingleAgentView` s of the same configuration (tested
