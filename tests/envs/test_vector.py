@@ -110,13 +110,19 @@ def test_int_seed_reproduces_gymnasiums_sync_vector_env():
     sync.close()
 
 
+def _until_truncated(vec, limit: int = 200):
+    """Reset with seed 0 and step with zero actions until a sub-env truncates; that step."""
+    vec.reset(seed=0)
+    for _ in range(limit):
+        out = vec.step(np.zeros(vec.action_space.shape, np.float32))
+        if out[3].any():
+            return out
+    pytest.fail(f"no truncation in {limit} steps")
+
+
 def test_next_step_autoreset():
     vec = hri_games.agents.partnered.robot_vector_env(2, scenario=SHORT, randomize=False)
-    vec.reset(seed=0)
-    for _ in range(200):
-        obs, rewards, terms, truncs, _ = vec.step(np.zeros((2, 2), np.float32))
-        if truncs.any():
-            break
+    obs, rewards, terms, truncs, _ = _until_truncated(vec)
     assert truncs.all() and not terms.any() and rewards[0] < 0
     obs, rewards, terms, truncs, infos = vec.step(np.zeros((2, 2), np.float32))
     np.testing.assert_array_equal(rewards, [0.0, 0.0])
@@ -226,11 +232,7 @@ def test_same_step_autoreset_returns_the_first_observation_at_once():
     )
     assert vec.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
     assert type(vec).metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP  # per instance
-    vec.reset(seed=0)
-    for _ in range(200):
-        obs, rewards, terms, truncs, infos = vec.step(np.zeros((2, 2), np.float32))
-        if truncs.any():
-            break
+    obs, rewards, terms, truncs, infos = _until_truncated(vec)
     assert truncs.all() and not terms.any() and rewards[0] < 0
     assert infos["_final_obs"].all() and infos["_final_info"].all()
     np.testing.assert_array_equal(infos["t"], [0.0, 0.0])
