@@ -15,7 +15,7 @@ from pettingzoo import ParallelEnv
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.simulation import AGENTS, COST_TERM_KEYS, Simulation, StepResult
+from hri_games.envs.simulation import AGENTS, TERMS, Simulation, StepResult
 from hri_games.envs.spaces import (
     action_space,
     check_action_shape,
@@ -23,6 +23,7 @@ from hri_games.envs.spaces import (
     state_slices,
     state_space,
 )
+from hri_games.envs.stages import joint_action
 from hri_games.errors import NonFiniteError
 
 if TYPE_CHECKING:
@@ -63,10 +64,15 @@ class CoAssemblyEnv(ParallelEnv):
             "human": action_space("human", config.human_action, config.m),
         }
         self.state_space = state_space(config.m)
-        self._slices = state_slices(config.m)
+        self._slices = sl = state_slices(config.m)
+        # The infos' state fields, in the spec page's key order around t, engaged, u and f
+        self._info_slices = [(name, sl[name]) for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h")]
+        self._info_tail = [(name, sl[name]) for name in ("f_measured", "robot_stiffness",
+                                                         "human_stiffness")]  # fmt: skip
+        self._t, self._engaged = sl["t"].start, sl["engaged"].start
         self._obs_size = {a: self._observation_spaces[a].shape[0] for a in AGENTS}
         robot_dim = self._action_spaces["robot"].shape[0]
-        self._columns = {"robot": slice(0, robot_dim), "human": slice(robot_dim, None)}
+        self._action_shapes = {a: space.shape for a, space in self._action_spaces.items()}
         self._joint = np.zeros((1, robot_dim + self._action_spaces["human"].shape[0]))
         self._view: TopView | None = None
         self._window: HumanWindow | None = None
@@ -125,8 +131,8 @@ class CoAssemblyEnv(ParallelEnv):
             )
         result = self._sim.step(self._check_actions(actions))
         row = result.state[0]
-        rewards = {a: float(result.reward[a][0]) for a in AGENTS}
         terminated, truncated = bool(result.terminated[0]), bool(result.truncated[0])
+        rewards = dict(zip(AGENTS, result.reward[0].tolist(), strict=True))
         terminations = {"robot": terminated, "human": terminated}
         truncations = {"robot": truncated, "human": truncated}
         observations, infos = self._observations(row), self._infos(row, result)
@@ -150,52 +156,54 @@ class CoAssemblyEnv(ParallelEnv):
                 raise ValueError(f"unknown agent(s) {', '.join(unknown)}; agents: {list(AGENTS)}")
             missing = [a for a in AGENTS if a not in actions]
             raise ValueError(f"missing action for agent(s) {missing}: every agent acts each step")
+        robot, human = self._check_shape("robot", actions), self._check_shape("human", actions)
         joint = self._joint
-        for agent, columns in self._columns.items():
-            shape = self._action_spaces[agent].shape
-            joint[0, columns] = check_action_shape(agent, actions[agent], shape)  # to float64
-        if not np.logical_and.reduce(np.isfinite(joint), axis=None):  # ufunc: no method wrapper
-            for agent, columns in self._columns.items():
-                if not np.isfinite(joint[0, columns]).all():
+        if not joint_action(robot, human, joint):  # copied into the joint row, then checked
+            for agent, a in (("robot", robot), ("human", human)):
+                if not np.isfinite(a).all():
                     raise NonFiniteError(
-                        f"action of agent {agent!r} must be finite (no NaN or inf), "
-                        f"got {joint[0, columns]}"
+                        f"action of agent {agent!r} must be finite (no NaN or inf), got {a}"
                     )
         return joint
 
+    def _check_shape(self, agent: str, actions: dict) -> np.ndarray:
+        return check_action_shape(agent, actions[agent], self._action_shapes[agent])
+
     def _observations(self, row: np.ndarray) -> dict[str, np.ndarray]:
-        return {a: row[: self._obs_size[a]].astype(np.float32) for a in AGENTS}
+        return {a: row[:size].astype(np.float32) for a, size in self._obs_size.items()}
 
     def _infos(self, row: np.ndarray, result: StepResult | None) -> dict[str, dict]:
         """The spec page's infos from the state ``row`` and the step's ``result`` (None after a
         reset: nothing integrated yet): numbers and numeric arrays only (copies, shared between
         the two agents' dicts); the cost terms are flat keys ``cost_<term>``."""
-        sl = self._slices
         row = row.copy()
-        common: dict[str, object] = {
-            name: row[sl[name]] for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h")
-        }
-        common.update(
-            t=float(row[sl["t"].start]),
-            engaged=float(row[sl["engaged"].start]),
-            u=np.zeros(self.config.m) if result is None else result.u_mean[0].copy(),
-            f=np.zeros(self.config.m) if result is None else result.f_mean[0].copy(),
-            f_measured=row[sl["f_measured"]],
-            robot_stiffness=row[sl["robot_stiffness"]],
-            human_stiffness=row[sl["human_stiffness"]],
-            safety=0 if result is None else int(result.safety[0]),
-        )
-        infos = {}
-        for agent in AGENTS:
-            if result is None:
-                cost, terms, penalty = 0.0, [0.0] * len(COST_TERM_KEYS), 0.0
-            else:
-                cost, terms = float(result.cost[agent][0]), result.terms[agent][0].tolist()
-                penalty = float(-result.reward[agent][0] - result.cost[agent][0])
-            info = {**common, "cost": cost}
-            info.update(zip(COST_TERM_KEYS, terms, strict=True))
-            info["termination_penalty"] = penalty
-            infos[agent] = info
+        common: dict[str, object] = {name: row[s] for name, s in self._info_slices}
+        common["t"], common["engaged"] = float(row[self._t]), float(row[self._engaged])
+        if result is None:
+            zeros = np.zeros(self.config.m)
+            common["u"], common["f"], safety = zeros, zeros.copy(), 0
+            costs, terms, penalties = (0.0, 0.0), ((0.0,) * len(TERMS),) * 2, (0.0, 0.0)
+        else:
+            common["u"], common["f"] = result.u_mean[0].copy(), result.f_mean[0].copy()
+            safety = int(result.safety[0])
+            costs, terms = result.cost[0].tolist(), result.terms[0].tolist()
+            penalties = [-r - c for r, c in zip(result.reward[0].tolist(), costs, strict=True)]
+        for name, s in self._info_tail:
+            common[name] = row[s]
+        common["safety"] = safety
+        infos = {}  # the cost terms in TERMS order, as the keys COST_TERM_KEYS
+        for agent, cost, (tracking, velocity, robot_effort, human_effort), penalty in zip(
+            AGENTS, costs, terms, penalties, strict=True
+        ):
+            infos[agent] = {
+                **common,
+                "cost": cost,
+                "cost_tracking": tracking,
+                "cost_velocity": velocity,
+                "cost_robot_effort": robot_effort,
+                "cost_human_effort": human_effort,
+                "termination_penalty": penalty,
+            }
         return infos
 
     def state(self) -> np.ndarray:

@@ -37,7 +37,7 @@ from gymnasium.vector.utils import batch_space
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.simulation import COST_TERM_KEYS, Simulation, StepResult
+from hri_games.envs.simulation import AGENTS, COST_TERM_KEYS, Simulation, StepResult
 from hri_games.envs.spaces import action_space, observation_space, state_slices
 from hri_games.envs.views import split_seed
 from hri_games.errors import NonFiniteError
@@ -105,6 +105,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         self.autoreset_mode = autoreset_mode
         self.metadata = {**type(self).metadata, "autoreset_mode": autoreset_mode}
         self.agent, self.partner = agent, ("human" if agent == "robot" else "robot")
+        self._column = AGENTS.index(agent)  # the learner's column of the step's per-agent arrays
         self.partner_policy = partner_policy
         self.deterministic_partner = bool(deterministic_partner)
         mode = {"robot": config.robot_action, "human": config.human_action}
@@ -184,7 +185,7 @@ class CoAssemblyVectorEnv(VectorEnv):
             raise
         # The step of a sub-env being reset (next-step mode) is discarded: reward 0, not done,
         # zero step infos.
-        rewards = np.where(resetting, 0.0, result.reward[self.agent])
+        rewards = np.where(resetting, 0.0, result.reward[:, self._column])
         terminations = result.terminated & ~resetting
         truncations = result.truncated & ~resetting
         observations, infos = self._observations(), self._infos(result, resetting)
@@ -257,15 +258,16 @@ class CoAssemblyVectorEnv(VectorEnv):
             step.update((key, np.zeros(N)) for key in COST_TERM_KEYS)
         else:
             kept = ~resetting
-            cost = np.where(kept, result.cost[self.agent], 0.0)
+            j = self._column
+            cost = np.where(kept, result.cost[:, j], 0.0)
             step = dict(
                 u=np.where(kept[:, None], result.u_mean, 0.0),
                 f=np.where(kept[:, None], result.f_mean, 0.0),
                 cost=cost,
                 safety=np.where(kept, result.safety, 0),
-                termination_penalty=np.where(kept, -result.reward[self.agent] - cost, 0.0),
+                termination_penalty=np.where(kept, -result.reward[:, j] - cost, 0.0),
             )
-            terms = np.where(kept[:, None], result.terms[self.agent], 0.0)
+            terms = np.where(kept[:, None], result.terms[:, j], 0.0)
             step.update(zip(COST_TERM_KEYS, terms.T.copy(), strict=True))
         infos.update(step)
         for key in list(infos):

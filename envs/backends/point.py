@@ -14,11 +14,13 @@ force law of ``base.py`` at the start of each physics step.
 ``Ad`` and ``Bd`` are cached per env and recomputed only for the envs whose stiffness or damping
 changed. Diagonal ``M_d`` and ``C_d`` (the paper's) decouple the axes into 2x2 systems whose
 exponential has a closed form (:func:`diagonal_zoh`); a full ``M_d`` or ``C_d`` couples the axes
-and takes ``scipy.linalg.expm`` of the Van Loan block. The step is one loop compiled by numba (with
-numpy's error model: a division by zero gives inf or NaN, as numpy would, not an exception):
-per physics step, per element, the forces of ``base.py``, then the exact map;
-:func:`_advance_axes` for the decoupled axes (every (env, axis) element a 2x2 system, a loop the
-compiler vectorises) and :func:`_advance_coupled` for the coupled ones.
+and takes ``scipy.linalg.expm`` of the Van Loan block. The step is compiled by numba (with
+numpy's error model: a division by zero gives inf or NaN, as numpy would, not an exception), per
+env: :func:`discretise_env` refreshes the axes whose stiffness or damping changed, then
+:func:`advance_env` takes the physics steps (per step, per axis, the forces of ``base.py``, then
+the exact map); :func:`_advance_coupled` steps the coupled case. Each env's state and cached
+coefficients are one record (:func:`physics_dtype`), so the simulation's compiled control step
+(:mod:`hri_games.envs.stages`) calls the same two stages without going through :meth:`simulate`.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from hri_games._validation import check_positive_scalar
 from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.model import ImpedanceModel
 
-__all__ = ["PointBackend", "diagonal_zoh"]
+__all__ = ["PointBackend", "advance_env", "diagonal_zoh", "discretise_env", "physics_dtype"]
 
 # The pole-pair formula of ``diagonal_zoh`` has a relative error ~ eps / (q h) (q: half the gap
 # between the two real poles); below this q h the cosh/sinh form is used (no overflow there).
@@ -119,48 +121,66 @@ def diagonal_zoh(mass, damping, stiffness, h: float) -> tuple[np.ndarray, ...]:
     return tuple(row.reshape(shape) for row in out)
 
 
-@njit(cache=True, error_model="numpy")
-def _update_diagonal(mass, damping, h, K, K_h, D_h, seen_k, seen_d, P, Q, B):
-    """Recompute the per-axis ZOH ``x <- P[0] x + Q[0] x' + B[0] r``, ``x' <- P[1] x + Q[1] x'
-    + B[1] r`` of the (env, axis) elements whose total stiffness ``K + K_h`` or human damping
-    ``D_h`` changed; ``mass``, ``damping`` are the model's per element, all ``(N, m)``."""
-    stiffness = (K + K_h).reshape(-1)
-    human_damping, seen_k, seen_d = D_h.reshape(-1), seen_k.reshape(-1), seen_d.reshape(-1)
-    mass, damping = mass.reshape(-1), damping.reshape(-1)
-    P, Q, B = P.reshape(2, -1), Q.reshape(2, -1), B.reshape(2, -1)
-    for e in range(stiffness.size):
-        if stiffness[e] == seen_k[e] and human_damping[e] == seen_d[e]:
+def physics_dtype(m: int) -> np.dtype:
+    """One env's record of the point backend: its state and its cached discretisation.
+
+    ``x``, ``v``: position and velocity; ``mass``, ``damping``: the diagonal of ``M_d``, ``C_d``;
+    ``P``, ``Q``, ``B`` ``(2, m)``: the per-axis ZOH ``x <- P[0] x + Q[0] x' + B[0] r``,
+    ``x' <- P[1] x + Q[1] x' + B[1] r`` for the total stiffness ``seen_k`` and human damping
+    ``seen_d`` last seen (NaN: none yet). A record array of these is one numba argument.
+    """
+    f8 = np.float64
+    axes, pair = (m,), (2, m)
+    return np.dtype(
+        [("x", f8, axes), ("v", f8, axes), ("mass", f8, axes), ("damping", f8, axes),
+         ("P", f8, pair), ("Q", f8, pair), ("B", f8, pair), ("seen_k", f8, axes),
+         ("seen_d", f8, axes)],
+        align=True,
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def discretise_env(env, K, K_h, D_h, h):
+    """Recompute the ZOH of the axes of one env (a :func:`physics_dtype` record) whose total
+    stiffness ``K + K_h`` or human damping ``D_h`` (``(m,)``) changed since the last call."""
+    for a in range(K.shape[0]):
+        stiffness = K[a] + K_h[a]
+        if stiffness == env.seen_k[a] and D_h[a] == env.seen_d[a]:
             continue
-        seen_k[e], seen_d[e] = stiffness[e], human_damping[e]
-        a11, a12, a21, a22, b1, b2 = _zoh_2x2(mass[e], damping[e] + human_damping[e],
-                                              stiffness[e], h)  # fmt: skip
-        P[0, e], Q[0, e], B[0, e] = a11, a12, b1
-        P[1, e], Q[1, e], B[1, e] = a21, a22, b2
+        env.seen_k[a], env.seen_d[a] = stiffness, D_h[a]
+        a11, a12, a21, a22, b1, b2 = _zoh_2x2(env.mass[a], env.damping[a] + D_h[a], stiffness, h)
+        env.P[0, a], env.Q[0, a], env.B[0, a] = a11, a12, b1
+        env.P[1, a], env.Q[1, a], env.B[1, a] = a21, a22, b2
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def advance_env(env, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel, u, f):
+    """``n = len(x_d)`` physics steps of one env of a diagonal model: every axis its own 2x2
+    system. The command fields are ``(m,)``, ``x_d`` and the trace ``pos, vel, u, f`` are
+    ``(n, m)``; ``env.x``, ``env.v`` advance in place; each step's end state and starting forces
+    are recorded."""
+    x, v, P, Q, B = env.x, env.v, env.P, env.Q, env.B
+    for j in range(x_d.shape[0]):
+        for a in range(x.shape[0]):
+            xe, ve, target = x[a], v[a], x_d[j, a]
+            f0 = human_force[a] + K_h[a] * point[a]  # f = f0 - K_h x - D_h x'
+            u[j, a] = (target - xe) * K[a] + robot_force[a]
+            f[j, a] = f0 - (K_h[a] * xe + D_h[a] * ve)
+            r = K[a] * target + (robot_force[a] + f0)
+            x[a] = P[0, a] * xe + Q[0, a] * ve + B[0, a] * r
+            v[a] = P[1, a] * xe + Q[1, a] * ve + B[1, a] * r
+            pos[j, a], vel[j, a] = x[a], v[a]
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_axes(P, Q, B, x, v, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel,
-                  u, f):  # fmt: skip
-    """``n = len(x_d)`` physics steps of a diagonal model: every (env, axis) element is its own
-    2x2 system. ``(N, m)`` and ``(n, N, m)`` arrays, C-contiguous, read as flat elements;
-    ``x``, ``v`` are updated in place; each step's end state and starting forces are recorded.
-    Time is the outer loop and the elements the inner one, which the compiler vectorises."""
-    n = x_d.shape[0]
-    E = x.size
-    P, Q, B, x, v = P.reshape(2, E), Q.reshape(2, E), B.reshape(2, E), x.reshape(E), v.reshape(E)
-    robot_force, K, human_force = robot_force.reshape(E), K.reshape(E), human_force.reshape(E)
-    point, K_h, D_h, x_d = point.reshape(E), K_h.reshape(E), D_h.reshape(E), x_d.reshape(n, E)
-    pos, vel, u, f = pos.reshape(n, E), vel.reshape(n, E), u.reshape(n, E), f.reshape(n, E)
-    for j in range(n):
-        for e in range(E):
-            xe, ve, target = x[e], v[e], x_d[j, e]
-            f0 = human_force[e] + K_h[e] * point[e]  # f = f0 - K_h x - D_h x'
-            u[j, e] = (target - xe) * K[e] + robot_force[e]
-            f[j, e] = f0 - (K_h[e] * xe + D_h[e] * ve)
-            r = K[e] * target + (robot_force[e] + f0)
-            x[e] = P[0, e] * xe + Q[0, e] * ve + B[0, e] * r
-            v[e] = P[1, e] * xe + Q[1, e] * ve + B[1, e] * r
-            pos[j, e], vel[j, e] = x[e], v[e]
+def _simulate_diagonal(envs, h, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel, u,
+                       f):  # fmt: skip
+    """:meth:`PointBackend.simulate` of a diagonal model: the two stages per env."""
+    for i in range(envs.shape[0]):
+        env = envs[i]
+        discretise_env(env, K[i], K_h[i], D_h[i], h)
+        advance_env(env, robot_force[i], K[i], human_force[i], point[i], K_h[i], D_h[i],
+                    x_d[:, i], pos[:, i], vel[:, i], u[:, i], f[:, i])  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
@@ -239,15 +259,16 @@ class PointBackend(Backend):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = N = int(num_envs)
         self.diagonal = self.impedance.is_diagonal
-        shape = (N, m)
-        self._mass = np.tile(np.diag(self.impedance.M), (N, 1))
-        self._damping = np.tile(np.diag(self.impedance.C), (N, 1))
-        self._x, self._v = np.zeros(shape), np.zeros(shape)  # the state per env
-        # Cached discretisation for the (total stiffness, human damping) last seen per element:
-        # per-axis coefficients (diagonal model) or the full maps.
-        self._P, self._Q, self._B = (np.zeros((2, *shape)) for _ in range(3))
+        # Each env's state and cached discretisation (physics_dtype); the field views below
+        # are the same memory, for numpy-side use.
+        self.envs = np.zeros(N, physics_dtype(m))
+        self.envs["mass"] = np.diag(self.impedance.M)
+        self.envs["damping"] = np.diag(self.impedance.C)
+        self.envs["seen_k"] = self.envs["seen_d"] = np.nan
+        self._x, self._v = self.envs["x"], self.envs["v"]
+        # A full M_d or C_d: the coupled maps per env, for the stiffness and damping last seen.
         self._Ad, self._Bd = np.zeros((N, 2 * m, 2 * m)), np.zeros((N, 2 * m, m))
-        self._seen_k, self._seen_d = np.full(shape, np.nan), np.full(shape, np.nan)
+        self._seen_k, self._seen_d = self.envs["seen_k"], self.envs["seen_d"]
         self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
 
     # -- state -------------------------------------------------------------------------------
@@ -301,9 +322,7 @@ class PointBackend(Backend):
             raise ValueError(f"x_d must have shape (n, {shape[0]}, {shape[1]}), got {x_d.shape}")
         trace = self._trace_buffers(len(x_d))
         if self.diagonal:
-            _update_diagonal(self._mass, self._damping, self.physics_dt, K, K_h, D_h,
-                             self._seen_k, self._seen_d, self._P, self._Q, self._B)  # fmt: skip
-            _advance_axes(self._P, self._Q, self._B, self._x, self._v, *fields, x_d, *trace)
+            _simulate_diagonal(self.envs, self.physics_dt, *fields, x_d, *trace)
         else:
             self._update_full(K + K_h, D_h)
             _advance_coupled(self._Ad, self._Bd, self._x, self._v, *fields, x_d, *trace)

@@ -28,7 +28,7 @@ def test_step_result_is_frozen_and_kept_by_later_steps_and_resets():
     with pytest.raises(AttributeError):
         result.state = None  # type: ignore[misc]
     before = _snapshot(result)
-    assert set(result.reward) == set(AGENTS) and result.state.shape == (3, sim.state_size)
+    assert result.reward.shape == (3, len(AGENTS)) and result.state.shape == (3, sim.state_size)
     first = sim.reset_env(1, seed=9)  # a reset writes the current rows, not the result's
     np.testing.assert_array_equal(sim.state[1], first)
     sim.step(rng.uniform(-1, 1, (3, width)))
@@ -96,3 +96,33 @@ def test_a_one_env_native_vector_env_steps_past_truncation():
         assert truncated == [False, True, False, False, True]  # the third step is the reset's
     finally:
         vec.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"control_dt": 1e-2, "randomize": True, "force_noise_std": 0.3},
+        {"game": "general_sum", "robot_action": "log_stiffness", "human_action": "force"},
+        {"robot_action": "force", "control_dt": 5e-3, "force_noise_lowpass_std": 0.2},
+    ],
+    ids=["random-noisy", "general-force-human", "force-robot-lowpass"],
+)
+def test_compiled_step_equals_the_backend_trace_path_bit_for_bit(kwargs):
+    """The point backend's physics inside the compiled step and the same backend through
+    ``simulate`` and its trace (the kuka path) give the same numbers, exactly."""
+    config = config_from_kwargs(kwargs)
+    sims = [Simulation(config, num_envs=3, compiled_step=flag) for flag in (True, False)]
+    assert sims[0]._compiled and not sims[1]._compiled
+    rng = np.random.default_rng(3)
+    width = sims[0].robot_dim + sims[0].human_dim
+    for sim in sims:
+        for i in range(3):
+            sim.reset_env(i, seed=10 + i)
+    for _ in range(150):
+        actions = rng.uniform(-1.2, 1.2, (3, width))
+        results = [sim.step(actions) for sim in sims]
+        for name, a, b in zip(StepResult._fields, *results, strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=name)
+    for i in range(3):  # and the episodes that follow a reset
+        rows = [sim.reset_env(i, seed=99) for sim in sims]
+        np.testing.assert_array_equal(*rows)
