@@ -208,11 +208,11 @@ class Simulation:
         win = self.references.window(self.episodes["k"], rows=[i], end_only=True)
         if self._state is self._result_state:
             self._state = self._state.copy()  # the last StepResult keeps its own rows
-        row = self._state[i]
-        stages.reset_row(row, self.constants, self.episodes, i, win.x_d[-1, 0], win.x_d_dot[0],
-                         win.x_h[-1, 0], win.x_h_dot[0], float(win.engaged[0]),
-                         np.zeros(self.m) + measured, self.noise.drift[i])  # fmt: skip
-        return row.copy()
+        noise = np.zeros((1, self.m)) + measured
+        stages.reset_row(self._state[i : i + 1], 0, self.constants, self.episodes[i : i + 1],
+                         win.x_d[-1], win.x_d_dot, win.x_h[-1], win.x_h_dot, win.engaged, noise,
+                         self.noise.drift[i : i + 1])  # fmt: skip
+        return self._state[i].copy()
 
     def _start_episode(self, i: int, scenario: Scenario, random_variant: bool) -> None:
         self.scenarios[i] = scenario

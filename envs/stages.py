@@ -105,79 +105,85 @@ def result_dtype(m: int) -> np.dtype:
 
 
 # -- the stages, for one env -------------------------------------------------------------------
+# Each takes the batch's arrays and the env's index ``i`` (no per-env array views: a view costs a
+# reference count, more than the arithmetic of an env), the env's records, and small scratch
+# arrays: the command ``(6, m)`` (the fields of PhysicsCommand) and the trace ``(4, n, m)``
+# (position, velocity, u, f per physics step).
 @njit(cache=True, inline="always", error_model="numpy")
-def command_env(actions, c, x, out):
-    """One env's joint action ``(width,)`` -> the command ``out`` ``(6, m)`` (the fields of
-    :class:`~hri_games.envs.backends.PhysicsCommand`), clipped to [-1, 1] then scaled. Columns
-    are ``[robot | human]`` blocks of ``m``: the robot's force or (log) stiffness, then the
-    human's force, or arm offset and stiffness; the arm's damping is ``damping_time`` times its
-    stiffness. Force mode has no arm: the point is ``x`` and the spring and damper are off."""
-    m = x.shape[0]
+def command_env(actions, i, c, episode, out):
+    """Env ``i``'s joint action -> the command ``out`` ``(6, m)``, clipped to [-1, 1] then
+    scaled. Columns are ``[robot | human]`` blocks of ``m``: the robot's force or (log)
+    stiffness, then the human's force, or arm offset and stiffness; the arm's damping is
+    ``damping_time`` times its stiffness. Force mode has no arm: the point is ``x`` and the
+    spring and damper are off."""
+    m = out.shape[1]
     for a in range(m):
-        robot = _scaled(actions, c, a)
+        robot = _scaled(actions, i, c, a)
         if c.log_stiffness:
             robot = math.exp(robot)
         out[0, a] = robot if c.robot_force else 0.0
         out[1, a] = 0.0 if c.robot_force else robot
         if c.human_force:
-            out[2, a], out[3, a] = _scaled(actions, c, m + a), x[a]
+            out[2, a], out[3, a] = _scaled(actions, i, c, m + a), episode.x[a]
             out[4, a] = out[5, a] = 0.0
         else:
-            stiffness = _scaled(actions, c, 2 * m + a)
-            out[2, a], out[3, a] = 0.0, x[a] + _scaled(actions, c, m + a)
+            stiffness = _scaled(actions, i, c, 2 * m + a)
+            out[2, a], out[3, a] = 0.0, episode.x[a] + _scaled(actions, i, c, m + a)
             out[4, a], out[5, a] = stiffness, c.damping_time * stiffness
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _scaled(actions, c, column):
-    value = min(max(actions[column], -1.0), 1.0)  # the documented clipping
+def _scaled(actions, i, c, column):
+    value = min(max(actions[i, column], -1.0), 1.0)  # the documented clipping
     return value * c.scale[column] + c.offset[column]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def integrate_env(c, episode, pos, vel, u, f, x_h, x_d, sums, out):
-    """Costs, mean forces, safety and rewards of one env's control step into ``out`` (its
+def integrate_env(c, episode, trace, x_h, x_d, i, sums, out):
+    """Costs, mean forces, safety and rewards of env ``i``'s control step into ``out`` (its
     :func:`result_dtype` record); ``episode.x``, ``episode.v``: the state the step started from.
 
-    ``pos``, ``vel``, ``u``, ``f``: the ``(n, m)`` trace; ``x_h``, ``x_d``: ``(n + 1, m)`` window
-    (sample ``j`` is the start of physics step ``j``); ``sums``: ``(5, m, m)`` scratch. The samples
-    of each term (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) are summed over the physics
-    steps in time order, as squares (the diagonal of ``sums``) and, with full weights, as cross
-    products; the weights apply once at the end.
+    ``trace``: ``(4, n, m)``; ``x_h``, ``x_d``: the ``(n + 1, N, m)`` window (sample ``j`` is
+    the start of physics step ``j``); ``sums``: ``(5, m, m)`` scratch. The samples of each term
+    (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) are summed over the physics steps in time
+    order, as squares (the diagonal of ``sums``) and, with full weights, as cross products; the
+    weights apply once at the end.
     """
-    n, m = u.shape
-    sums[:] = 0.0
-    u_sum, f_sum = out.u_mean, out.f_mean
-    u_sum[:] = 0.0
-    f_sum[:] = 0.0
-    outside = forced = False
-    for j in range(n):
+    n, m = trace.shape[1], trace.shape[2]
+    for t in range(5):
         for a in range(m):
-            xa = episode.x[a] if j == 0 else pos[j - 1, a]  # the sample the step starts from
-            va = episode.v[a] if j == 0 else vel[j - 1, a]
-            eh, er = xa - x_h[j, a], xa - x_d[j, a]
+            for b in range(m):
+                sums[t, a, b] = 0.0
+    outside = forced = False
+    for a in range(m):
+        out.u_mean[a] = out.f_mean[a] = 0.0
+        low, high = episode.low[a], episode.high[a]
+        for j in range(n):
+            xa = episode.x[a] if j == 0 else trace[0, j - 1, a]  # the sample the step starts at
+            va = episode.v[a] if j == 0 else trace[1, j - 1, a]
+            u, f = trace[2, j, a], trace[3, j, a]
+            eh, er = xa - x_h[j, i, a], xa - x_d[j, i, a]
             sums[0, a, a] += eh * eh
             sums[1, a, a] += va * va
-            sums[2, a, a] += u[j, a] * u[j, a]
-            sums[3, a, a] += f[j, a] * f[j, a]
+            sums[2, a, a] += u * u
+            sums[3, a, a] += f * f
             sums[4, a, a] += er * er
-            u_sum[a] += u[j, a]
-            f_sum[a] += f[j, a]
-            # the limits hold at every sample
-            outside = outside or pos[j, a] < episode.low[a] or pos[j, a] > episode.high[a]
-            forced = forced or abs(f[j, a]) > episode.force_limit
+            out.u_mean[a] += u
+            out.f_mean[a] += f
+            x_end = trace[0, j, a]  # the limits hold at every sample
+            outside |= (x_end < low) | (x_end > high)
+            forced |= abs(f) > episode.force_limit
+        out.u_mean[a] /= n
+        out.f_mean[a] /= n
     if c.full:
         for j in range(n):
             for a in range(m):
                 for b in range(m):
                     if a != b:
-                        sa = _samples(episode, pos, vel, u, f, x_h, x_d, j, a)
-                        sb = _samples(episode, pos, vel, u, f, x_h, x_d, j, b)
+                        sa = _samples(episode, trace, x_h, x_d, i, j, a)
+                        sb = _samples(episode, trace, x_h, x_d, i, j, b)
                         for t in range(5):
                             sums[t, a, b] += sa[t] * sb[t]
-    for a in range(m):
-        u_sum[a] /= n
-        f_sum[a] /= n
     codes = c.codes
     out.safety = codes[1] if outside else (codes[2] if forced else codes[0])
     for agent in range(2):
@@ -205,68 +211,59 @@ def integrate_env(c, episode, pos, vel, u, f, x_h, x_d, sums, out):
 
 
 @njit(cache=True, inline="always")
-def _samples(episode, pos, vel, u, f, x_h, x_d, j, a):
+def _samples(episode, trace, x_h, x_d, i, j, a):
     """The samples of the cost terms at the start of physics step ``j``, axis ``a``."""
-    xa = episode.x[a] if j == 0 else pos[j - 1, a]
-    va = episode.v[a] if j == 0 else vel[j - 1, a]
-    return (xa - x_h[j, a], va, u[j, a], f[j, a], xa - x_d[j, a])
+    xa = episode.x[a] if j == 0 else trace[0, j - 1, a]
+    va = episode.v[a] if j == 0 else trace[1, j - 1, a]
+    return (xa - x_h[j, i, a], va, trace[2, j, a], trace[3, j, a], xa - x_d[j, i, a])
 
 
 @njit(cache=True, inline="always")
-def state_row(out, c, episode, x_d, x_d_dot, f_measured, x_h, x_h_dot, engaged, last_f, last_u,
-              K, K_h, point, drift):  # fmt: skip
-    """The global state row ``out`` ``(size,)`` of one env, in the order of
-    :mod:`hri_games.envs.spaces`; the vectors are ``(m,)``."""
-    column = _put(out, 0, episode.x)
-    column = _put(out, column, episode.v)
-    column = _put(out, column, x_d)
-    column = _put(out, column, x_d_dot)
-    column = _put(out, column, f_measured)
-    column = _put(out, column, x_h)
-    column = _put(out, column, x_h_dot)
-    out[column] = engaged
-    column = _put(out, column + 1, last_f)
-    column = _put(out, column, last_u)
-    column = _put(out, column, K)
-    column = _put(out, column, K_h)
-    column = _put(out, column, point)
-    column = _put(out, column, drift)
-    out[column] = episode.steps * c.control_dt
-    out[column + 1] = (episode.horizon - episode.steps) * c.control_dt
+def state_row(state, i, c, episode, window, last, noise, drift):
+    """Env ``i``'s global state row ``state[i]``, in the order of :mod:`hri_games.envs.spaces`.
+
+    ``window``: ``(x_d, x_d_dot, x_h, x_h_dot, engaged)`` at the step's end, ``(N, m)`` and
+    ``(N,)``; ``last`` ``(6, m)``: the sensed force, ``f`` and ``u`` of the last physics sample,
+    then the robot stiffness, the arm's stiffness and point; ``noise``, ``drift``: ``(N, m)``.
+    """
+    x_d, x_d_dot, x_h, x_h_dot, engaged = window
+    m, base = last.shape[1], 7 * last.shape[1] + 1  # base: the first column after engaged
+    for a in range(m):
+        measured = last[0, a] + noise[i, a] if c.noisy else last[0, a]
+        state[i, a], state[i, m + a] = episode.x[a], episode.v[a]
+        state[i, 2 * m + a], state[i, 3 * m + a] = x_d[i, a], x_d_dot[i, a]
+        state[i, 4 * m + a], state[i, 5 * m + a] = measured, x_h[i, a]
+        state[i, 6 * m + a] = x_h_dot[i, a]
+        state[i, base + a], state[i, base + m + a] = last[1, a], last[2, a]  # f, u
+        for field in range(3):  # robot stiffness, arm stiffness, arm point
+            state[i, base + (2 + field) * m + a] = last[3 + field, a]
+        state[i, base + 5 * m + a] = drift[i, a]
+    state[i, 7 * m] = engaged[i]
+    state[i, base + 6 * m] = episode.steps * c.control_dt
+    state[i, base + 6 * m + 1] = (episode.horizon - episode.steps) * c.control_dt
 
 
 @njit(cache=True, inline="always")
-def _put(out, column, field):
-    """``out[column : column + m] = field``; returns the next column."""
-    for a in range(field.shape[0]):
-        out[column + a] = field[a]
-    return column + field.shape[0]
-
-
-@njit(cache=True, inline="always")
-def _end_step(episode, x, v, n, out):
-    """The episode after a control step of ``n`` physics steps ending at ``x``, ``v``."""
-    episode.x[:] = x
-    episode.v[:] = v
+def _end_step(episode, trace, out):
+    """The episode after a control step of ``n`` physics steps (the ``trace`` ``(4, n, m)``)."""
+    n, m = trace.shape[1], trace.shape[2]
+    for a in range(m):
+        episode.x[a], episode.v[a] = trace[0, n - 1, a], trace[1, n - 1, a]
     episode.k += n
     episode.steps += 1
     out.truncated = episode.steps >= episode.horizon
 
 
 @njit(cache=True, inline="always")
-def _measured(c, sensed, noise, out):
-    """The measured force: the last sensed sample, plus the sensor noise when there is some."""
-    for a in range(out.shape[0]):
-        out[a] = sensed[a] + noise[a] if c.noisy else sensed[a]
-    return out
-
-
-@njit(cache=True, inline="always")
-def _arm_point(c, episode, point, out):
-    """The human arm's point for the state: the command's, or ``x`` in force mode (no arm)."""
-    for a in range(out.shape[0]):
-        out[a] = episode.x[a] if c.human_force else point[a]
-    return out
+def _last_samples(c, episode, command, trace, out):
+    """``out`` ``(6, m)`` for :func:`state_row` after a step: the sensed force (here the last
+    ``f``: the point backend senses the true force), the trace's last ``f`` and ``u``, then the
+    command's stiffnesses and the arm's point (``x`` in force mode: no arm)."""
+    n, m = trace.shape[1], trace.shape[2]
+    for a in range(m):
+        out[0, a], out[1, a], out[2, a] = trace[3, n - 1, a], trace[3, n - 1, a], trace[2, n - 1, a]
+        out[3, a], out[4, a] = command[1, a], command[4, a]
+        out[5, a] = episode.x[a] if c.human_force else command[3, a]
 
 
 @njit(cache=True)
@@ -293,31 +290,28 @@ def point_step(actions, constants, episodes, physics, x_d, x_h, x_d_dot, x_h_dot
     ``(n + 1, N, m)``, ``x_d_dot``, ``x_h_dot`` ``(N, m)``, ``engaged`` ``(N,)``; ``noise``,
     ``drift`` ``(N, m)``; writes ``state`` ``(N, size)`` and ``results`` ``(N,)``."""
     c, (n, N, m) = constants[0], (x_d.shape[0] - 1, x_d.shape[1], x_d.shape[2])
-    command, trace = np.empty((6, m)), np.empty((4, n, m))
-    sums, measured, arm = np.empty((5, m, m)), np.empty(m), np.empty(m)
-    pos, vel, u, f = trace[0], trace[1], trace[2], trace[3]
-    h = c.physics_dt
+    command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
+    sums = np.empty((5, m, m))
+    end = (x_d[n], x_d_dot, x_h[n], x_h_dot, engaged)
     for i in range(N):
-        episode, env, out = episodes[i], physics[i], results[i]
-        command_env(actions[i], c, episode.x, command)
-        robot_force, K, human_force = command[0], command[1], command[2]
-        point, K_h, D_h = command[3], command[4], command[5]
-        discretise_env(env, K, K_h, D_h, h)
-        advance_env(env, robot_force, K, human_force, point, K_h, D_h, x_d[:n, i], pos, vel, u,
-                    f)  # fmt: skip
-        integrate_env(c, episode, pos, vel, u, f, x_h[:, i], x_d[:, i], sums, out)
-        _end_step(episode, pos[n - 1], vel[n - 1], n, out)
-        state_row(state[i], c, episode, x_d[n, i], x_d_dot[i], _measured(c, f[n - 1], noise[i],
-                  measured), x_h[n, i], x_h_dot[i], engaged[i], f[n - 1], u[n - 1], K, K_h,
-                  _arm_point(c, episode, point, arm), drift[i])  # fmt: skip
+        episode = episodes[i]
+        command_env(actions, i, c, episode, command)
+        discretise_env(physics[i], command, c.physics_dt)
+        advance_env(physics[i], command, x_d, i, trace)
+        integrate_env(c, episode, trace, x_h, x_d, i, sums, results[i])
+        _end_step(episode, trace, results[i])
+        _last_samples(c, episode, command, trace, last)
+        state_row(state, i, c, episode, end, last, noise, drift)
 
 
 @njit(cache=True, error_model="numpy")
 def commands(actions, constants, episodes, out):
     """Stage 1 for ``N`` envs: ``out`` ``(6, N, m)``, the command fields."""
-    c = constants[0]
+    c, m = constants[0], out.shape[2]
+    command = np.empty((6, m))
     for i in range(episodes.shape[0]):
-        command_env(actions[i], c, episodes[i].x, out[:, i])
+        command_env(actions, i, c, episodes[i], command)
+        out[:, i] = command
 
 
 @njit(cache=True, error_model="numpy")
@@ -327,24 +321,29 @@ def finish(constants, episodes, command, pos, vel, u, f, sensed, x_d, x_h, x_d_d
     as :func:`commands` wrote it, the trace fields ``(n, N, m)``; the rest as
     :func:`point_step`."""
     c, (n, N, m) = constants[0], u.shape
-    sums, measured, arm = np.empty((5, m, m)), np.empty(m), np.empty(m)
+    own, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
+    sums = np.empty((5, m, m))
+    end = (x_d[n], x_d_dot, x_h[n], x_h_dot, engaged)
     for i in range(N):
-        episode, out = episodes[i], results[i]
-        integrate_env(c, episode, pos[:, i], vel[:, i], u[:, i], f[:, i], x_h[:, i], x_d[:, i],
-                      sums, out)  # fmt: skip
-        _end_step(episode, pos[n - 1, i], vel[n - 1, i], n, out)
-        state_row(state[i], c, episode, x_d[n, i], x_d_dot[i], _measured(c, sensed[n - 1, i],
-                  noise[i], measured), x_h[n, i], x_h_dot[i], engaged[i], f[n - 1, i],
-                  u[n - 1, i], command[1, i], command[4, i],
-                  _arm_point(c, episode, command[3, i], arm), drift[i])  # fmt: skip
+        episode = episodes[i]
+        own[:] = command[:, i]
+        trace[0], trace[1], trace[2], trace[3] = pos[:, i], vel[:, i], u[:, i], f[:, i]
+        integrate_env(c, episode, trace, x_h, x_d, i, sums, results[i])
+        _end_step(episode, trace, results[i])
+        _last_samples(c, episode, own, trace, last)
+        for a in range(m):  # the backend's sensed force (kuka: the joint-torque estimate)
+            last[0, a] = sensed[n - 1, i, a]
+        state_row(state, i, c, episode, end, last, noise, drift)
 
 
 @njit(cache=True)
-def reset_row(out, constants, episodes, i, x_d, x_d_dot, x_h, x_h_dot, engaged, measured,
-              drift):  # fmt: skip
-    """The first state row ``out`` of env ``i``'s episode: nothing integrated, no forces yet, the
-    arm's point at ``x``; ``measured`` the first sensor noise."""
-    episode = episodes[i]
-    zeros = np.zeros_like(episode.x)
-    state_row(out, constants[0], episode, x_d, x_d_dot, measured, x_h, x_h_dot, engaged, zeros,
-              zeros, zeros, zeros, episode.x, drift)  # fmt: skip
+def reset_row(state, i, constants, episodes, x_d, x_d_dot, x_h, x_h_dot, engaged, noise, drift):
+    """The first state row ``state[i]`` of env ``i``'s episode: nothing integrated, no forces
+    yet, the arm's point at ``x``; ``noise[i]`` the first sensor noise (0 without noise); the
+    window arrays are the current samples, ``(N, m)`` and ``(N,)``."""
+    c, episode = constants[0], episodes[i]
+    last = np.zeros((6, noise.shape[1]))
+    last[0] = noise[i]  # the measured force: the noise alone (added once: not as "noisy")
+    last[5] = episode.x
+    state_row(state, i, c, episode, (x_d, x_d_dot, x_h, x_h_dot, engaged), last,
+              np.zeros_like(noise), drift)  # fmt: skip

@@ -140,47 +140,52 @@ def physics_dtype(m: int) -> np.dtype:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def discretise_env(env, K, K_h, D_h, h):
+def discretise_env(env, command, h):
     """Recompute the ZOH of the axes of one env (a :func:`physics_dtype` record) whose total
-    stiffness ``K + K_h`` or human damping ``D_h`` (``(m,)``) changed since the last call."""
-    for a in range(K.shape[0]):
-        stiffness = K[a] + K_h[a]
-        if stiffness == env.seen_k[a] and D_h[a] == env.seen_d[a]:
+    stiffness ``K + K_h`` or human damping ``D_h`` changed since the last call; ``command``
+    ``(6, m)`` holds the env's :class:`PhysicsCommand` fields in order."""
+    for a in range(command.shape[1]):
+        stiffness, D_h = command[1, a] + command[4, a], command[5, a]
+        if stiffness == env.seen_k[a] and D_h == env.seen_d[a]:
             continue
-        env.seen_k[a], env.seen_d[a] = stiffness, D_h[a]
-        a11, a12, a21, a22, b1, b2 = _zoh_2x2(env.mass[a], env.damping[a] + D_h[a], stiffness, h)
+        env.seen_k[a], env.seen_d[a] = stiffness, D_h
+        a11, a12, a21, a22, b1, b2 = _zoh_2x2(env.mass[a], env.damping[a] + D_h, stiffness, h)
         env.P[0, a], env.Q[0, a], env.B[0, a] = a11, a12, b1
         env.P[1, a], env.Q[1, a], env.B[1, a] = a21, a22, b2
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def advance_env(env, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel, u, f):
-    """``n = len(x_d)`` physics steps of one env of a diagonal model: every axis its own 2x2
-    system. The command fields are ``(m,)``, ``x_d`` and the trace ``pos, vel, u, f`` are
-    ``(n, m)``; ``env.x``, ``env.v`` advance in place; each step's end state and starting forces
-    are recorded."""
+def advance_env(env, command, x_d, i, trace):
+    """``n`` physics steps of env ``i`` of a diagonal model: every axis its own 2x2 system.
+    ``command`` ``(6, m)`` (the :class:`PhysicsCommand` fields), ``x_d`` ``(>= n, N, m)``;
+    ``env.x``, ``env.v`` advance in place; ``trace`` ``(4, n, m)`` records each step's end
+    position and velocity and its starting forces ``u``, ``f``."""
     x, v, P, Q, B = env.x, env.v, env.P, env.Q, env.B
-    for j in range(x_d.shape[0]):
-        for a in range(x.shape[0]):
-            xe, ve, target = x[a], v[a], x_d[j, a]
-            f0 = human_force[a] + K_h[a] * point[a]  # f = f0 - K_h x - D_h x'
-            u[j, a] = (target - xe) * K[a] + robot_force[a]
-            f[j, a] = f0 - (K_h[a] * xe + D_h[a] * ve)
-            r = K[a] * target + (robot_force[a] + f0)
+    for a in range(x.shape[0]):
+        robot_force, K, human_force = command[0, a], command[1, a], command[2, a]
+        point, K_h, D_h = command[3, a], command[4, a], command[5, a]
+        f0 = human_force + K_h * point  # f = f0 - K_h x - D_h x'
+        for j in range(trace.shape[1]):
+            xe, ve, target = x[a], v[a], x_d[j, i, a]
+            trace[2, j, a] = (target - xe) * K + robot_force
+            trace[3, j, a] = f0 - (K_h * xe + D_h * ve)
+            r = K * target + (robot_force + f0)
             x[a] = P[0, a] * xe + Q[0, a] * ve + B[0, a] * r
             v[a] = P[1, a] * xe + Q[1, a] * ve + B[1, a] * r
-            pos[j, a], vel[j, a] = x[a], v[a]
+            trace[0, j, a], trace[1, j, a] = x[a], v[a]
 
 
 @njit(cache=True, error_model="numpy")
-def _simulate_diagonal(envs, h, robot_force, K, human_force, point, K_h, D_h, x_d, pos, vel, u,
-                       f):  # fmt: skip
-    """:meth:`PointBackend.simulate` of a diagonal model: the two stages per env."""
-    for i in range(envs.shape[0]):
-        env = envs[i]
-        discretise_env(env, K[i], K_h[i], D_h[i], h)
-        advance_env(env, robot_force[i], K[i], human_force[i], point[i], K_h[i], D_h[i],
-                    x_d[:, i], pos[:, i], vel[:, i], u[:, i], f[:, i])  # fmt: skip
+def _simulate_diagonal(envs, h, command, x_d, pos, vel, u, f):
+    """:meth:`PointBackend.simulate` of a diagonal model: the two stages per env; ``command``
+    ``(6, N, m)``, ``x_d`` and the trace fields ``(n, N, m)``."""
+    n, N, m = x_d.shape
+    own, trace = np.empty((6, m)), np.empty((4, n, m))
+    for i in range(N):
+        own[:] = command[:, i]
+        discretise_env(envs[i], own, h)
+        advance_env(envs[i], own, x_d, i, trace)
+        pos[:, i], vel[:, i], u[:, i], f[:, i] = trace[0], trace[1], trace[2], trace[3]
 
 
 @njit(cache=True, error_model="numpy")
@@ -322,7 +327,7 @@ class PointBackend(Backend):
             raise ValueError(f"x_d must have shape (n, {shape[0]}, {shape[1]}), got {x_d.shape}")
         trace = self._trace_buffers(len(x_d))
         if self.diagonal:
-            _simulate_diagonal(self.envs, self.physics_dt, *fields, x_d, *trace)
+            _simulate_diagonal(self.envs, self.physics_dt, np.stack(fields), x_d, *trace)
         else:
             self._update_full(K + K_h, D_h)
             _advance_coupled(self._Ad, self._Bd, self._x, self._v, *fields, x_d, *trace)
