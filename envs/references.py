@@ -67,6 +67,8 @@ class References:
         # id(scenario) -> (scenario, grid), least recently used first; the scenario is kept so
         # that its id is not reused while the entry lives.
         self._cache: OrderedDict[int, tuple[Scenario, Grid]] = OrderedDict()
+        # The live window of every env, rewritten in place by the next one (window()).
+        self._buffers: tuple[np.ndarray, ...] | None = None
 
     def start(self, i: int, scenario: Scenario, steps: int, grid: bool, cache: bool) -> None:
         """Env ``i`` starts an episode of ``steps`` physics steps of ``scenario``.
@@ -95,7 +97,13 @@ class References:
 
     def window(self, k: np.ndarray, rows=None, end_only: bool = False) -> Window:
         """Samples at ``k .. k + substeps`` (physics indices ``k`` ``(N,)``) for all envs, or the
-        current sample (``end_only``) of ``rows``."""
+        current sample (``end_only``) of ``rows``.
+
+        Lifetime: the arrays are read-only, and a live window of every env (``rows=None``) is
+        written into buffers that the next such call overwrites (fresh arrays for every step
+        cost more than the evaluation, in page faults): read it before the next ``window``
+        call, or copy it.
+        """
         n = 0 if end_only else self.substeps
         if rows is not None:
             k = k[rows]
@@ -129,9 +137,15 @@ class References:
 
     def _live(self, k: np.ndarray, n: int, rows) -> Window:
         """The window ``k .. k + n`` evaluated from the paths."""
-        t = (k + np.arange(n + 1)[:, None]) * self.physics_dt  # (n + 1, N)
-        x_d, v_d, x_h, v_h, engaged = self.paths.evaluate(t, rows, velocity="last")
-        return Window(x_d=x_d, x_h=x_h, x_d_dot=v_d[-1], x_h_dot=v_h[-1], engaged=engaged[-1])
+        out = None
+        if rows is None:  # every env: into the buffers of the last such window
+            if self._buffers is None or self._buffers[0].shape[0] != n + 1:
+                m, N = self.m, self.N
+                shapes = ((n + 1, N, m), (n + 1, N, m), (N, m), (N, m), (N,))
+                self._buffers = tuple(np.empty(shape) for shape in shapes)
+            out = self._buffers
+        x_d, x_h, v_d, v_h, engaged = self.paths.window(k, n, self.physics_dt, rows, out)
+        return Window(x_d=x_d, x_h=x_h, x_d_dot=v_d, x_h_dot=v_h, engaged=engaged)
 
     @staticmethod
     def _slice(grid: Grid, k0: int, n: int) -> Window:

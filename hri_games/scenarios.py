@@ -22,7 +22,7 @@ from functools import cached_property
 import numpy as np
 
 from hri_games._validation import as_vector, check_positive_scalar
-from hri_games.trajectory import MinimumJerkTrajectory, PathBatch
+from hri_games.trajectory import MinimumJerkTrajectory, PathBatch, _evaluate_window
 
 __all__ = [
     "SCENARIOS",
@@ -196,6 +196,39 @@ class ScenarioBatch:
             on_v = on_busy if velocity == "all" else on_busy[-1:]
             v_h[:, busy] = np.where(on_v[..., None], v_i, v_d[:, busy])
         return x_d, v_d, x_h, v_h, engaged
+
+    def window(self, k: np.ndarray, n: int, dt: float, rows=None, out=None):
+        """``x_d, x_h`` ``(n + 1, R, m)`` at the instants ``t = (k + i) dt``, ``i = 0 .. n``, and
+        ``x_d', x_h'`` ``(R, m)`` and ``engaged`` ``(R,)`` at the last: :meth:`evaluate` at
+        ``(k + arange(n + 1)[:, None]) * dt`` with ``velocity="last"``, its values bit for bit,
+        in one compiled pass (no ``(n + 1, R)`` times, no second call for the intent, no
+        merges). ``k``: ``(R,)`` integer indices, one per row of ``rows`` (all by default).
+
+        ``out``: the five float64 arrays to write them into (as returned: C-contiguous, those
+        shapes), else new ones.
+        """
+        N = len(self.start)
+        if rows is None:
+            rows = np.arange(N)
+        else:
+            rows = np.asarray(rows, dtype=np.intp)
+            if rows.ndim != 1 or np.any((rows < 0) | (rows >= N)):
+                raise ValueError(f"rows must be indices in [0, {N}), got {rows}")
+        k = np.ascontiguousarray(k, dtype=np.int64)
+        if k.shape != rows.shape:
+            raise ValueError(f"k must have shape {rows.shape} (one per row), got {k.shape}")
+        R, m = len(rows), self.reference.points.shape[2]
+        shapes = ((n + 1, R, m), (n + 1, R, m), (R, m), (R, m), (R,))
+        if out is None:
+            out = tuple(np.empty(shape) for shape in shapes)
+        elif [a.shape for a in out] != list(shapes) or not all(
+            a.dtype == np.float64 and a.flags.c_contiguous for a in out
+        ):
+            raise ValueError(f"out must be C-contiguous float64 arrays of shapes {shapes}")
+        x_d, x_h, v_d, v_h, engaged = out
+        _evaluate_window(self.reference.tables, self.intent.tables, self.start, self.release,
+                         rows, k, int(n), float(dt), (x_d, x_h, v_d, v_h, engaged))  # fmt: skip
+        return x_d, x_h, v_d, v_h, engaged
 
 
 _P0, _P1, _P2 = (0.40, -0.20), (0.50, 0.0), (0.40, 0.20)

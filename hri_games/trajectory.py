@@ -37,33 +37,50 @@ def minimum_jerk(tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, ds, dds
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _segment(times, last, row, time, seg):
+    """``searchsorted(times[row], time, side="right") - 1`` clipped to the real segments
+    ``[0, last[row]]``, scanning forward from ``seg``, a segment at or before the answer (0
+    always is; a later sample of sorted times starts from the previous one's). The knots are
+    strictly increasing (the padding is +inf, never <= time), so the first knot past ``time``
+    ends the scan."""
+    while seg < last[row] and times[row, seg + 1] <= time:
+        seg += 1
+    return seg
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _profile(times, row, seg, time):
+    """``s, ds/dtau, d2s/dtau2`` and the duration of segment ``seg`` of row ``row`` at ``time``:
+    :func:`minimum_jerk`'s profile written out (a numpy call per time would cost more than the
+    arithmetic); tests hold the two, and the textbook formula, equal."""
+    t0 = times[row, seg]
+    duration = times[row, seg + 1] - t0
+    tau = min(max((time - t0) / duration, 0.0), 1.0)
+    t2 = tau * tau
+    s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+    ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
+    return s, ds, dds, duration
+
+
 @njit(cache=True, error_model="numpy")
 def _evaluate(times, points, last, rows, t, velocity_last, pos, vel, acc):
     """The segment polynomials at times ``t`` ``(T, R)`` of knot rows ``rows``: positions
     ``pos`` ``(T, R, m)``, velocities ``vel`` (``(1, R, m)``, the last time only, if
-    ``velocity_last``) and accelerations ``acc`` (skipped if it has no rows). The profile is
-    :func:`minimum_jerk`'s, written out in the loop (a call per time would cost more than the
-    arithmetic); tests hold the two, and the textbook formula, equal."""
+    ``velocity_last``) and accelerations ``acc`` (skipped if it has no rows)."""
     T, R = t.shape
     m = points.shape[2]
     for k in range(R):
         row = rows[k]
+        seg, previous = 0, -np.inf
         for i in range(T):
             time = t[i, k]
-            # searchsorted(times, time, side="right") - 1, clipped to the real segments (the
-            # padding is +inf, never <= time)
-            seg = -1
-            for j in range(times.shape[1]):
-                if times[row, j] <= time:
-                    seg += 1
-            seg = min(max(seg, 0), last[row])
-            t0 = times[row, seg]
-            duration = times[row, seg + 1] - t0
-            tau = min(max((time - t0) / duration, 0.0), 1.0)
-            t2 = tau * tau
-            s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
-            ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
-            dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
+            if not time >= previous:  # unsorted (or NaN): scan from the first segment again
+                seg = 0
+            seg = _segment(times, last, row, time, seg)
+            previous = time
+            s, ds, dds, duration = _profile(times, row, seg, time)
             for a in range(m):
                 p0 = points[row, seg, a]
                 delta = points[row, seg + 1, a] - p0
@@ -74,6 +91,173 @@ def _evaluate(times, points, last, rows, t, velocity_last, pos, vel, acc):
                     vel[0, k, a] = delta * ds / duration
                 if acc.shape[0]:
                     acc[i, k, a] = delta * dds / (duration * duration)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _knot_after(times, last, row, seg):
+    """The knot that ends segment ``seg`` of row ``row``: the first time at which
+    :func:`_segment` moves on (+inf on the last segment, which extends past its end)."""
+    return times[row, seg + 1] if seg < last[row] else np.inf
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _velocity(points, row, seg, ds, duration, vel, j):
+    """``vel[j] = (p1 - p0) ds / duration`` on segment ``seg`` of row ``row``."""
+    for a in range(points.shape[2]):
+        p0 = points[row, seg, a]
+        vel[j, a] = (points[row, seg + 1, a] - p0) * ds / duration
+
+
+@njit(cache=True, error_model="numpy")
+def _row_positions(times, points, last, row, k, n, dt, on, start, release, pos, j):
+    """``pos[i, j]`` at ``t = (k + i) dt`` for the ``i = 0 .. n`` with ``on`` false or
+    ``start <= t < release``, one time after the other (any number of knots crossed); returns
+    the last instant's segment. ``pos[i, j] = p0 + (p1 - p0) s`` as in :func:`_evaluate`."""
+    seg, knot = 0, -np.inf  # the first time scans from the first segment
+    for i in range(n + 1):
+        time = (k + i) * dt
+        if on and not (time >= start and time < release):
+            continue
+        if knot <= time:
+            seg = _segment(times, last, row, time, seg)
+            knot = _knot_after(times, last, row, seg)
+        s = _profile(times, row, seg, time)[0]
+        for a in range(points.shape[2]):
+            p0 = points[row, seg, a]
+            pos[i, j, a] = p0 + (points[row, seg + 1, a] - p0) * s
+    return seg
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _block_constants(times, points, last, row, t_first, t_last, b, t0, duration, p0, delta):
+    """Segment constants of row ``row`` at ``t_first`` into column ``b`` of the scratch rows
+    ``t0``, ``duration`` ``(B,)``, ``p0``, ``delta`` ``(m, B)``; returns whether the segment
+    changes by ``t_last`` (the window crosses a knot)."""
+    seg = _segment(times, last, row, t_first, 0)
+    t0[b] = times[row, seg]
+    duration[b] = times[row, seg + 1] - t0[b]
+    for a in range(points.shape[2]):
+        p0[a, b] = points[row, seg, a]
+        delta[a, b] = points[row, seg + 1, a] - p0[a, b]
+    return _knot_after(times, last, row, seg) <= t_last
+
+
+@njit(cache=True, error_model="numpy")
+def _block_scratch(B, m):
+    """:func:`_block`'s scratch for ``B`` rows: ``(B,)`` rows ``t0, duration, s`` of each
+    path, ``t_on, t_off, engaged``, int64 ``k``; ``(m, B)`` ``p0, delta`` of each path. Separate
+    arrays, not views of one: the compiler then knows that they do not overlap and
+    vectorises the loops over rows."""
+    rows = (np.empty(B), np.empty(B), np.empty(B), np.empty(B), np.empty(B), np.empty(B),
+            np.empty(B), np.empty(B), np.empty(B), np.empty(B, np.int64))  # fmt: skip
+    return rows, (np.empty((m, B)), np.empty((m, B)), np.empty((m, B)), np.empty((m, B)))
+
+
+@njit(cache=True, error_model="numpy")
+def _block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch):
+    """:func:`_evaluate_window` for rows ``j0 .. j1``, right for those whose window crosses
+    no knot of either path (one segment per path throughout; the others are redone one by
+    one): per instant the profiles of all rows in one loop (it vectorises), then the axes.
+    Every output element is written once, in order. Returns which rows cross a knot (a mask
+    over ``j0 .. j1``). ``scratch``: :func:`_block_scratch`, ``B >= j1 - j0``."""
+    pos, pos_over, vel, vel_over, on = out
+    times, points, last = base
+    times_o, points_o, last_o = override
+    nb, m = j1 - j0, points.shape[2]
+    t0, duration, s, t0_o, duration_o, s_o, t_on, t_off, engaged, kb = scratch[0]
+    p0, delta, p0_o, delta_o = scratch[1]
+    crossing = np.zeros(nb, np.bool_)
+    for b in range(nb):
+        j = j0 + b
+        row, t_first, t_last = rows[j], k[j] * dt, (k[j] + n) * dt
+        crossing[b] = _block_constants(times, points, last, row, t_first, t_last, b, t0,
+                                       duration, p0, delta)  # fmt: skip
+        crossing[b] |= _block_constants(times_o, points_o, last_o, row, t_first, t_last, b,
+                                        t0_o, duration_o, p0_o, delta_o)  # fmt: skip
+        kb[b], t_on[b], t_off[b] = k[j], start[row], release[row]
+    for i in range(n + 1):
+        # _profile's s, written out so that the loop vectorises
+        for b in range(nb):
+            time = (kb[b] + i) * dt
+            tau = min(max((time - t0[b]) / duration[b], 0.0), 1.0)
+            t2 = tau * tau
+            s[b] = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+            tau_o = min(max((time - t0_o[b]) / duration_o[b], 0.0), 1.0)
+            t2_o = tau_o * tau_o
+            s_o[b] = t2_o * tau_o * (10.0 - 15.0 * tau_o + 6.0 * t2_o)
+            engaged[b] = (time >= t_on[b]) & (time < t_off[b])
+        for a in range(m):  # axis-major: measured faster than row-major
+            for b in range(nb):
+                x = p0[a, b] + delta[a, b] * s[b]
+                pos[i, j0 + b, a] = x
+                pos_over[i, j0 + b, a] = p0_o[a, b] + delta_o[a, b] * s_o[b] if engaged[b] else x
+    ds, ds_o = s, s_o  # _profile's ds at the last instant
+    for b in range(nb):
+        time = (kb[b] + n) * dt
+        tau = min(max((time - t0[b]) / duration[b], 0.0), 1.0)
+        t2 = tau * tau
+        ds[b] = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+        tau_o = min(max((time - t0_o[b]) / duration_o[b], 0.0), 1.0)
+        t2_o = tau_o * tau_o
+        ds_o[b] = 30.0 * t2_o * (1.0 - 2.0 * tau_o + t2_o)
+    for a in range(m):
+        for b in range(nb):
+            v = delta[a, b] * ds[b] / duration[b]
+            vel[j0 + b, a] = v
+            vel_over[j0 + b, a] = delta_o[a, b] * ds_o[b] / duration_o[b] if engaged[b] else v
+    for b in range(nb):
+        on[j0 + b] = engaged[b]
+    return crossing
+
+
+@njit(cache=True, error_model="numpy")
+def _row(base, override, start, release, row, k, n, dt, out, j):
+    """:func:`_evaluate_window` for the one row ``j``, one instant after the other (any
+    number of knots crossed)."""
+    pos, pos_over, vel, vel_over, on = out
+    m = pos.shape[2]
+    t_last = (k + n) * dt
+    seg = _row_positions(*base, row, k, n, dt, False, 0.0, 0.0, pos, j)
+    for i in range(n + 1):
+        for a in range(m):
+            pos_over[i, j, a] = pos[i, j, a]
+    _, ds, _, duration = _profile(base[0], row, seg, t_last)
+    _velocity(base[1], row, seg, ds, duration, vel, j)
+    seg = _row_positions(*override, row, k, n, dt, True, start[row], release[row], pos_over, j)
+    engaged = t_last >= start[row] and t_last < release[row]
+    if engaged:
+        _, ds, _, duration = _profile(override[0], row, seg, t_last)
+        _velocity(override[1], row, seg, ds, duration, vel_over, j)
+    else:
+        for a in range(m):
+            vel_over[j, a] = vel[j, a]
+    on[j] = 1.0 if engaged else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _evaluate_window(base, override, start, release, rows, k, n, dt, out):
+    """Two path batches on the physics grid ``t = (k + i) dt``, ``i = 0 .. n``, for knot rows
+    ``rows`` (``k`` ``(R,)``, one per row), into ``out = (pos, pos_over, vel, vel_over, on)``:
+    ``pos`` ``(n + 1, R, m)`` of ``base``; ``pos_over``, the same except that ``override``
+    replaces ``base`` on ``start <= t < release``; ``vel``, ``vel_over`` ``(R, m)`` and ``on``
+    ``(R,)`` (1.0 or 0.0) at the last instant only. ``base`` and ``override`` are
+    ``(times, points, last)``.
+
+    The times ``(k + i) dt`` are those of numpy's ``(k + arange(n + 1)) * dt`` (the same int64
+    sum, converted, times ``dt``) and increase with ``i``, so a path's segment only changes
+    where a time reaches the knot after it; a 10-ms window rarely does. By blocks of rows
+    (:func:`_block`), then again one by one the rows whose window crosses a knot
+    (:func:`_row`). The arithmetic is :func:`_evaluate`'s, operation for operation: the
+    values are its, bit for bit.
+    """
+    R, m = rows.shape[0], base[1].shape[2]
+    B = 64  # rows per block: the scratch stays in the L1 cache
+    scratch = _block_scratch(B, m)
+    for j0 in range(0, R, B):
+        j1 = min(j0 + B, R)
+        crossing = _block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch)
+        for b in np.flatnonzero(crossing):
+            _row(base, override, start, release, rows[j0 + b], k[j0 + b], n, dt, out, j0 + b)
 
 
 class PathBatch:
@@ -117,6 +301,11 @@ class PathBatch:
         self.points[i, :J] = points
         self.last[i] = J - 2
 
+    @property
+    def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(times, points, last)``: the padded knot tables, as the compiled loops take them."""
+        return self.times, self.points, self.last
+
     def __call__(self, t: np.ndarray, rows=None, velocity: str = "all", acceleration=False):
         """``(pos, vel, acc)`` at times ``t`` ``(T, N)`` of rows ``rows`` (all by default).
 
@@ -136,7 +325,7 @@ class PathBatch:
         last_only = velocity == "last"
         pos, vel = np.empty((T, R, m)), np.empty((1 if last_only else T, R, m))
         acc = np.empty((T if acceleration else 0, R, m))
-        _evaluate(self.times, self.points, self.last, rows, t, last_only, pos, vel, acc)
+        _evaluate(*self.tables, rows, t, last_only, pos, vel, acc)
         return pos, vel, (acc if acceleration else None)
 
 

@@ -132,3 +132,68 @@ def test_scenario_batch_equals_scenario_intent_for_random_variants():
         np.testing.assert_array_equal(x_h[:, i], want_x)
         np.testing.assert_array_equal(v_h[:, i], want_v)
         np.testing.assert_array_equal(engaged[:, i], scenario.engaged(t[:, i]))
+
+
+def _random_batch(rng, count):
+    from hri_games.scenarios import SCENARIOS, ScenarioBatch, randomize
+
+    scenarios = [randomize(SCENARIOS[name], rng) for name in ("case1", "case2") * (count // 2)]
+    batch = ScenarioBatch(len(scenarios), 2)
+    for i, scenario in enumerate(scenarios):
+        batch.set(i, scenario)
+    return scenarios, batch
+
+
+@pytest.mark.parametrize("n", [0, 1, 10, 37])
+def test_scenario_window_equals_evaluate_bit_for_bit(n):
+    """The one-pass window equals evaluate() at (k + arange(n + 1)) dt, velocity="last", for
+    random variants at random and at shared indices: knots crossed inside the window (every
+    k is tried), the intervention's start and release, before and after the episode."""
+    rng = np.random.default_rng(6)
+    _, batch = _random_batch(rng, 64)
+    dt = 1e-3
+    ks = [rng.integers(-50, 14000, 64)] + [np.full(64, k) for k in range(-40, 14000, n + 1)]
+    for k in ks:
+        x_d, x_h, v_d, v_h, engaged = batch.window(k, n, dt)
+        t = (k + np.arange(n + 1)[:, None]) * dt
+        want = batch.evaluate(t, velocity="last")
+        np.testing.assert_array_equal(x_d, want[0])
+        np.testing.assert_array_equal(v_d, want[1][-1])
+        np.testing.assert_array_equal(x_h, want[2])
+        np.testing.assert_array_equal(v_h, want[3][-1])
+        np.testing.assert_array_equal(engaged, want[4][-1])
+
+
+def test_scenario_window_of_rows_equals_the_scalar_paths():
+    """A window of some rows (repeated, out of order) equals each scenario's own scalar
+    reference and intent, bit for bit; ``out`` buffers are filled in place."""
+    rng = np.random.default_rng(7)
+    scenarios, batch = _random_batch(rng, 10)
+    rows = np.array([3, 3, 0, 9, 4, 7, 1])
+    k = rng.integers(0, 12000, len(rows))
+    n, dt = 10, 1e-3
+    out = (np.empty((n + 1, 7, 2)), np.empty((n + 1, 7, 2)), np.empty((7, 2)),
+           np.empty((7, 2)), np.empty(7))  # fmt: skip
+    got = batch.window(k, n, dt, rows, out)
+    assert all(a is b for a, b in zip(got, out, strict=True))
+    x_d, x_h, v_d, v_h, engaged = got
+    for j, (row, kj) in enumerate(zip(rows, k, strict=True)):
+        t = (kj + np.arange(n + 1)) * dt
+        scenario = scenarios[row]
+        ref_x, ref_v, _ = scenario.reference(t)
+        want_x, want_v = scenario.intent(t)
+        np.testing.assert_array_equal(x_d[:, j], ref_x)
+        np.testing.assert_array_equal(v_d[j], ref_v[-1])
+        np.testing.assert_array_equal(x_h[:, j], want_x)
+        np.testing.assert_array_equal(v_h[j], want_v[-1])
+        assert engaged[j] == scenario.engaged(t[-1])
+
+
+def test_scenario_window_refuses_bad_arguments():
+    _, batch = _random_batch(np.random.default_rng(8), 4)
+    with pytest.raises(ValueError, match="rows must be indices"):
+        batch.window(np.zeros(1, np.int64), 2, 1e-3, rows=[4])
+    with pytest.raises(ValueError, match=r"k must have shape \(4,\)"):
+        batch.window(np.zeros(3, np.int64), 2, 1e-3)
+    with pytest.raises(ValueError, match="out must be"):
+        batch.window(np.zeros(4, np.int64), 2, 1e-3, out=(np.empty((2, 4, 2)),) * 5)

@@ -50,6 +50,35 @@ def test_reference_grid_of_a_fixed_scenario_is_reused_and_random_variants_are_no
     assert not random.references._cache  # variants are never seen again: not kept
 
 
+def test_live_window_equals_the_formula_path_and_its_buffers_last_until_the_next_call():
+    """Live windows of random variants (all envs, and one env's current sample) equal
+    ScenarioBatch.evaluate at (k + arange(n + 1)) physics_dt bit for bit; an all-env window's
+    arrays are reused by the next all-env window, not by a rows window."""
+    from hri_games.envs.references import References
+    from hri_games.scenarios import SCENARIOS, randomize
+
+    rng = np.random.default_rng(3)
+    refs = References(6, 2, 1e-3, 10)
+    for i in range(6):
+        scenario = randomize(SCENARIOS["case2" if i % 2 else "case1"], rng)
+        refs.start(i, scenario, 12000, grid=False, cache=False)
+    k = rng.integers(0, 12000, 6)
+    win = refs.window(k)
+    kept = {name: np.copy(getattr(win, name)) for name in vars(win)}
+    t = (k + np.arange(11)[:, None]) * 1e-3
+    x_d, v_d, x_h, v_h, engaged = refs.paths.evaluate(t, velocity="last")
+    for name, want in [("x_d", x_d), ("x_h", x_h), ("x_d_dot", v_d[-1]), ("x_h_dot", v_h[-1]),
+                       ("engaged", engaged[-1])]:  # fmt: skip
+        np.testing.assert_array_equal(getattr(win, name), want, err_msg=name)
+    one = refs.window(k + 5, rows=[4], end_only=True)
+    want = refs.paths.evaluate(((k[4] + 5) * 1e-3) * np.ones((1, 1)), rows=[4], velocity="last")
+    np.testing.assert_array_equal(one.x_h, want[2])
+    np.testing.assert_array_equal(one.x_h_dot, want[3][-1])
+    for name, value in kept.items():  # a rows window leaves the all-env buffers alone
+        np.testing.assert_array_equal(getattr(win, name), value, err_msg=name)
+    assert refs.window(k + 10).x_d is win.x_d  # the next all-env window rewrites them
+
+
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
 def test_point_backend_refuses_a_bad_batch_size(bad):
     with pytest.raises((ValueError, TypeError), match="num_envs"):
