@@ -21,11 +21,13 @@ Models with memory (integral action, reaction delay) keep it per batch row; ``ep
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from hri_games._validation import check_positive_scalar, per_axis
 from hri_games.agents.base import Agent
 from hri_games.interface import (
     HUMAN_DAMPING_TIME,
+    HUMAN_OFFSET_SCALE,
     HUMAN_STIFFNESS_RANGE,
     MAX_HUMAN_FORCE,
     human_impedance_to_action,
@@ -71,6 +73,53 @@ def _engaged_axes(value, m: int) -> np.ndarray:
     if not arr.any():
         raise ValueError(f"engaged_axes must engage at least one axis, got {value!r}")
     return arr.astype(bool)
+
+
+@njit(cache=True, error_model="numpy")
+def _outside_unit(obs, column):
+    """Whether some ``obs[:, column]`` lies below 0 or above 1 (NaN does not, as in numpy's
+    ``any(e < 0) or any(e > 1)``)."""
+    for j in range(obs.shape[0]):  # noqa: SIM110 (a compiled loop: numba has no any(generator))
+        if obs[j, column] < 0.0 or obs[j, column] > 1.0:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def _corrective_action(obs, fields, axes, stiffness, damping, extra, force_mode, constants, out):
+    """:class:`CorrectiveHuman`'s law on the ``(N, n)`` observation, one row at a time, into
+    ``out`` (``(N, m)`` forces or ``(N, 2 m)`` impedance actions).
+
+    ``fields``: the start columns of ``x, x', x_h, x_h', engaged``; ``axes``: 1.0 or 0.0 per
+    axis (``engaged_axes``); ``extra``: ``(N, m)`` integral force plus noise; ``constants``:
+    ``(HUMAN_DAMPING_TIME, HUMAN_OFFSET_SCALE, K_min, K_max, MAX_HUMAN_FORCE)`` (arguments:
+    the cache would keep an imported constant's old value). The operations are those of the
+    numpy formulas in :meth:`CorrectiveHuman._act`'s history, element for element (the
+    values are theirs bit for bit): ``engaged * axis``, ``x_h + T x_h' + extra / K`` or
+    ``K e + D (x_h' - x') + extra``, :func:`~hri_games.interface.human_impedance_to_action`'s
+    ``(p - x) / scale`` and ``2 (K_e - lo) / (hi - lo) - 1``, clipped to [-1, 1].
+    """
+    damping_time, offset_scale, k_lo, k_hi, max_force = constants
+    x0, v0, xh0, vh0, e0 = fields
+    m = axes.shape[0]
+    for j in range(obs.shape[0]):
+        e = obs[j, e0]
+        for a in range(m):
+            engaged = e * axes[a]
+            x = obs[j, x0 + a]
+            if force_mode:
+                f = stiffness[a] * (obs[j, xh0 + a] - x)
+                f = f + damping[a] * (obs[j, vh0 + a] - obs[j, v0 + a]) + extra[j, a]
+                out[j, a] = min(max(engaged * f / max_force, -1.0), 1.0)
+            else:
+                point = x
+                if engaged > 0.0:
+                    point = obs[j, xh0 + a] + damping_time * obs[j, vh0 + a]
+                    point = point + extra[j, a] / stiffness[a]
+                offset = (point - x) / offset_scale
+                unit = 2.0 * (engaged * stiffness[a] - k_lo) / (k_hi - k_lo) - 1.0
+                out[j, a] = min(max(offset, -1.0), 1.0)
+                out[j, m + a] = min(max(unit, -1.0), 1.0)
 
 
 class HumanModel(Agent):
@@ -237,6 +286,7 @@ class CorrectiveHuman(HumanModel):
     ) -> None:
         super().__init__(action_mode=action_mode, dt=dt, m=m)
         self.engaged_axes = _engaged_axes(engaged_axes, self.m)
+        self._axes = self.engaged_axes.astype(np.float64)  # the kernel's per-axis factor
         high = HUMAN_STIFFNESS_RANGE[1] if action_mode == "impedance" else np.inf
         self.stiffness = per_axis(stiffness, "stiffness", self.m, high=high)
         if np.any(self.stiffness <= 0.0):
@@ -298,24 +348,25 @@ class CorrectiveHuman(HumanModel):
         return extra
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        self._fields(obs)  # checks engaged
-        # Field-major (n, N) copy: every operation then runs along the env axis, contiguous,
-        # with the per-axis parameters as (m, 1) columns (a length-m inner loop is slow); the
-        # values are those of the row-major formulas, element for element.
-        o = np.ascontiguousarray(obs.T)
-        sl = self.layout.slices
-        x, x_h, x_h_dot, engaged = (o[sl[name]] for name in ("x", "x_h", "x_h_dot", "engaged"))
-        engaged = engaged * self.engaged_axes[:, None]  # (m, N): per-axis engagement
-        stiffness = self.stiffness[:, None]
-        error = x_h - x
-        extra = self._extra_force(error.T, engaged.T).T
-        if self.action_mode == "force":
-            damping = self.damping[:, None]
-            f = stiffness * error + damping * (x_h_dot - o[sl["x_dot"]]) + extra
-            return self._force_action((engaged * f).T)
-        point = x_h + HUMAN_DAMPING_TIME * x_h_dot + extra / stiffness
-        point = np.where(engaged > 0.0, point, x)
-        return human_impedance_to_action(point.T, x.T, (engaged * stiffness).T)
+        obs = np.ascontiguousarray(obs, dtype=np.float64)
+        rows, m, sl = obs.shape[0], self.m, self.layout.slices
+        if _outside_unit(obs, sl["engaged"].start):
+            self._fields(obs)  # raises the ValueError that names the engaged values
+        if np.any(self.integral_gain):  # the integral's memory needs the error and engagement
+            get = self.layout.get
+            engaged = get(obs, "engaged") * self.engaged_axes
+            extra = self._extra_force(get(obs, "x_h") - get(obs, "x"), engaged)
+        else:
+            extra = self._noise(self.force_noise_std, rows)
+        force = self.action_mode == "force"
+        out = np.empty((rows, m), np.float64) if force else np.empty((rows, 2 * m), np.float32)
+        fields = tuple(sl[name].start for name in ("x", "x_dot", "x_h", "x_h_dot", "engaged"))
+        constants = (HUMAN_DAMPING_TIME, HUMAN_OFFSET_SCALE, *HUMAN_STIFFNESS_RANGE,
+                     MAX_HUMAN_FORCE)  # fmt: skip
+        _corrective_action(obs, fields, self._axes, self.stiffness, self.damping,
+                           np.ascontiguousarray(extra, dtype=np.float64), force, constants,
+                           out)  # fmt: skip
+        return out
 
 
 def corrective_x(**kwargs) -> CorrectiveHuman:

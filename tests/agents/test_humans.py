@@ -467,3 +467,53 @@ def test_bad_parameters_raise(name, kwargs, error, match):
 def test_bad_seed_raises():
     with pytest.raises(TypeError, match="seed"):
         make_human("noisy_rational").reset(seed=1.5)
+
+
+def _corrective_by_the_formulas(human, obs):
+    """The corrective law as numpy formulas on the row-major fields (the compiled law's
+    predecessor, kept as the reference); draws the noise and steps the integral as it does."""
+    from hri_games.interface import HUMAN_DAMPING_TIME, human_impedance_to_action
+
+    get = human.layout.get
+    x, x_h, x_h_dot = get(obs, "x"), get(obs, "x_h"), get(obs, "x_h_dot")
+    engaged = get(obs, "engaged") * human.engaged_axes
+    error = x_h - x
+    extra = human._extra_force(error, engaged)
+    if human.action_mode == "force":
+        f = human.stiffness * error + human.damping * (x_h_dot - get(obs, "x_dot")) + extra
+        return human._force_action(engaged * f)
+    point = x_h + HUMAN_DAMPING_TIME * x_h_dot + extra / human.stiffness
+    point = np.where(engaged > 0.0, point, x)
+    return human_impedance_to_action(point, x, engaged * human.stiffness)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"engaged_axes": (True, False), "stiffness": (250.0, 900.0)},
+        {"action_mode": "force", "integral_gain": 500.0, "force_noise_std": 2.0},
+        {"action_mode": "force", "damping": 3.0, "stiffness": 200.0},
+        {"force_noise_std": (1.0, 0.5), "integral_gain": 80.0, "m": 3},
+    ],
+)
+def test_corrective_act_equals_the_numpy_formulas_bit_for_bit(kwargs):
+    """The compiled corrective law equals the numpy formulas element for element, dtype
+    included, over steps (noise stream and integral memory) of a large random batch with
+    engagement on, off and fractional."""
+    kwargs = dict(kwargs)
+    m = kwargs.pop("m", 2)
+    if m == 3:
+        kwargs["force_noise_std"] = (*kwargs["force_noise_std"], 0.0)
+    compiled = make_human("corrective", m=m, **kwargs)
+    formulas = make_human("corrective", m=m, **kwargs)
+    compiled.reset(seed=5)
+    formulas.reset(seed=5)
+    rng = np.random.default_rng(12)
+    for _ in range(3):
+        obs = rng.normal(0.0, 0.2, (257, 7 * m + 1))
+        obs[:, -1] = rng.choice([0.0, 1.0, 0.25], 257)
+        got, want = compiled._act(obs), _corrective_by_the_formulas(formulas, obs)
+        assert got.dtype == want.dtype
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
