@@ -15,7 +15,7 @@ from pettingzoo import ParallelEnv
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.simulation import AGENTS, TERMS, Simulation, StepResult
+from hri_games.envs.simulation import AGENTS, TERMS, Simulation
 from hri_games.envs.spaces import (
     action_space,
     check_action_shape,
@@ -23,7 +23,7 @@ from hri_games.envs.spaces import (
     state_slices,
     state_space,
 )
-from hri_games.envs.stages import joint_action
+from hri_games.envs.stages import joint_action, result_columns
 from hri_games.errors import NonFiniteError
 
 if TYPE_CHECKING:
@@ -70,6 +70,7 @@ class CoAssemblyEnv(ParallelEnv):
         self._info_tail = [(name, sl[name]) for name in ("f_measured", "robot_stiffness",
                                                          "human_stiffness")]  # fmt: skip
         self._t, self._engaged = sl["t"].start, sl["engaged"].start
+        self._result_columns = result_columns(config.m)
         self._obs_size = {a: self._observation_spaces[a].shape[0] for a in AGENTS}
         robot_dim = self._action_spaces["robot"].shape[0]
         self._action_shapes = {a: space.shape for a, space in self._action_spaces.items()}
@@ -117,7 +118,7 @@ class CoAssemblyEnv(ParallelEnv):
         row = self._sim.reset_env(0, seed, options)
         self._view = None
         self.agents = list(AGENTS)
-        observations, infos = self._observations(row), self._infos(row, None)
+        observations, infos = self._observations(row), self._infos(row)
         if self.render_mode == "human":
             self.render()
         return observations, infos
@@ -130,12 +131,15 @@ class CoAssemblyEnv(ParallelEnv):
                 "called): call reset() first"
             )
         result = self._sim.step(self._check_actions(actions))
-        row = result.state[0]
-        terminated, truncated = bool(result.terminated[0]), bool(result.truncated[0])
-        rewards = dict(zip(AGENTS, result.reward[0].tolist(), strict=True))
+        row, flat = result.state[0], result.values.view(np.float64)
+        numbers = flat.tolist()  # every number of the step (stages.result_dtype's layout)
+        columns = self._result_columns
+        terminated = numbers[columns["terminated"].start] != 0.0
+        truncated = numbers[columns["truncated"].start] != 0.0
+        rewards = dict(zip(AGENTS, numbers[columns["reward"]], strict=True))
         terminations = {"robot": terminated, "human": terminated}
         truncations = {"robot": truncated, "human": truncated}
-        observations, infos = self._observations(row), self._infos(row, result)
+        observations, infos = self._observations(row), self._infos(row, flat, numbers)
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -172,22 +176,26 @@ class CoAssemblyEnv(ParallelEnv):
     def _observations(self, row: np.ndarray) -> dict[str, np.ndarray]:
         return {a: row[:size].astype(np.float32) for a, size in self._obs_size.items()}
 
-    def _infos(self, row: np.ndarray, result: StepResult | None) -> dict[str, dict]:
-        """The spec page's infos from the state ``row`` and the step's ``result`` (None after a
-        reset: nothing integrated yet): numbers and numeric arrays only (copies, shared between
-        the two agents' dicts); the cost terms are flat keys ``cost_<term>``."""
+    def _infos(self, row: np.ndarray, flat=None, numbers=None) -> dict[str, dict]:
+        """The spec page's infos from the state ``row`` and the step's numbers (``flat``: the
+        step's result row as float64, ``numbers`` the same as a list; None after a reset:
+        nothing integrated yet): numbers and numeric arrays only (copies, shared between the two
+        agents' dicts); the cost terms are flat keys ``cost_<term>``."""
         row = row.copy()
         common: dict[str, object] = {name: row[s] for name, s in self._info_slices}
         common["t"], common["engaged"] = float(row[self._t]), float(row[self._engaged])
-        if result is None:
+        if numbers is None:
             zeros = np.zeros(self.config.m)
             common["u"], common["f"], safety = zeros, zeros.copy(), 0
             costs, terms, penalties = (0.0, 0.0), ((0.0,) * len(TERMS),) * 2, (0.0, 0.0)
-        else:
-            common["u"], common["f"] = result.u_mean[0].copy(), result.f_mean[0].copy()
-            safety = int(result.safety[0])
-            costs, terms = result.cost[0].tolist(), result.terms[0].tolist()
-            penalties = [-r - c for r, c in zip(result.reward[0].tolist(), costs, strict=True)]
+        else:  # u, f: views of the step's own result, never written again
+            columns, width = self._result_columns, len(TERMS)
+            common["u"], common["f"] = flat[columns["u_mean"]], flat[columns["f_mean"]]
+            safety = int(numbers[columns["safety"].start])
+            costs, terms = numbers[columns["cost"]], numbers[columns["terms"]]
+            terms = terms[:width], terms[width:]
+            rewards = numbers[columns["reward"]]
+            penalties = [-r - c for r, c in zip(rewards, costs, strict=True)]
         for name, s in self._info_tail:
             common[name] = row[s]
         common["safety"] = safety

@@ -7,7 +7,7 @@ case). This module only decides *when* to evaluate them. A control step's window
 
 - from a *grid*: every sample of an episode evaluated once (one env, or many envs that share one
   scenario) and cached per scenario, so a reset of an unchanged scenario costs nothing; a window
-  is then a slice or a gather;
+  is then the grid itself with each env's start row;
 - or *live*: evaluated per control step (randomised scenarios in a large vector env, where
   per-env grids would not fit in memory).
 """
@@ -29,14 +29,31 @@ _CACHED_GRIDS = 4
 
 @dataclass
 class Window:
-    """A control step's samples: positions at the ``n + 1`` physics instants ``k .. k + n``
-    (``(n + 1, N, m)``) and the end instant's velocities ``(N, m)`` and ``engaged`` ``(N,)``."""
+    """A control step's samples, as tables and per-env indices (no copy of a cached grid): env
+    ``i``'s position sample ``j = 0 .. n`` (physics instant ``k + j``) is
+    ``x_d[start[i] + j, column[i]]`` (and ``x_h``), its end instant's velocities and ``engaged``
+    are ``x_d_dot[start[i] + n, column[i]]`` (and ``x_h_dot``, ``engaged``).
+
+    Tables are ``(T, G, m)`` (``engaged`` ``(T, G)``): a grid (``G = 1``, ``start`` its row of
+    ``k``) or a live window (``T = n + 1``, ``G = N``, ``start = 0``, ``column = i``; only its last
+    row of velocities and ``engaged`` is written).
+    """
 
     x_d: np.ndarray
     x_h: np.ndarray
     x_d_dot: np.ndarray
     x_h_dot: np.ndarray
     engaged: np.ndarray
+    start: np.ndarray
+    column: np.ndarray
+
+    def samples(self, n: int) -> tuple[np.ndarray, ...]:
+        """``x_d``, ``x_h`` ``(n + 1, N, m)``, ``x_d_dot``, ``x_h_dot`` ``(N, m)``, ``engaged``
+        ``(N,)``: the window materialised (for callers outside the compiled step)."""
+        rows = self.start[None, :] + np.arange(n + 1)[:, None]
+        column, end = self.column, self.start + n
+        return (self.x_d[rows, column], self.x_h[rows, column], self.x_d_dot[end, column],
+                self.x_h_dot[end, column], self.engaged[end, column])  # fmt: skip
 
 
 class Grid:
@@ -69,6 +86,8 @@ class References:
         self._cache: OrderedDict[int, tuple[Scenario, Grid]] = OrderedDict()
         # The live window of every env, rewritten in place by the next one (window()).
         self._buffers: tuple[np.ndarray, ...] | None = None
+        self._zeros = np.zeros(num_envs, np.int64)  # a grid's column (its one) for every env
+        self._columns = np.arange(num_envs)  # a live window's column per env
 
     def start(self, i: int, scenario: Scenario, steps: int, grid: bool, cache: bool) -> None:
         """Env ``i`` starts an episode of ``steps`` physics steps of ``scenario``.
@@ -111,49 +130,23 @@ class References:
         grid = grids[0]
         if grid is None or (len(grids) > 1 and grid.users != self.N):  # not all on one grid
             return self._live(k, n, rows)
-        if len(grids) == 1:  # a finished env (vector env, about to be reset) reads the last
-            return self._slice(grid, min(int(k[0]), grid.length - 1 - n), n)
-        if k.min() == k.max():  # all envs in lockstep: one slice, repeated
-            # Finished envs (vector env, about to be reset: their step is discarded) read the
-            # last samples. Repeated, not broadcast: stride-0 operands slow numpy down.
-            w = self._slice(grid, min(int(k[0]), grid.length - 1 - n), n)
-            N = len(grids)
-            return Window(
-                np.repeat(w.x_d, N, axis=1),
-                np.repeat(w.x_h, N, axis=1),
-                np.repeat(w.x_d_dot, N, axis=0),
-                np.repeat(w.x_h_dot, N, axis=0),
-                np.repeat(w.engaged, N, axis=0),
-            )
-        sel = np.minimum(k[None, :] + np.arange(n + 1)[:, None], grid.length - 1)
-        end = sel[-1]
-        return Window(
-            np.take(grid.x_d[:, 0], sel, axis=0),
-            np.take(grid.x_h[:, 0], sel, axis=0),
-            np.take(grid.x_d_dot[:, 0], end, axis=0),
-            np.take(grid.x_h_dot[:, 0], end, axis=0),
-            np.take(grid.engaged[:, 0], end),
-        )
+        # Finished envs (vector env, about to be reset: their step is discarded) read the last
+        # samples of the grid.
+        start = np.minimum(k, grid.length - 1 - n)
+        column = self._zeros if len(k) == self.N else np.zeros(len(k), np.int64)
+        return Window(grid.x_d, grid.x_h, grid.x_d_dot, grid.x_h_dot, grid.engaged, start, column)
 
     def _live(self, k: np.ndarray, n: int, rows) -> Window:
         """The window ``k .. k + n`` evaluated from the paths."""
-        out = None
+        R = self.N if rows is None else len(rows)
         if rows is None:  # every env: into the buffers of the last such window
             if self._buffers is None or self._buffers[0].shape[0] != n + 1:
-                m, N = self.m, self.N
-                shapes = ((n + 1, N, m), (n + 1, N, m), (N, m), (N, m), (N,))
+                shapes = ((n + 1, R, self.m),) * 4 + ((n + 1, R),)
                 self._buffers = tuple(np.empty(shape) for shape in shapes)
-            out = self._buffers
-        x_d, x_h, v_d, v_h, engaged = self.paths.window(k, n, self.physics_dt, rows, out)
-        return Window(x_d=x_d, x_h=x_h, x_d_dot=v_d, x_h_dot=v_h, engaged=engaged)
-
-    @staticmethod
-    def _slice(grid: Grid, k0: int, n: int) -> Window:
-        end = k0 + n
-        return Window(
-            grid.x_d[k0 : end + 1],
-            grid.x_h[k0 : end + 1],
-            grid.x_d_dot[end],
-            grid.x_h_dot[end],
-            grid.engaged[end],
-        )
+            tables = self._buffers
+        else:
+            tables = tuple(np.empty(shape) for shape in ((n + 1, R, self.m),) * 4 + ((n + 1, R),))
+        x_d, x_h, v_d, v_h, engaged = tables
+        self.paths.window(k, n, self.physics_dt, rows, (x_d, x_h, v_d[n], v_h[n], engaged[n]))
+        columns = self._columns if rows is None else np.arange(R)
+        return Window(x_d, x_h, v_d, v_h, engaged, np.zeros(R, np.int64), columns)

@@ -17,7 +17,6 @@ it).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
@@ -54,7 +53,7 @@ __all__ = ["AGENTS", "COST_TERM_KEYS", "TERMS", "Simulation", "StepResult"]
 COST_TERM_KEYS = tuple(f"cost_{term}" for term in TERMS)  # info keys of the integrated terms
 
 
-class StepResult(NamedTuple):
+class StepResult:
     """What one control step of ``N`` envs produced (immutable); every array has the env axis
     first, the agent axis (where there is one) in :data:`AGENTS` order (robot, human), and none
     is written after the step returns.
@@ -62,6 +61,8 @@ class StepResult(NamedTuple):
     Attributes:
         state: ``(N, size)`` float64 global state rows after the step
             (:mod:`hri_games.envs.spaces`).
+        values: ``(N,)`` records of every other number
+            (:func:`~hri_games.envs.stages.result_dtype`), which the properties read:
         reward, cost: ``(N, 2)``; ``reward = -(cost + penalty)``, the termination penalty
             counted only on a safety stop.
         terms: ``(N, 2, 4)``, the integrated cost terms in :data:`TERMS` order.
@@ -70,15 +71,50 @@ class StepResult(NamedTuple):
         u_mean, f_mean: ``(N, m)`` robot and human forces averaged over the physics steps.
     """
 
+    __slots__ = ("state", "values")
+    _fields = ("state", "reward", "cost", "terms", "terminated", "truncated", "safety", "u_mean",
+               "f_mean")  # fmt: skip
     state: np.ndarray
-    reward: np.ndarray
-    cost: np.ndarray
-    terms: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    safety: np.ndarray
-    u_mean: np.ndarray
-    f_mean: np.ndarray
+    values: np.ndarray
+
+    def __init__(self, state: np.ndarray, values: np.ndarray) -> None:
+        object.__setattr__(self, "state", state)
+        object.__setattr__(self, "values", values)
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"StepResult is immutable (cannot set {name!r})")
+
+    @property
+    def reward(self) -> np.ndarray:
+        return self.values["reward"]
+
+    @property
+    def cost(self) -> np.ndarray:
+        return self.values["cost"]
+
+    @property
+    def terms(self) -> np.ndarray:
+        return self.values["terms"]
+
+    @property
+    def terminated(self) -> np.ndarray:
+        return self.values["terminated"] != 0.0
+
+    @property
+    def truncated(self) -> np.ndarray:
+        return self.values["truncated"] != 0.0
+
+    @property
+    def safety(self) -> np.ndarray:
+        return self.values["safety"].astype(np.int64)
+
+    @property
+    def u_mean(self) -> np.ndarray:
+        return self.values["u_mean"]
+
+    @property
+    def f_mean(self) -> np.ndarray:
+        return self.values["f_mean"]
 
 
 def _action_scales(config: CoAssemblyConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -209,8 +245,9 @@ class Simulation:
         if self._state is self._result_state:
             self._state = self._state.copy()  # the last StepResult keeps its own rows
         noise = np.zeros((1, self.m)) + measured
+        tables = (win.x_d, win.x_h, win.x_d_dot, win.x_h_dot, win.engaged)
         stages.reset_row(self._state[i : i + 1], 0, self.constants, self.episodes[i : i + 1],
-                         win.x_d[-1], win.x_d_dot, win.x_h[-1], win.x_h_dot, win.engaged, noise,
+                         tables, win.start, win.column, noise,
                          self.noise.drift[i : i + 1])  # fmt: skip
         return self._state[i].copy()
 
@@ -250,28 +287,19 @@ class Simulation:
         state = np.empty((N, self.state_size))
         results = np.empty(N, self._result_dtype)
         c, episodes, drift = self.constants, self.episodes, self.noise.drift
+        tables = (win.x_d, win.x_h, win.x_d_dot, win.x_h_dot, win.engaged)
         if self._compiled:
-            stages.point_step(actions, c, episodes, self.backend.envs, win.x_d, win.x_h,
-                              win.x_d_dot, win.x_h_dot, win.engaged, noise, drift, state,
-                              results)  # fmt: skip
+            stages.point_step(actions, c, episodes, self.backend.envs, tables, win.start,
+                              win.column, noise, drift, state, results)  # fmt: skip
         else:
             command = self._commands
             stages.commands(actions, c, episodes, command)
-            trace = self.backend.simulate(PhysicsCommand(*command), win.x_d[:-1])
-            stages.finish(c, episodes, command, *trace, win.x_d, win.x_h, win.x_d_dot,
-                          win.x_h_dot, win.engaged, noise, drift, state, results)  # fmt: skip
+            x_d = win.samples(self.substeps)[0]
+            trace = self.backend.simulate(PhysicsCommand(*command), x_d[:-1])
+            stages.finish(c, episodes, command, *trace, tables, win.start, win.column, noise,
+                          drift, state, results)  # fmt: skip
         self._state = self._result_state = state
-        return StepResult(
-            state,
-            results["reward"],
-            results["cost"],
-            results["terms"],
-            results["terminated"],
-            results["truncated"],
-            results["safety"],
-            results["u_mean"],
-            results["f_mean"],
-        )
+        return StepResult(state, results)
 
 
 def _constants(c: CoAssemblyConfig, scale, offset, noisy: bool) -> np.ndarray:
@@ -290,6 +318,6 @@ def _constants(c: CoAssemblyConfig, scale, offset, noisy: bool) -> np.ndarray:
     out["human_force"] = c.human_action == "force"
     out["noisy"] = noisy
     out["damping_time"] = HUMAN_DAMPING_TIME
-    out["physics_dt"], out["control_dt"] = c.physics_dt, c.control_dt
+    out["physics_dt"], out["control_dt"], out["substeps"] = c.physics_dt, c.control_dt, c.substeps
     out["codes"] = (SAFETY_OK, SAFETY_WORKSPACE, SAFETY_FORCE)
     return out

@@ -51,6 +51,7 @@ __all__ = [
     "joint_action",
     "point_step",
     "reset_row",
+    "result_columns",
     "result_dtype",
 ]
 
@@ -68,14 +69,15 @@ def constants_dtype(m: int, width: int) -> np.dtype:
     sums come out integrated); ``full``: a weight has off-diagonal entries; ``general``: the
     robot's tracking term is on ``x - x_d`` (general sum), else the robot bears the human's cost
     (coordination); the action modes; ``damping_time``: the human arm's damping per stiffness;
-    ``noisy``: sensor noise is added; ``codes``: the safety codes (ok, workspace, force). (Values
-    enter as data, not globals: numba's cache would keep an imported global's old value.)
+    ``noisy``: sensor noise is added; ``substeps``: physics steps per control step; ``codes``:
+    the safety codes (ok, workspace, force). (Values enter as data, not globals: numba's cache
+    would keep an imported global's old value.)
     """
     return np.dtype(
         [("scale", _F8, (width,)), ("offset", _F8, (width,)), ("weights", _F8, (2, 4, m, m)),
          ("full", _B1), ("general", _B1), ("log_stiffness", _B1), ("robot_force", _B1),
          ("human_force", _B1), ("noisy", _B1), ("damping_time", _F8), ("physics_dt", _F8),
-         ("control_dt", _F8), ("codes", _I8, (3,))],
+         ("control_dt", _F8), ("substeps", _I8), ("codes", _I8, (3,))],
         align=True,
     )  # fmt: skip
 
@@ -93,15 +95,28 @@ def episode_dtype(m: int) -> np.dtype:
 
 
 def result_dtype(m: int) -> np.dtype:
-    """What one control step gives per env: per agent ``reward``, ``cost`` ``(2,)`` and ``terms``
-    ``(2, 4)`` (:data:`TERMS` order); ``u_mean``, ``f_mean`` ``(m,)``: the robot and human forces
-    averaged over the physics steps; ``safety``; ``terminated`` (a safety stop), ``truncated``."""
+    """What one control step gives per env, all float64 (so a row reads as one flat vector: the
+    shell of one env takes every number with one ``tolist``): per agent ``reward``, ``cost``
+    ``(2,)`` and ``terms`` ``(2, 4)`` (:data:`TERMS` order); ``u_mean``, ``f_mean`` ``(m,)``: the
+    robot and human forces averaged over the physics steps; the ``safety`` code; ``terminated``
+    (a safety stop) and ``truncated``, 1.0 or 0.0."""
     return np.dtype(
         [("reward", _F8, (2,)), ("cost", _F8, (2,)), ("terms", _F8, (2, 4)),
-         ("u_mean", _F8, (m,)), ("f_mean", _F8, (m,)), ("safety", _I8), ("terminated", _B1),
-         ("truncated", _B1)],
+         ("u_mean", _F8, (m,)), ("f_mean", _F8, (m,)), ("safety", _F8), ("terminated", _F8),
+         ("truncated", _F8)],
         align=True,
     )  # fmt: skip
+
+
+def result_columns(m: int) -> dict[str, slice]:
+    """The columns of each :func:`result_dtype` field in a row read as flat float64."""
+    dtype = result_dtype(m)
+    out = {}
+    for name in dtype.names:
+        field, offset = dtype.fields[name][:2]
+        start = offset // 8
+        out[name] = slice(start, start + field.itemsize // 8)
+    return out
 
 
 # -- the stages, for one env -------------------------------------------------------------------
@@ -139,15 +154,15 @@ def _scaled(actions, i, c, column):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def integrate_env(c, episode, trace, x_h, x_d, i, sums, out):
-    """Costs, mean forces, safety and rewards of env ``i``'s control step into ``out`` (its
+def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
+    """Costs, mean forces, safety and rewards of one env's control step into ``out`` (its
     :func:`result_dtype` record); ``episode.x``, ``episode.v``: the state the step started from.
 
-    ``trace``: ``(4, n, m)``; ``x_h``, ``x_d``: the ``(n + 1, N, m)`` window (sample ``j`` is
-    the start of physics step ``j``); ``sums``: ``(5, m, m)`` scratch. The samples of each term
-    (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) are summed over the physics steps in time
-    order, as squares (the diagonal of ``sums``) and, with full weights, as cross products; the
-    weights apply once at the end.
+    ``trace``: ``(4, n, m)``; ``x_h``, ``x_d``: the window's tables, sample ``j`` (the start of
+    physics step ``j``) at ``[row + j, column]``; ``sums``: ``(5, m, m)`` scratch. The samples
+    of each term (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) are summed over the physics
+    steps in time order, as squares (the diagonal of ``sums``) and, with full weights, as cross
+    products; the weights apply once at the end.
     """
     n, m = trace.shape[1], trace.shape[2]
     for t in range(5):
@@ -162,7 +177,7 @@ def integrate_env(c, episode, trace, x_h, x_d, i, sums, out):
             xa = episode.x[a] if j == 0 else trace[0, j - 1, a]  # the sample the step starts at
             va = episode.v[a] if j == 0 else trace[1, j - 1, a]
             u, f = trace[2, j, a], trace[3, j, a]
-            eh, er = xa - x_h[j, i, a], xa - x_d[j, i, a]
+            eh, er = xa - x_h[row + j, column, a], xa - x_d[row + j, column, a]
             sums[0, a, a] += eh * eh
             sums[1, a, a] += va * va
             sums[2, a, a] += u * u
@@ -180,12 +195,13 @@ def integrate_env(c, episode, trace, x_h, x_d, i, sums, out):
             for a in range(m):
                 for b in range(m):
                     if a != b:
-                        sa = _samples(episode, trace, x_h, x_d, i, j, a)
-                        sb = _samples(episode, trace, x_h, x_d, i, j, b)
+                        sa = _samples(episode, trace, x_h, x_d, row + j, column, j, a)
+                        sb = _samples(episode, trace, x_h, x_d, row + j, column, j, b)
                         for t in range(5):
                             sums[t, a, b] += sa[t] * sb[t]
     codes = c.codes
-    out.safety = codes[1] if outside else (codes[2] if forced else codes[0])
+    safety = codes[1] if outside else (codes[2] if forced else codes[0])
+    out.safety = safety
     for agent in range(2):
         if agent == ROBOT and not c.general:
             continue  # coordination: the robot bears the human's cost (below)
@@ -204,41 +220,45 @@ def integrate_env(c, episode, trace, x_h, x_d, i, sums, out):
         for t in range(4):
             out.terms[ROBOT, t] = out.terms[HUMAN, t]
         out.cost[ROBOT] = out.cost[HUMAN]
-    out.terminated = out.safety != codes[0]
+    stopped = safety != codes[0]
+    out.terminated = 1.0 if stopped else 0.0
     for agent in range(2):  # a safety stop costs the agent its penalty on top
-        stop = episode.penalty[agent] if out.terminated else 0.0
+        stop = episode.penalty[agent] if stopped else 0.0
         out.reward[agent] = -(out.cost[agent] + stop)
 
 
 @njit(cache=True, inline="always")
-def _samples(episode, trace, x_h, x_d, i, j, a):
-    """The samples of the cost terms at the start of physics step ``j``, axis ``a``."""
+def _samples(episode, trace, x_h, x_d, row, column, j, a):
+    """The samples of the cost terms at the start of physics step ``j``, axis ``a`` (the
+    window's sample at ``[row, column]``)."""
     xa = episode.x[a] if j == 0 else trace[0, j - 1, a]
     va = episode.v[a] if j == 0 else trace[1, j - 1, a]
-    return (xa - x_h[j, i, a], va, trace[2, j, a], trace[3, j, a], xa - x_d[j, i, a])
+    return (xa - x_h[row, column, a], va, trace[2, j, a], trace[3, j, a], xa - x_d[row, column, a])
 
 
 @njit(cache=True, inline="always")
-def state_row(state, i, c, episode, window, last, noise, drift):
+def state_row(state, i, c, episode, window, end, column, last, noise, drift):
     """Env ``i``'s global state row ``state[i]``, in the order of :mod:`hri_games.envs.spaces`.
 
-    ``window``: ``(x_d, x_d_dot, x_h, x_h_dot, engaged)`` at the step's end, ``(N, m)`` and
-    ``(N,)``; ``last`` ``(6, m)``: the sensed force, ``f`` and ``u`` of the last physics sample,
-    then the robot stiffness, the arm's stiffness and point; ``noise``, ``drift``: ``(N, m)``.
+    ``window``: the tables ``(x_d, x_h, x_d_dot, x_h_dot, engaged)``, read at ``[end, column]``
+    (the step's end); ``last`` ``(6, m)``: the sensed force, ``f`` and ``u`` of the last physics
+    sample, then the robot stiffness, the arm's stiffness and point; ``noise``, ``drift``:
+    ``(N, m)``.
     """
-    x_d, x_d_dot, x_h, x_h_dot, engaged = window
+    x_d, x_h, x_d_dot, x_h_dot, engaged = window
     m, base = last.shape[1], 7 * last.shape[1] + 1  # base: the first column after engaged
     for a in range(m):
         measured = last[0, a] + noise[i, a] if c.noisy else last[0, a]
         state[i, a], state[i, m + a] = episode.x[a], episode.v[a]
-        state[i, 2 * m + a], state[i, 3 * m + a] = x_d[i, a], x_d_dot[i, a]
-        state[i, 4 * m + a], state[i, 5 * m + a] = measured, x_h[i, a]
-        state[i, 6 * m + a] = x_h_dot[i, a]
+        state[i, 2 * m + a] = x_d[end, column, a]
+        state[i, 3 * m + a] = x_d_dot[end, column, a]
+        state[i, 4 * m + a], state[i, 5 * m + a] = measured, x_h[end, column, a]
+        state[i, 6 * m + a] = x_h_dot[end, column, a]
         state[i, base + a], state[i, base + m + a] = last[1, a], last[2, a]  # f, u
         for field in range(3):  # robot stiffness, arm stiffness, arm point
             state[i, base + (2 + field) * m + a] = last[3 + field, a]
         state[i, base + 5 * m + a] = drift[i, a]
-    state[i, 7 * m] = engaged[i]
+    state[i, 7 * m] = engaged[end, column]
     state[i, base + 6 * m] = episode.steps * c.control_dt
     state[i, base + 6 * m + 1] = (episode.horizon - episode.steps) * c.control_dt
 
@@ -251,7 +271,7 @@ def _end_step(episode, trace, out):
         episode.x[a], episode.v[a] = trace[0, n - 1, a], trace[1, n - 1, a]
     episode.k += n
     episode.steps += 1
-    out.truncated = episode.steps >= episode.horizon
+    out.truncated = 1.0 if episode.steps >= episode.horizon else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -281,27 +301,28 @@ def joint_action(robot, human, out):
 
 
 # -- the drivers -----------------------------------------------------------------------------
+# ``window``: the :class:`~hri_games.envs.references.Window`'s tables ``(x_d, x_h, x_d_dot,
+# x_h_dot, engaged)`` and per-env ``start``, ``column`` (its docstring says how they are read).
 @njit(cache=True, error_model="numpy")
-def point_step(actions, constants, episodes, physics, x_d, x_h, x_d_dot, x_h_dot, engaged, noise,
-               drift, state, results):  # fmt: skip
+def point_step(actions, constants, episodes, physics, window, start, column, noise, drift, state,
+               results):  # fmt: skip
     """One control step of ``N`` envs on the point backend with a diagonal model, the four
     stages per env. ``actions`` ``(N, width)``; ``physics``: the backend's records
-    (:func:`~hri_games.envs.backends.point.physics_dtype`); the window ``x_d``, ``x_h``
-    ``(n + 1, N, m)``, ``x_d_dot``, ``x_h_dot`` ``(N, m)``, ``engaged`` ``(N,)``; ``noise``,
-    ``drift`` ``(N, m)``; writes ``state`` ``(N, size)`` and ``results`` ``(N,)``."""
-    c, (n, N, m) = constants[0], (x_d.shape[0] - 1, x_d.shape[1], x_d.shape[2])
+    (:func:`~hri_games.envs.backends.point.physics_dtype`); ``noise``, ``drift`` ``(N, m)``;
+    writes ``state`` ``(N, size)`` and ``results`` ``(N,)``."""
+    c, N, m = constants[0], episodes.shape[0], noise.shape[1]
+    x_d, x_h, n = window[0], window[1], c.substeps
     command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
     sums = np.empty((5, m, m))
-    end = (x_d[n], x_d_dot, x_h[n], x_h_dot, engaged)
     for i in range(N):
-        episode = episodes[i]
+        episode, row, col = episodes[i], start[i], column[i]
         command_env(actions, i, c, episode, command)
         discretise_env(physics[i], command, c.physics_dt)
-        advance_env(physics[i], command, x_d, i, trace)
-        integrate_env(c, episode, trace, x_h, x_d, i, sums, results[i])
+        advance_env(physics[i], command, x_d, row, col, trace)
+        integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
         _end_step(episode, trace, results[i])
         _last_samples(c, episode, command, trace, last)
-        state_row(state, i, c, episode, end, last, noise, drift)
+        state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
 
 
 @njit(cache=True, error_model="numpy")
@@ -315,35 +336,35 @@ def commands(actions, constants, episodes, out):
 
 
 @njit(cache=True, error_model="numpy")
-def finish(constants, episodes, command, pos, vel, u, f, sensed, x_d, x_h, x_d_dot, x_h_dot,
-           engaged, noise, drift, state, results):  # fmt: skip
+def finish(constants, episodes, command, pos, vel, u, f, sensed, window, start, column, noise,
+           drift, state, results):  # fmt: skip
     """Stages 3 and 4 for ``N`` envs after the backend's ``simulate``: ``command`` ``(6, N, m)``
     as :func:`commands` wrote it, the trace fields ``(n, N, m)``; the rest as
     :func:`point_step`."""
     c, (n, N, m) = constants[0], u.shape
     own, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
     sums = np.empty((5, m, m))
-    end = (x_d[n], x_d_dot, x_h[n], x_h_dot, engaged)
+    x_d, x_h = window[0], window[1]
     for i in range(N):
-        episode = episodes[i]
+        episode, row, col = episodes[i], start[i], column[i]
         own[:] = command[:, i]
         trace[0], trace[1], trace[2], trace[3] = pos[:, i], vel[:, i], u[:, i], f[:, i]
-        integrate_env(c, episode, trace, x_h, x_d, i, sums, results[i])
+        integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
         _end_step(episode, trace, results[i])
         _last_samples(c, episode, own, trace, last)
         for a in range(m):  # the backend's sensed force (kuka: the joint-torque estimate)
             last[0, a] = sensed[n - 1, i, a]
-        state_row(state, i, c, episode, end, last, noise, drift)
+        state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
 
 
 @njit(cache=True)
-def reset_row(state, i, constants, episodes, x_d, x_d_dot, x_h, x_h_dot, engaged, noise, drift):
+def reset_row(state, i, constants, episodes, window, start, column, noise, drift):
     """The first state row ``state[i]`` of env ``i``'s episode: nothing integrated, no forces
     yet, the arm's point at ``x``; ``noise[i]`` the first sensor noise (0 without noise); the
-    window arrays are the current samples, ``(N, m)`` and ``(N,)``."""
+    window (``n = 0``) holds the current samples of env ``i`` at ``[start[0], column[0]]``."""
     c, episode = constants[0], episodes[i]
     last = np.zeros((6, noise.shape[1]))
     last[0] = noise[i]  # the measured force: the noise alone (added once: not as "noisy")
     last[5] = episode.x
-    state_row(state, i, c, episode, (x_d, x_d_dot, x_h, x_h_dot, engaged), last,
-              np.zeros_like(noise), drift)  # fmt: skip
+    state_row(state, i, c, episode, window, start[0], column[0], last, np.zeros_like(noise),
+              drift)  # fmt: skip

@@ -155,18 +155,18 @@ def discretise_env(env, command, h):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def advance_env(env, command, x_d, i, trace):
-    """``n`` physics steps of env ``i`` of a diagonal model: every axis its own 2x2 system.
-    ``command`` ``(6, m)`` (the :class:`PhysicsCommand` fields), ``x_d`` ``(>= n, N, m)``;
-    ``env.x``, ``env.v`` advance in place; ``trace`` ``(4, n, m)`` records each step's end
-    position and velocity and its starting forces ``u``, ``f``."""
+def advance_env(env, command, x_d, row, column, trace):
+    """``n`` physics steps of one env of a diagonal model: every axis its own 2x2 system.
+    ``command`` ``(6, m)`` (the :class:`PhysicsCommand` fields); step ``j`` samples
+    ``x_d[row + j, column]``; ``env.x``, ``env.v`` advance in place; ``trace`` ``(4, n, m)``
+    records each step's end position and velocity and its starting forces ``u``, ``f``."""
     x, v, P, Q, B = env.x, env.v, env.P, env.Q, env.B
     for a in range(x.shape[0]):
         robot_force, K, human_force = command[0, a], command[1, a], command[2, a]
         point, K_h, D_h = command[3, a], command[4, a], command[5, a]
         f0 = human_force + K_h * point  # f = f0 - K_h x - D_h x'
         for j in range(trace.shape[1]):
-            xe, ve, target = x[a], v[a], x_d[j, i, a]
+            xe, ve, target = x[a], v[a], x_d[row + j, column, a]
             trace[2, j, a] = (target - xe) * K + robot_force
             trace[3, j, a] = f0 - (K_h * xe + D_h * ve)
             r = K * target + (robot_force + f0)
@@ -184,7 +184,7 @@ def _simulate_diagonal(envs, h, command, x_d, pos, vel, u, f):
     for i in range(N):
         own[:] = command[:, i]
         discretise_env(envs[i], own, h)
-        advance_env(envs[i], own, x_d, i, trace)
+        advance_env(envs[i], own, x_d, 0, i, trace)
         pos[:, i], vel[:, i], u[:, i], f[:, i] = trace[0], trace[1], trace[2], trace[3]
 
 
