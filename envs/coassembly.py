@@ -65,12 +65,17 @@ class CoAssemblyEnv(ParallelEnv):
         }
         self.state_space = state_space(config.m)
         self._slices = sl = state_slices(config.m)
-        # The infos' state fields, in the spec page's key order around t, engaged, u and f
-        self._info_slices = [(name, sl[name]) for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h")]
-        self._info_tail = [(name, sl[name]) for name in ("f_measured", "robot_stiffness",
-                                                         "human_stiffness")]  # fmt: skip
+        # The infos' state fields (_infos); the result's columns, per agent (cost, reward, terms)
+        self._info_slices = tuple(sl[name] for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h",
+                                  "f_measured", "robot_stiffness", "human_stiffness"))  # fmt: skip
         self._t, self._engaged = sl["t"].start, sl["engaged"].start
-        self._result_columns = result_columns(config.m)
+        self._result_columns = columns = result_columns(config.m)
+        terms = columns["terms"].start
+        self._agent_columns = [
+            (columns["cost"].start + j, columns["reward"].start + j,
+             slice(terms + j * len(TERMS), terms + (j + 1) * len(TERMS)))
+            for j in range(len(AGENTS))
+        ]  # fmt: skip
         self._obs_size = {a: self._observation_spaces[a].shape[0] for a in AGENTS}
         robot_dim = self._action_spaces["robot"].shape[0]
         self._action_shapes = {a: space.shape for a, space in self._action_spaces.items()}
@@ -131,7 +136,7 @@ class CoAssemblyEnv(ParallelEnv):
                 "called): call reset() first"
             )
         result = self._sim.step(self._check_actions(actions))
-        row, flat = result.state[0], result.values.view(np.float64)
+        row, flat = result.state[0], result.flat
         numbers = flat.tolist()  # every number of the step (stages.result_dtype's layout)
         columns = self._result_columns
         terminated = numbers[columns["terminated"].start] != 0.0
@@ -182,26 +187,27 @@ class CoAssemblyEnv(ParallelEnv):
         nothing integrated yet): numbers and numeric arrays only (copies, shared between the two
         agents' dicts); the cost terms are flat keys ``cost_<term>``."""
         row = row.copy()
-        common: dict[str, object] = {name: row[s] for name, s in self._info_slices}
-        common["t"], common["engaged"] = float(row[self._t]), float(row[self._engaged])
+        x, x_dot, x_d, x_d_dot, x_h, f_measured, robot_k, human_k = self._info_slices
         if numbers is None:
             zeros = np.zeros(self.config.m)
-            common["u"], common["f"], safety = zeros, zeros.copy(), 0
-            costs, terms, penalties = (0.0, 0.0), ((0.0,) * len(TERMS),) * 2, (0.0, 0.0)
+            u, f, safety = zeros, zeros.copy(), 0
+            per_agent = [(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)] * 2
         else:  # u, f: views of the step's own result, never written again
-            columns, width = self._result_columns, len(TERMS)
-            common["u"], common["f"] = flat[columns["u_mean"]], flat[columns["f_mean"]]
+            columns = self._result_columns
+            u, f = flat[columns["u_mean"]], flat[columns["f_mean"]]
             safety = int(numbers[columns["safety"].start])
-            costs, terms = numbers[columns["cost"]], numbers[columns["terms"]]
-            terms = terms[:width], terms[width:]
-            rewards = numbers[columns["reward"]]
-            penalties = [-r - c for r, c in zip(rewards, costs, strict=True)]
-        for name, s in self._info_tail:
-            common[name] = row[s]
-        common["safety"] = safety
+            per_agent = []
+            for cost, reward, terms in self._agent_columns:  # cost, the terms, the penalty
+                per_agent.append((numbers[cost], *numbers[terms], -numbers[reward] - numbers[cost]))
+        common = {
+            "x": row[x], "x_dot": row[x_dot], "x_d": row[x_d], "x_d_dot": row[x_d_dot],
+            "x_h": row[x_h], "t": float(row[self._t]), "engaged": float(row[self._engaged]),
+            "u": u, "f": f, "f_measured": row[f_measured], "robot_stiffness": row[robot_k],
+            "human_stiffness": row[human_k], "safety": safety,
+        }  # fmt: skip
         infos = {}  # the cost terms in TERMS order, as the keys COST_TERM_KEYS
-        for agent, cost, (tracking, velocity, robot_effort, human_effort), penalty in zip(
-            AGENTS, costs, terms, penalties, strict=True
+        for agent, (cost, tracking, velocity, robot_effort, human_effort, penalty) in zip(
+            AGENTS, per_agent, strict=True
         ):
             infos[agent] = {
                 **common,

@@ -15,7 +15,7 @@ case). This module only decides *when* to evaluate them. A control step's window
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,16 +27,17 @@ __all__ = ["Grid", "References", "Window"]
 _CACHED_GRIDS = 4
 
 
-@dataclass
-class Window:
+class Window(NamedTuple):
     """A control step's samples, as tables and per-env indices (no copy of a cached grid): env
-    ``i``'s position sample ``j = 0 .. n`` (physics instant ``k + j``) is
-    ``x_d[start[i] + j, column[i]]`` (and ``x_h``), its end instant's velocities and ``engaged``
-    are ``x_d_dot[start[i] + n, column[i]]`` (and ``x_h_dot``, ``engaged``).
+    ``i``'s samples come from row ``r = min(start[i], limit)`` of its column ``column[i]``: its
+    position sample ``j = 0 .. n`` (physics instant ``k + j``) is ``x_d[r + j, column[i]]`` (and
+    ``x_h``), its end instant's velocities and ``engaged`` are ``x_d_dot[r + n, column[i]]``
+    (and ``x_h_dot``, ``engaged``).
 
-    Tables are ``(T, G, m)`` (``engaged`` ``(T, G)``): a grid (``G = 1``, ``start`` its row of
-    ``k``) or a live window (``T = n + 1``, ``G = N``, ``start = 0``, ``column = i``; only its last
-    row of velocities and ``engaged`` is written).
+    Tables are ``(T, G, m)`` (``engaged`` ``(T, G)``): a grid (``G = 1``, ``start`` the envs'
+    physics indices ``k``, ``limit`` the last start the grid holds: a finished env reads its last
+    samples) or a live window (``T = n + 1``, ``G = N``, ``start = 0``, ``column = i``; only its
+    last row of velocities and ``engaged`` is written).
     """
 
     x_d: np.ndarray
@@ -45,13 +46,20 @@ class Window:
     x_h_dot: np.ndarray
     engaged: np.ndarray
     start: np.ndarray
+    limit: int
     column: np.ndarray
+
+    @property
+    def tables(self) -> tuple[np.ndarray, ...]:
+        """``(x_d, x_h, x_d_dot, x_h_dot, engaged)``."""
+        return self[:5]
 
     def samples(self, n: int) -> tuple[np.ndarray, ...]:
         """``x_d``, ``x_h`` ``(n + 1, N, m)``, ``x_d_dot``, ``x_h_dot`` ``(N, m)``, ``engaged``
         ``(N,)``: the window materialised (for callers outside the compiled step)."""
-        rows = self.start[None, :] + np.arange(n + 1)[:, None]
-        column, end = self.column, self.start + n
+        first = np.minimum(self.start, self.limit)
+        rows = first[None, :] + np.arange(n + 1)[:, None]
+        column, end = self.column, first + n
         return (self.x_d[rows, column], self.x_h[rows, column], self.x_d_dot[end, column],
                 self.x_h_dot[end, column], self.engaged[end, column])  # fmt: skip
 
@@ -132,9 +140,10 @@ class References:
             return self._live(k, n, rows)
         # Finished envs (vector env, about to be reset: their step is discarded) read the last
         # samples of the grid.
-        start = np.minimum(k, grid.length - 1 - n)
         column = self._zeros if len(k) == self.N else np.zeros(len(k), np.int64)
-        return Window(grid.x_d, grid.x_h, grid.x_d_dot, grid.x_h_dot, grid.engaged, start, column)
+        limit = grid.length - 1 - n
+        return Window(grid.x_d, grid.x_h, grid.x_d_dot, grid.x_h_dot, grid.engaged, k, limit,
+                      column)  # fmt: skip
 
     def _live(self, k: np.ndarray, n: int, rows) -> Window:
         """The window ``k .. k + n`` evaluated from the paths."""
@@ -149,4 +158,4 @@ class References:
         x_d, x_h, v_d, v_h, engaged = tables
         self.paths.window(k, n, self.physics_dt, rows, (x_d, x_h, v_d[n], v_h[n], engaged[n]))
         columns = self._columns if rows is None else np.arange(R)
-        return Window(x_d, x_h, v_d, v_h, engaged, np.zeros(R, np.int64), columns)
+        return Window(x_d, x_h, v_d, v_h, engaged, np.zeros(R, np.int64), 0, columns)

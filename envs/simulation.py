@@ -62,7 +62,9 @@ class StepResult:
         state: ``(N, size)`` float64 global state rows after the step
             (:mod:`hri_games.envs.spaces`).
         values: ``(N,)`` records of every other number
-            (:func:`~hri_games.envs.stages.result_dtype`), which the properties read:
+            (:func:`~hri_games.envs.stages.result_dtype`), which the properties read;
+        flat: the same memory as float64 ``(N * K,)`` (columns:
+            :func:`~hri_games.envs.stages.result_columns`);
         reward, cost: ``(N, 2)``; ``reward = -(cost + penalty)``, the termination penalty
             counted only on a safety stop.
         terms: ``(N, 2, 4)``, the integrated cost terms in :data:`TERMS` order.
@@ -71,14 +73,16 @@ class StepResult:
         u_mean, f_mean: ``(N, m)`` robot and human forces averaged over the physics steps.
     """
 
-    __slots__ = ("state", "values")
+    __slots__ = ("flat", "state", "values")
     _fields = ("state", "reward", "cost", "terms", "terminated", "truncated", "safety", "u_mean",
                "f_mean")  # fmt: skip
     state: np.ndarray
     values: np.ndarray
+    flat: np.ndarray
 
-    def __init__(self, state: np.ndarray, values: np.ndarray) -> None:
+    def __init__(self, state: np.ndarray, flat: np.ndarray, values: np.ndarray) -> None:
         object.__setattr__(self, "state", state)
+        object.__setattr__(self, "flat", flat)
         object.__setattr__(self, "values", values)
 
     def __setattr__(self, name, value):
@@ -191,6 +195,7 @@ class Simulation:
         self._commands = np.zeros((6, num_envs, self.m))  # PhysicsCommand's fields, reused
         self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
+        self._result_width = self._result_dtype.itemsize // 8
 
     @property
     def state(self) -> np.ndarray:
@@ -245,9 +250,8 @@ class Simulation:
         if self._state is self._result_state:
             self._state = self._state.copy()  # the last StepResult keeps its own rows
         noise = np.zeros((1, self.m)) + measured
-        tables = (win.x_d, win.x_h, win.x_d_dot, win.x_h_dot, win.engaged)
         stages.reset_row(self._state[i : i + 1], 0, self.constants, self.episodes[i : i + 1],
-                         tables, win.start, win.column, noise,
+                         win.tables, win.start, win.limit, win.column, noise,
                          self.noise.drift[i : i + 1])  # fmt: skip
         return self._state[i].copy()
 
@@ -279,27 +283,28 @@ class Simulation:
         """
         N = self.N
         width = self.robot_dim + self.human_dim
-        if np.shape(actions) != (N, width):
-            raise ValueError(f"actions must have shape {(N, width)}, got {np.shape(actions)}")
         actions = np.ascontiguousarray(actions, dtype=np.float64)
+        if actions.shape != (N, width):
+            raise ValueError(f"actions must have shape {(N, width)}, got {actions.shape}")
         noise = self.noise.sample(self.rngs, active) if self.noise.enabled else self._no_noise
         win = self.references.window(self.episodes["k"])
         state = np.empty((N, self.state_size))
-        results = np.empty(N, self._result_dtype)
+        flat = np.empty(N * self._result_width)  # float64, read as records by the stages
+        results = flat.view(self._result_dtype)
         c, episodes, drift = self.constants, self.episodes, self.noise.drift
-        tables = (win.x_d, win.x_h, win.x_d_dot, win.x_h_dot, win.engaged)
+        tables = win.tables
         if self._compiled:
             stages.point_step(actions, c, episodes, self.backend.envs, tables, win.start,
-                              win.column, noise, drift, state, results)  # fmt: skip
+                              win.limit, win.column, noise, drift, state, results)  # fmt: skip
         else:
             command = self._commands
             stages.commands(actions, c, episodes, command)
             x_d = win.samples(self.substeps)[0]
             trace = self.backend.simulate(PhysicsCommand(*command), x_d[:-1])
-            stages.finish(c, episodes, command, *trace, tables, win.start, win.column, noise,
-                          drift, state, results)  # fmt: skip
+            stages.finish(c, episodes, command, *trace, tables, win.start, win.limit, win.column,
+                          noise, drift, state, results)  # fmt: skip
         self._state = self._result_state = state
-        return StepResult(state, results)
+        return StepResult(state, flat, results)
 
 
 def _constants(c: CoAssemblyConfig, scale, offset, noisy: bool) -> np.ndarray:

@@ -302,10 +302,11 @@ def joint_action(robot, human, out):
 
 # -- the drivers -----------------------------------------------------------------------------
 # ``window``: the :class:`~hri_games.envs.references.Window`'s tables ``(x_d, x_h, x_d_dot,
-# x_h_dot, engaged)`` and per-env ``start``, ``column`` (its docstring says how they are read).
+# x_h_dot, engaged)`` and per-env ``start``, ``limit``, ``column`` (its docstring says how they
+# are read).
 @njit(cache=True, error_model="numpy")
-def point_step(actions, constants, episodes, physics, window, start, column, noise, drift, state,
-               results):  # fmt: skip
+def point_step(actions, constants, episodes, physics, window, start, limit, column, noise, drift,
+               state, results):  # fmt: skip
     """One control step of ``N`` envs on the point backend with a diagonal model, the four
     stages per env. ``actions`` ``(N, width)``; ``physics``: the backend's records
     (:func:`~hri_games.envs.backends.point.physics_dtype`); ``noise``, ``drift`` ``(N, m)``;
@@ -315,7 +316,7 @@ def point_step(actions, constants, episodes, physics, window, start, column, noi
     command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
     sums = np.empty((5, m, m))
     for i in range(N):
-        episode, row, col = episodes[i], start[i], column[i]
+        episode, row, col = episodes[i], min(start[i], limit), column[i]
         command_env(actions, i, c, episode, command)
         discretise_env(physics[i], command, c.physics_dt)
         advance_env(physics[i], command, x_d, row, col, trace)
@@ -336,8 +337,8 @@ def commands(actions, constants, episodes, out):
 
 
 @njit(cache=True, error_model="numpy")
-def finish(constants, episodes, command, pos, vel, u, f, sensed, window, start, column, noise,
-           drift, state, results):  # fmt: skip
+def finish(constants, episodes, command, pos, vel, u, f, sensed, window, start, limit, column,
+           noise, drift, state, results):  # fmt: skip
     """Stages 3 and 4 for ``N`` envs after the backend's ``simulate``: ``command`` ``(6, N, m)``
     as :func:`commands` wrote it, the trace fields ``(n, N, m)``; the rest as
     :func:`point_step`."""
@@ -346,7 +347,7 @@ def finish(constants, episodes, command, pos, vel, u, f, sensed, window, start, 
     sums = np.empty((5, m, m))
     x_d, x_h = window[0], window[1]
     for i in range(N):
-        episode, row, col = episodes[i], start[i], column[i]
+        episode, row, col = episodes[i], min(start[i], limit), column[i]
         own[:] = command[:, i]
         trace[0], trace[1], trace[2], trace[3] = pos[:, i], vel[:, i], u[:, i], f[:, i]
         integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
@@ -358,13 +359,14 @@ def finish(constants, episodes, command, pos, vel, u, f, sensed, window, start, 
 
 
 @njit(cache=True)
-def reset_row(state, i, constants, episodes, window, start, column, noise, drift):
+def reset_row(state, i, constants, episodes, window, start, limit, column, noise, drift):
     """The first state row ``state[i]`` of env ``i``'s episode: nothing integrated, no forces
     yet, the arm's point at ``x``; ``noise[i]`` the first sensor noise (0 without noise); the
-    window (``n = 0``) holds the current samples of env ``i`` at ``[start[0], column[0]]``."""
+    window (``n = 0``) holds the current samples of env ``i`` at its first entries."""
     c, episode = constants[0], episodes[i]
     last = np.zeros((6, noise.shape[1]))
     last[0] = noise[i]  # the measured force: the noise alone (added once: not as "noisy")
     last[5] = episode.x
-    state_row(state, i, c, episode, window, start[0], column[0], last, np.zeros_like(noise),
+    state_row(state, i, c, episode, window, min(start[0], limit), column[0], last,
+              np.zeros_like(noise),
               drift)  # fmt: skip
