@@ -100,6 +100,7 @@ from math import hypot, isfinite
 from operator import gt, lt, sub
 
 import numpy as np
+from numba import njit
 
 from hri_games._validation import as_numbers, as_vector, check_positive_scalar
 from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
@@ -111,15 +112,19 @@ __all__ = ["EE_LINK", "IIWA14_TORQUE_LIMITS", "KukaBackend", "KukaOptions"]
 
 URDF = "kuka_iiwa/model.urdf"
 EE_LINK = 6  # lbr_iiwa_link_7
-# Rows of the torque map ``Bt`` (``tau = z @ Bt``), z = [u_xy, x, x', quat, omega, q, q', 1, g + c]
-# (37 entries): every term of the control law is linear in the state the simulator reports
-# (module docstring), so the refresh folds the damping, the hold gains and the orientation error
-# into ``Bt`` and a physics step does one product instead of scalar arithmetic in Python.
-_BT_FORCE, _BT_STATE = slice(0, 2), slice(2, 15)  # u_xy; x (3), x' (3), quat (4), omega (3)
-_BT_POSTURE, _BT_REST, _BT_GC = slice(15, 30), 29, slice(30, 37)  # q, q', 1 (rows 15-29); g + c
-_BT_ROWS = 37
-# Rows of the sensing map ``S``: the residual [q'_{k+1}, q'_k, (g + c)_k, tau_k] per step.
-_MAP_ROWS = 28
+# The step vector ``z`` (46 entries), one fresh array per physics step: built from what the
+# simulator reports right after the step (state k), then the force slots are written at the start
+# of step k (``u_xy``, or ``F_xy`` at the reach wall; the human force). Every term of the control
+# law is linear in it (module docstring), so the refresh folds the damping, the hold gains and the
+# orientation error into the torque map ``Bt`` (``tau = z @ Bt``, rows zero where a slot does not
+# act) and a physics step does one product instead of scalar arithmetic in Python. The slots of
+# the trace (position, velocity, forces) and of the sensing residual are read back from the
+# stacked vectors at the end of a call.
+_Z_U, _Z_F, _Z_X, _Z_V = slice(0, 2), slice(2, 4), slice(4, 7), slice(7, 10)  # u_xy, f_xy, x, x'
+_Z_QUAT, _Z_W, _Z_Q, _Z_QD = slice(10, 14), slice(14, 17), slice(17, 24), slice(24, 31)
+_Z_ONE, _Z_GC, _Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the step before
+_Z_SIZE = 46
+_BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
 _FLOAT = np.dtype(np.float64)
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
 POINTING_DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about world Y: the tool axis along -Z
@@ -224,7 +229,8 @@ class KukaBackend(Backend):
                 self._body, self._joints, self._motors, self._step, self._external_force,
                 self._torque_mode, self._world_frame, self._get_joint_states,
                 self._get_link_state, self._inverse_dynamics, self._zeros, self._r_lo,
-                self._r_hi, self._orientation, self._Bt, *self._tau_lists, *self._soft_lists,
+                self._r_hi, self._orientation, self._Bt, *self._tau_lists, opt.torque_limits,
+                *self._soft_lists,
             )  # fmt: skip
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
@@ -238,6 +244,8 @@ class KukaBackend(Backend):
             sim.load_urdf("plane", "plane.urdf")
         body = sim.load_urdf("arm", URDF, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE)
         self._body, self._joints = body, list(range(client.getNumJoints(body)))
+        if len(self._joints) != 7:  # pragma: no cover - the loop is written for the iiwa's 7
+            raise RuntimeError(f"{URDF} has {len(self._joints)} joints, the backend expects 7")
         info = [client.getJointInfo(body, j) for j in self._joints]
         self.joint_lower = np.array([i[8] for i in info])
         self.joint_upper = np.array([i[9] for i in info])
@@ -269,8 +277,8 @@ class KukaBackend(Backend):
         self._hold_kp = opt.hold_frequency**2
         self._height, self._orientation = opt.plane_height, opt.orientation
         self._hold_kd = 2.0 * opt.hold_damping_ratio * opt.hold_frequency
-        self._Bt = np.zeros((_BT_ROWS, 7))  # torque map (rows: the _BT_* slices)
-        self._Bt[_BT_GC] = np.eye(7)
+        self._Bt = np.zeros((_Z_SIZE, 7))  # torque map (rows: the _Z_* slots of z)
+        self._Bt[_Z_GC] = np.eye(7)
         self._state_map = _state_map(self._C, self._hold_kp, self._hold_kd, self._orientation)
         # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each).
         self._get_joint_states = client.getJointStates
@@ -324,37 +332,58 @@ class KukaBackend(Backend):
         link = self._get_link_state(body, EE_LINK, 1, 1)  # with velocity, forward kinematics
         self._cg = self._inverse_dynamics(body, self._q, self._qd, self._zeros)  # g + c
         self._x, self._quat, self._v, self._w = link[0], link[1], link[6], link[7]
+        self._z = _step_vector(self._orientation, self._x, self._quat, self._v, self._w,
+                               self._q, self._qd, self._cg, self._zeros)  # fmt: skip
         self._countdown -= 1
         if self._countdown <= 0:
             self._refresh()
 
     def _refresh(self) -> None:
-        """Jacobian, mass matrix and the maps built on them (multi-rate, module docstring)."""
-        opt, Bt = self.options, self._Bt
+        """Jacobian, mass matrix and the maps built on them (multi-rate, module docstring).
+
+        One compiled call (:func:`_refresh_maps`) for the common case; where it declines (a
+        capped task inertia, near a singularity) the numpy path :meth:`_assemble` does the same.
+        """
+        opt = self.options
         self._countdown = opt.inertia_refresh_steps
-        M = np.array(self._mass_matrix(self._body, self._q))
-        maps = task_maps(M, self._jacobian_matrix(), 2, opt.max_task_inertia)
-        P, GT = maps["P"], maps["G"].T
-        T = np.concatenate((maps["T_F"].T, maps["T_c"].T))  # [T_F'; T_c'], 6 x 7
-        Bt[_BT_FORCE] = T[:2]
-        np.matmul(self._state_map, T, out=Bt[_BT_STATE])
-        # the posture rows [-K_q P'; -D_q P'; (P K_q q_rest)'] = W' P', W' constant (15 x 7)
-        np.matmul(self._posture_map, P.T, out=Bt[_BT_POSTURE])
-        Bt[_BT_REST] += (self._hold_kp * self._height) * T[2]  # the height set-point
-        # sensed = [q'_{k+1}, q'_k, (g + c)_k, tau_k] @ S = G (M q'' + g + c + D_j q' - tau);
+        M = np.array(self._mass_matrix(self._body, self._q), dtype=_FLOAT)
+        J = self._jacobian_matrix()
         # a new array each time: a running simulate() keeps the old one for its earlier steps
-        MGT = M @ GT  # M symmetric: (G M)' = M G'
-        MGT /= self.physics_dt
-        self._S = np.concatenate((MGT, GT * opt.joint_damping - MGT, GT, -GT))
+        S = np.zeros((2, _Z_SIZE, 2))
+        if not _refresh_maps(M, J, opt.max_task_inertia, self._state_map, self._posture_map,
+                             self._hold_kp * self._height, self.physics_dt, opt.joint_damping,
+                             self._Bt, S):  # fmt: skip
+            self._assemble(M, J, S)
+        self._S = S
         lo, hi = self._limit_lists
         self._limits_armed = min(map(sub, self._q, lo)) < self._arm_band or (
             min(map(sub, hi, self._q)) < self._arm_band
         )
 
+    def _assemble(self, M: np.ndarray, J: np.ndarray, S: np.ndarray) -> None:
+        """The torque map ``Bt`` (in place) and the sensing maps ``S`` from :func:`task_maps`.
+
+        ``S[0]`` acts on the step vector after the step, ``S[1]`` on the one before: the
+        residual ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k - tau_k)`` of step ``k``.
+        """
+        opt, Bt = self.options, self._Bt
+        maps = task_maps(M, J, 2, opt.max_task_inertia)
+        P, GT = maps["P"], maps["G"].T
+        T = np.concatenate((maps["T_F"].T, maps["T_c"].T))  # [T_F'; T_c'], 6 x 7
+        Bt[_Z_U] = T[:2]
+        np.matmul(self._state_map, T, out=Bt[_BT_STATE])
+        # the posture rows [-K_q P'; -D_q P'; (P K_q q_rest)'] = W' P', W' constant (15 x 7)
+        np.matmul(self._posture_map, P.T, out=Bt[_BT_POSTURE])
+        Bt[_Z_ONE] += (self._hold_kp * self._height) * T[2]  # the height set-point
+        MGT = M @ GT  # M symmetric: (G M)' = M G'
+        MGT /= self.physics_dt
+        S[0, _Z_QD], S[0, _Z_TAU] = MGT, -GT
+        S[1, _Z_QD], S[1, _Z_GC] = GT * opt.joint_damping - MGT, GT
+
     def _jacobian_matrix(self) -> np.ndarray:
         """The 6 x 7 geometric Jacobian ``[J_v; J_omega]`` of the point, at the current state."""
         lin, ang = self._jacobian(self._body, EE_LINK, self._com, self._q, self._zeros, self._zeros)
-        return np.array(lin + ang)
+        return np.array(lin + ang, dtype=_FLOAT)
 
     def position(self) -> np.ndarray:
         """End-effector position in the plane (m), world X, Y: ``(1, 2)``, a copy."""
@@ -395,7 +424,8 @@ class KukaBackend(Backend):
         ``command`` fields ``(1, 2)``, ``x_d`` ``(n, 1, 2)``; the trace fields are ``(n, 1, 2)``.
         The control law of the module docstring, written out in one loop over plain floats:
         at this size a numpy call costs more than the arithmetic it does, so numpy serves only
-        the one 37 x 7 product that gives the torques.
+        the step vector ``z`` and its one product with the torque map; the trace and the
+        sensing are read from the stacked step vectors once per call.
         """
         rf0, rf1, K0, K1, hf0, hf1, hp0, hp1, Kh0, Kh1, Dh0, Dh1 = _unpack(command)
         flat = _unpack_x_d(x_d)
@@ -406,60 +436,76 @@ class KukaBackend(Backend):
         n = len(flat) // 2
         human = any((hf0, hf1, Kh0, Kh1, Dh0, Dh1))
         (body, joints, motors, step, push, mode, frame, joint_states, link_state,
-         inverse_dynamics, zeros, r_lo, r_hi, (ax, ay, az, aw), Bt, tau_lo, tau_hi, soft_lo,
-         soft_hi) = self._loop_constants  # fmt: skip
-        array = np.array
+         inverse_dynamics, zeros, r_lo, r_hi, (ax, ay, az, aw), Bt, tau_lo, tau_hi,
+         (L0, L1, L2, L3, L4, L5, L6), soft_lo, soft_hi) = self._loop_constants  # fmt: skip
+        array, dot, fl = np.array, np.ndarray.dot, _FLOAT
         x, quat, v, w = self._x, self._quat, self._v, self._w
-        q, qd, cg = self._q, self._qd, self._cg
-        countdown, S = self._countdown, self._S
-        segments = [(0, S)]  # the sensing map in force from each step on
-        rows = []  # per step: the trace's x, v, u, f, then the sensing residual
-        f0 = f1 = 0.0
+        q, qd, cg, z = self._q, self._qd, self._cg, self._z
+        countdown = self._countdown
+        zs = [z]  # the step vectors, state 0 (the last call's last) to state n
+        segments = [(0, self._S)]  # the sensing maps in force from each step on
+        walls = []  # (step, u_xy) where the reach wall made F differ from u
         it = iter(flat)
         try:
             for k, (xd0, xd1) in enumerate(zip(it, it, strict=True)):
-                u0, u1 = rf0 + K0 * (xd0 - x[0]), rf1 + K1 * (xd1 - x[1])
-                F0, F1 = u0, u1
-                r = hypot(x[0], x[1])
-                if not r_lo <= r <= r_hi:
-                    F0, F1 = self._wall(x, v, r, F0, F1)
-                # q and -q are one orientation: take the one on the target's side (the error
-                # the short way round, quaternion_error's sign)
-                if ax * quat[0] + ay * quat[1] + az * quat[2] + aw * quat[3] < 0.0:
-                    quat = (-quat[0], -quat[1], -quat[2], -quat[3])
-                z = array((F0, F1, *x, *v, *quat, *w, *q, *qd, 1.0, *cg))
-                torque = z @ Bt
+                x0, x1 = x[0], x[1]
+                u0, u1 = rf0 + K0 * (xd0 - x0), rf1 + K1 * (xd1 - x1)
+                r = hypot(x0, x1)
+                if r_lo <= r <= r_hi:
+                    z[0], z[1] = u0, u1
+                else:
+                    z[0], z[1] = self._wall(x, v, r, u0, u1)
+                    walls.append((k, u0, u1))
+                if human:
+                    f0 = hf0 + Kh0 * (hp0 - x0) - Dh0 * v[0]
+                    f1 = hf1 + Kh1 * (hp1 - x1) - Dh1 * v[1]
+                    z[2], z[3] = f0, f1
+                torque = dot(z, Bt)
                 if self._limits_armed and (any(map(lt, q, soft_lo)) or any(map(gt, q, soft_hi))):
                     torque += self._limit_torque(q, qd)
                 tau = torque.tolist()
-                if any(map(lt, tau, tau_lo)) or any(map(gt, tau, tau_hi)):  # rare: clip
-                    tau = list(map(min, map(max, tau, tau_lo), tau_hi))
+                t0, t1, t2, t3, t4, t5, t6 = tau
+                if not (-L0 <= t0 <= L0 and -L1 <= t1 <= L1 and -L2 <= t2 <= L2
+                        and -L3 <= t3 <= L3 and -L4 <= t4 <= L4 and -L5 <= t5 <= L5
+                        and -L6 <= t6 <= L6):  # fmt: skip
+                    tau = list(map(min, map(max, tau, tau_lo), tau_hi))  # rare: clip
                 motors(body, joints, mode, forces=tau)
                 if human:
-                    f0 = hf0 + Kh0 * (hp0 - x[0]) - Dh0 * v[0]
-                    f1 = hf1 + Kh1 * (hp1 - x[1]) - Dh1 * v[1]
                     push(body, EE_LINK, (f0, f1, 0.0), x, frame)
                 step()
-                q_next, qd_next, _, _ = zip(*joint_states(body, joints), strict=True)
+                j0, j1, j2, j3, j4, j5, j6 = joint_states(body, joints)
+                q = (j0[0], j1[0], j2[0], j3[0], j4[0], j5[0], j6[0])
+                qd = (j0[1], j1[1], j2[1], j3[1], j4[1], j5[1], j6[1])
                 link = link_state(body, EE_LINK, 1, 1)
                 x, quat, v, w = link[0], link[1], link[6], link[7]
-                rows.append((x[0], x[1], v[0], v[1], u0, u1, f0, f1, *qd_next, *qd, *cg, *tau))
-                q, qd = q_next, qd_next
                 cg = inverse_dynamics(body, q, qd, zeros)
+                # q and -q are one orientation: z takes the one on the target's side (the
+                # error the short way round, quaternion_error's sign)
+                b0, b1, b2, b3 = quat
+                if ax * b0 + ay * b1 + az * b2 + aw * b3 < 0.0:
+                    b0, b1, b2, b3 = -b0, -b1, -b2, -b3
+                z = array((0.0, 0.0, 0.0, 0.0, *x, *v, b0, b1, b2, b3, *w, *q, *qd, 1.0, *cg,
+                           *tau), fl)  # fmt: skip
+                zs.append(z)
                 countdown -= 1
                 if countdown <= 0:
                     self._q = q
                     self._refresh()
-                    countdown, S = self._countdown, self._S
+                    countdown = self._countdown
                     if k + 1 < n:
-                        segments.append((k + 1, S))
+                        segments.append((k + 1, self._S))
+        except BaseException:
+            zs[-1][:4] = 0.0  # the force slots of the state kept are written by the next step
+            raise
         finally:  # the state of the last step taken, even if PyBullet raised mid-way
-            self._x, self._quat, self._v, self._w = x, quat, v, w
+            self._x, self._quat, self._v, self._w, self._z = x, quat, v, w, z
             self._q, self._qd, self._cg, self._countdown = q, qd, cg, countdown
-        R = np.array(rows)
+        Z = array(zs)
+        for k, u0, u1 in walls:  # rare
+            Z[k, 0], Z[k, 1] = u0, u1
         return StepTrace(
-            R[:, None, 0:2], R[:, None, 2:4], R[:, None, 4:6], R[:, None, 6:8],
-            _sense(R[:, 8:], segments)[:, None, :],
+            Z[1:, None, _Z_X.start : _Z_X.start + 2], Z[1:, None, _Z_V.start : _Z_V.start + 2],
+            Z[:-1, None, _Z_U], Z[:-1, None, _Z_F], _sense(Z, segments)[:, None, :],
         )  # fmt: skip
 
     def reset(self, position: np.ndarray, velocity: np.ndarray, envs=None) -> None:
@@ -559,6 +605,108 @@ def _state_map(C, kp: float, kd: float, target) -> np.ndarray:
     return H
 
 
+@njit(cache=True, error_model="numpy")
+def _cholesky(A: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Lower Cholesky factor of a symmetric ``A``; False if ``A`` is not positive definite."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return L, False
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+    return L, True
+
+
+@njit(cache=True, error_model="numpy")
+def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``X`` with ``L L' X = B`` (``L`` lower triangular)."""
+    n, m = B.shape
+    X = B.copy()
+    for c in range(m):
+        for i in range(n):  # L y = b
+            s = X[i, c]
+            for k in range(i):
+                s -= L[i, k] * X[k, c]
+            X[i, c] = s / L[i, i]
+        for i in range(n - 1, -1, -1):  # L' x = y
+            s = X[i, c]
+            for k in range(i + 1, n):
+                s -= L[k, i] * X[k, c]
+            X[i, c] = s / L[i, i]
+    return X
+
+
+@njit(cache=True, error_model="numpy")
+def _uncapped_inverse(L_inv: np.ndarray, max_inertia: float) -> tuple[np.ndarray, bool]:
+    """``L_inv^-1``, and False where :func:`capped_inverse` would cap it (or not SPD)."""
+    L, ok = _cholesky(L_inv)
+    if not ok:
+        return L, False
+    inverse = _cho_solve(L, np.eye(L_inv.shape[0]))
+    return inverse, np.trace(inverse) <= max_inertia
+
+
+@njit(cache=True, error_model="numpy")
+def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` in loops: at these sizes a BLAS call costs more than the arithmetic."""
+    n, m = A.shape
+    p = B.shape[1]
+    C = np.zeros((n, p))
+    for i in range(n):
+        for k in range(m):
+            a = A[i, k]
+            for j in range(p):
+                C[i, j] += a * B[k, j]
+    return C
+
+
+@njit(cache=True, error_model="numpy")
+def _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, joint_damping, Bt,
+                  S) -> bool:  # fmt: skip
+    """:meth:`KukaBackend._assemble` compiled: :func:`task_maps` (two force-driven rows) and
+    the torque and sensing maps built on them, written into ``Bt`` and ``S``.
+
+    Returns False, writing nothing, where a task inertia would be capped (the caller then
+    takes the numpy path): the same maps to rounding (tests), ~30 us less per refresh.
+    """
+    LM, ok = _cholesky(M)
+    if not ok:
+        return False
+    A = _cho_solve(LM, J.T.copy())  # M^-1 J', 7 x 6
+    L_inv = _mm(J, A)
+    Lam, ok = _uncapped_inverse(L_inv, max_inertia)
+    if not ok:
+        return False
+    Lam_c, ok = _uncapped_inverse(L_inv[2:, 2:].copy(), max_inertia)
+    if not ok:
+        return False
+    JbarT = _mm(Lam, A.T)  # 6 x 7
+    T_c = _mm(J[2:].T, Lam_c)  # 7 x 4
+    T = np.empty((6, J.shape[1]))  # [T_F'; T_c']
+    T[:2] = J[:2] - _mm(T_c, L_inv[2:, :2]).T
+    T[2:] = T_c.T
+    P = np.eye(J.shape[1]) - _mm(J.T, JbarT)
+    Bt[0:2] = T[:2]
+    Bt[4:17] = _mm(state_map, T)
+    Bt[17:32] = _mm(posture_map, P.T)
+    Bt[31] += height_gain * T[2]
+    GT = JbarT[:2].T.copy()  # 7 x 2
+    MGT = _mm(M, GT) / dt
+    S[0, 24:31] = MGT
+    S[0, 39:46] = -GT
+    S[1, 24:31] = GT * joint_damping - MGT
+    S[1, 32:39] = GT
+    return True
+
 def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> float:
     """The boundary of ``good`` between a ``good(inside)`` and a bad ``outside`` point."""
     while abs(outside - inside) > tolerance:
@@ -567,15 +715,33 @@ def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> flo
     return inside
 
 
-def _sense(R: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
-    """Sensed planar forces ``(n, 2)``: each step's ``[q'_{k+1}, q'_k, (g + c)_k, tau_k] @ S``."""
+def _sense(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
+    """Sensed planar forces ``(n, 2)`` from the ``n + 1`` stacked step vectors ``Z``: step ``k``'s
+    residual ``Z[k + 1] @ S[0] + Z[k] @ S[1]``, with the maps ``S`` in force at step ``k``."""
     if len(segments) == 1:
-        return R @ segments[0][1]
-    out = np.empty((R.shape[0], 2))
-    bounds = [k for k, _ in segments[1:]] + [R.shape[0]]
+        S = segments[0][1]
+        out = Z[1:] @ S[0]
+        out += Z[:-1] @ S[1]
+        return out
+    n = Z.shape[0] - 1
+    out = np.empty((n, 2))
+    bounds = [k for k, _ in segments[1:]] + [n]
     for (start, S), stop in zip(segments, bounds, strict=True):
-        np.matmul(R[start:stop], S, out=out[start:stop])
+        part = out[start:stop]
+        np.matmul(Z[start + 1 : stop + 1], S[0], out=part)
+        part += Z[start:stop] @ S[1]
     return out
+
+
+def _step_vector(target, x, quat, v, w, q, qd, cg, tau) -> np.ndarray:
+    """The step vector ``z`` of a state (force slots zero), the quaternion on ``target``'s side."""
+    ax, ay, az, aw = target
+    b0, b1, b2, b3 = quat
+    if ax * b0 + ay * b1 + az * b2 + aw * b3 < 0.0:
+        b0, b1, b2, b3 = -b0, -b1, -b2, -b3
+    return np.array(
+        (0.0, 0.0, 0.0, 0.0, *x, *v, b0, b1, b2, b3, *w, *q, *qd, 1.0, *cg, *tau), _FLOAT
+    )
 
 
 def _unpack(command: PhysicsCommand, m: int = 2) -> tuple[float, ...]:
