@@ -225,12 +225,13 @@ class KukaBackend(Backend):
             self._build()
             self.reach_limits = opt.reach_limits or self._reachable_annulus()
             self._r_lo, self._r_hi = self.reach_limits
+            pb = self.sim.pb  # the module's functions with this client's id passed in
             self._loop_constants = (  # simulate()'s locals, unpacked from one tuple
-                self._body, self._joints, self._motors, self._step, self._external_force,
-                self._torque_mode, self._world_frame, self._get_joint_states,
-                self._get_link_state, self._inverse_dynamics, self._zeros, self._r_lo,
-                self._r_hi, self._orientation, self._Bt, *self._tau_lists, opt.torque_limits,
-                *self._soft_lists,
+                self._body, self._joints, self.sim.client_id, pb.setJointMotorControlArray,
+                pb.stepSimulation, pb.applyExternalForce, self._torque_mode, self._world_frame,
+                pb.getJointStates, pb.getLinkState, pb.calculateInverseDynamics, self._zeros,
+                self._r_lo, self._r_hi, self._orientation, self._Bt, *self._tau_lists,
+                opt.torque_limits, *self._soft_lists,
             )  # fmt: skip
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
@@ -280,7 +281,8 @@ class KukaBackend(Backend):
         self._Bt = np.zeros((_Z_SIZE, 7))  # torque map (rows: the _Z_* slots of z)
         self._Bt[_Z_GC] = np.eye(7)
         self._state_map = _state_map(self._C, self._hold_kp, self._hold_kd, self._orientation)
-        # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each).
+        # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each); the
+        # loop of simulate() calls the module's functions with the client id (no partial).
         self._get_joint_states = client.getJointStates
         self._get_link_state = client.getLinkState
         self._jacobian = client.calculateJacobian
@@ -349,7 +351,7 @@ class KukaBackend(Backend):
         M = np.array(self._mass_matrix(self._body, self._q), dtype=_FLOAT)
         J = self._jacobian_matrix()
         # a new array each time: a running simulate() keeps the old one for its earlier steps
-        S = np.zeros((2, _Z_SIZE, 2))
+        S = np.zeros((2 * _Z_SIZE, 2))
         if not _refresh_maps(M, J, opt.max_task_inertia, self._state_map, self._posture_map,
                              self._hold_kp * self._height, self.physics_dt, opt.joint_damping,
                              self._Bt, S):  # fmt: skip
@@ -361,9 +363,9 @@ class KukaBackend(Backend):
         )
 
     def _assemble(self, M: np.ndarray, J: np.ndarray, S: np.ndarray) -> None:
-        """The torque map ``Bt`` (in place) and the sensing maps ``S`` from :func:`task_maps`.
+        """The torque map ``Bt`` (in place) and the sensing map ``S`` from :func:`task_maps`.
 
-        ``S[0]`` acts on the step vector after the step, ``S[1]`` on the one before: the
+        ``S`` (92 x 2) acts on the step vectors before and after a step, side by side: the
         residual ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k - tau_k)`` of step ``k``.
         """
         opt, Bt = self.options, self._Bt
@@ -377,8 +379,9 @@ class KukaBackend(Backend):
         Bt[_Z_ONE] += (self._hold_kp * self._height) * T[2]  # the height set-point
         MGT = M @ GT  # M symmetric: (G M)' = M G'
         MGT /= self.physics_dt
-        S[0, _Z_QD], S[0, _Z_TAU] = MGT, -GT
-        S[1, _Z_QD], S[1, _Z_GC] = GT * opt.joint_damping - MGT, GT
+        before, after = S[:_Z_SIZE], S[_Z_SIZE:]
+        before[_Z_QD], before[_Z_GC] = GT * opt.joint_damping - MGT, GT
+        after[_Z_QD], after[_Z_TAU] = MGT, -GT
 
     def _jacobian_matrix(self) -> np.ndarray:
         """The 6 x 7 geometric Jacobian ``[J_v; J_omega]`` of the point, at the current state."""
@@ -435,7 +438,7 @@ class KukaBackend(Backend):
             )
         n = len(flat) // 2
         human = any((hf0, hf1, Kh0, Kh1, Dh0, Dh1))
-        (body, joints, motors, step, push, mode, frame, joint_states, link_state,
+        (body, joints, cid, motors, step, push, mode, frame, joint_states, link_state,
          inverse_dynamics, zeros, r_lo, r_hi, (ax, ay, az, aw), Bt, tau_lo, tau_hi,
          (L0, L1, L2, L3, L4, L5, L6), soft_lo, soft_hi) = self._loop_constants  # fmt: skip
         array, dot, fl = np.array, np.ndarray.dot, _FLOAT
@@ -469,16 +472,16 @@ class KukaBackend(Backend):
                         and -L3 <= t3 <= L3 and -L4 <= t4 <= L4 and -L5 <= t5 <= L5
                         and -L6 <= t6 <= L6):  # fmt: skip
                     tau = list(map(min, map(max, tau, tau_lo), tau_hi))  # rare: clip
-                motors(body, joints, mode, forces=tau)
+                motors(body, joints, mode, forces=tau, physicsClientId=cid)
                 if human:
-                    push(body, EE_LINK, (f0, f1, 0.0), x, frame)
-                step()
-                j0, j1, j2, j3, j4, j5, j6 = joint_states(body, joints)
+                    push(body, EE_LINK, (f0, f1, 0.0), x, frame, cid)
+                step(cid)
+                j0, j1, j2, j3, j4, j5, j6 = joint_states(body, joints, cid)
                 q = (j0[0], j1[0], j2[0], j3[0], j4[0], j5[0], j6[0])
                 qd = (j0[1], j1[1], j2[1], j3[1], j4[1], j5[1], j6[1])
-                link = link_state(body, EE_LINK, 1, 1)
+                link = link_state(body, EE_LINK, 1, 1, cid)
                 x, quat, v, w = link[0], link[1], link[6], link[7]
-                cg = inverse_dynamics(body, q, qd, zeros)
+                cg = inverse_dynamics(body, q, qd, zeros, physicsClientId=cid)  # 5th: flags
                 # q and -q are one orientation: z takes the one on the target's side (the
                 # error the short way round, quaternion_error's sign)
                 b0, b1, b2, b3 = quat
@@ -664,6 +667,8 @@ def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     for i in range(n):
         for k in range(m):
             a = A[i, k]
+            if a == 0.0:  # the state and posture maps are sparse
+                continue
             for j in range(p):
                 C[i, j] += a * B[k, j]
     return C
@@ -701,11 +706,12 @@ def _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, jo
     Bt[31] += height_gain * T[2]
     GT = JbarT[:2].T.copy()  # 7 x 2
     MGT = _mm(M, GT) / dt
-    S[0, 24:31] = MGT
-    S[0, 39:46] = -GT
-    S[1, 24:31] = GT * joint_damping - MGT
-    S[1, 32:39] = GT
+    S[24:31] = GT * joint_damping - MGT  # rows 0-45: the step vector before the step
+    S[32:39] = GT
+    S[70:77] = MGT  # rows 46-91: the one after
+    S[85:92] = -GT
     return True
+
 
 def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> float:
     """The boundary of ``good`` between a ``good(inside)`` and a bad ``outside`` point."""
@@ -716,20 +722,19 @@ def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> flo
 
 
 def _sense(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
-    """Sensed planar forces ``(n, 2)`` from the ``n + 1`` stacked step vectors ``Z``: step ``k``'s
-    residual ``Z[k + 1] @ S[0] + Z[k] @ S[1]``, with the maps ``S`` in force at step ``k``."""
-    if len(segments) == 1:
-        S = segments[0][1]
-        out = Z[1:] @ S[0]
-        out += Z[:-1] @ S[1]
-        return out
+    """Sensed planar forces ``(n, 2)`` from the ``n + 1`` stacked step vectors ``Z`` (C order):
+    step ``k``'s residual ``[Z[k], Z[k + 1]] @ S``, with the map ``S`` in force at step ``k``.
+
+    ``[Z[k], Z[k + 1]]`` are adjacent in memory: row ``k`` of a strided ``(n, 92)`` view.
+    """
     n = Z.shape[0] - 1
+    pairs = np.ndarray((n, 2 * _Z_SIZE), _FLOAT, Z, 0, Z.strides)
+    if len(segments) == 1:
+        return pairs.dot(segments[0][1])
     out = np.empty((n, 2))
     bounds = [k for k, _ in segments[1:]] + [n]
     for (start, S), stop in zip(segments, bounds, strict=True):
-        part = out[start:stop]
-        np.matmul(Z[start + 1 : stop + 1], S[0], out=part)
-        part += Z[start:stop] @ S[1]
+        np.dot(pairs[start:stop], S, out=out[start:stop])
     return out
 
 

@@ -394,3 +394,104 @@ def test_applied_torques_are_the_control_law_term_by_term():
         np.testing.assert_allclose(applied, expected, rtol=0, atol=1e-6)
     finally:
         b.close()
+
+
+def test_compiled_refresh_gives_the_numpy_maps_and_declines_where_the_cap_acts():
+    """The refresh's compiled maps (``_refresh_maps``) against the numpy path built on
+    :func:`task_maps` (``_assemble``), at moving states; where a task inertia would be capped
+    the compiled call writes nothing and declines, and the numpy path (which caps) is taken."""
+    from hri_games.envs.backends.kuka import _refresh_maps
+
+    b = KukaBackend(DT, ImpedanceModel.paper(), added_damping=4.0, joint_damping=0.3)
+    try:
+        b.reset([P1], [[0.1, -0.05]])
+        opt = b.options
+        for _ in range(3):
+            run(b, command(robot_force=[30.0, -20.0], stiffness=[300.0, 200.0]), hold(P0, 25)[:, 0])
+            M = np.array(b._mass_matrix(b._body, b._q))
+            J = b._jacobian_matrix()
+            args = (b._state_map, b._posture_map, b._hold_kp * b._height, DT, opt.joint_damping)
+            b._assemble(M, J, S_numpy := np.zeros((92, 2)))
+            Bt_numpy = b._Bt.copy()
+            b._Bt[:] = np.nan  # every row the compiled call writes is compared
+            b._Bt[32:39] = np.eye(7)  # the g + c rows: constant, written once at construction
+            b._Bt[2:4] = b._Bt[39:46] = 0.0  # the human force and torque slots do not act
+            S = np.zeros((92, 2))
+            assert _refresh_maps(M, J, opt.max_task_inertia, *args, b._Bt, S)
+            np.testing.assert_allclose(b._Bt, Bt_numpy, rtol=1e-12, atol=1e-9)
+            np.testing.assert_allclose(S, S_numpy, rtol=1e-12, atol=1e-9)
+            capped = np.full((92, 2), 7.0)
+            assert not _refresh_maps(M, J, 1.0, *args, b._Bt, capped)  # Lam ~3-9 kg > 1 kg
+            np.testing.assert_array_equal(capped, 7.0)
+    finally:
+        b.close()
+    capped_backend = KukaBackend(DT, ImpedanceModel.paper(), max_task_inertia=1.0)
+    try:  # the numpy path every refresh: the point still holds its height and orientation
+        capped_backend.reset([P1], [ZERO])
+        trace = run(capped_backend, command(stiffness=[300.0, 300.0]), np.tile(P0, (300, 1)))
+        assert np.all(np.isfinite(trace.sensed_force))
+        height, tilt = hold_errors(capped_backend)
+        assert height < 1e-3 and tilt < 1e-2
+    finally:
+        capped_backend.close()
+
+
+# Traces of the implementation before the step vector and the compiled refresh (commit
+# 7b61c2f): steps 9, 99 and the last of 300 (in calls of 10 and of 7 steps). The present one
+# differs by rounding only (measured up to 1.5e-11 N and 3e-14 m over ten scenarios: pulls,
+# minimum-jerk paths in calls of 1, 7 and 10 steps, walls, clipping, the joint barrier);
+# tolerances 1e-9 m, 1e-9 m/s and 1e-7 N.
+_REFERENCE = {
+    "pull": {
+        "position": [[0.5014506519963937, 0.0013958073290845805],
+                     [0.5229095528444591, 0.05046072913939556],
+                     [0.5999395981060762, 0.0782882844217887]],
+        "velocity": [[0.16618578542416565, 0.20013716005456625],
+                     [0.34679692863324896, 0.7097551911932498],
+                     [0.21165441880745697, -0.36982827016326375]],
+        "robot_force": [[-0.3853278907130053, -0.3587077105676689],
+                        [-6.768658276836714, -14.92541499874961],
+                        [-29.918339890557455, -23.597402608107615]],
+        "human_force": [[47.671993775793766, 47.49414981359584],
+                        [35.27063278633052, 18.0147725246552],
+                        [-2.0184787635023382, 14.361100132277333]],
+        "sensed_force": [[47.76941746524216, 47.50238920793208],
+                         [35.40555637522357, 17.54043892505956],
+                         [-2.1672045096395323, 14.387713616760948]],
+    },
+    "wall": {
+        "position": [[0.5006323293066921, -2.7883254791558163e-05],
+                     [0.5553617341164488, -0.0020366290128558248],
+                     [0.7638327892427648, -0.009776570308940134]],
+        "velocity": [[0.11475585393899917, -0.005030357912253976],
+                     [1.0560344494071512, -0.03479498044191467],
+                     [0.08119761756021147, -0.03486711658973456]],
+        "robot_force": [[100.0, 0.0], [100.0, 0.0], [100.0, 0.0]],
+        "human_force": [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
+        "sensed_force": [[0.03466713958755463, -0.012011209881464424],
+                         [1.0810092819774582, 0.015445479019319919],
+                         [-0.7277610714595539, -0.058824792734554876]],
+    },
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("scenario", ["pull", "wall"])
+def test_traces_equal_those_of_the_previous_implementation(scenario):
+    """A human arm's pull (calls of 10 steps) and a push into the reach wall (calls of 7, the
+    wall's force law and the refreshes inside calls) against the stored traces above."""
+    cmd, chunk = {
+        "pull": (command(stiffness=[300.0, 300.0], point=[0.6, 0.1], k_h=[500.0, 500.0],
+                         d_h=[10.0, 10.0]), 10),
+        "wall": (command(robot_force=[100.0, 0.0]), 7),
+    }[scenario]  # fmt: skip
+    b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False)
+    try:
+        b.reset([P1], [ZERO])
+        parts = [run(b, cmd, np.tile(P1, (chunk, 1))) for _ in range(300 // chunk)]
+        last = 300 // chunk * chunk - 1
+        for field, expected in _REFERENCE[scenario].items():
+            got = np.concatenate([getattr(p, field) for p in parts])[[9, 99, last]]
+            atol = 1e-7 if field.endswith("force") else 1e-9
+            np.testing.assert_allclose(got, expected, rtol=0, atol=atol, err_msg=field)
+    finally:
+        b.close()
