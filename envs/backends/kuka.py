@@ -125,6 +125,7 @@ _Z_QUAT, _Z_W, _Z_Q, _Z_QD = slice(10, 14), slice(14, 17), slice(17, 24), slice(
 _Z_ONE, _Z_GC, _Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the step before
 _Z_SIZE = 46
 _BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
+_OUT_SENSED = slice(8, 10)  # the sensed force's columns of the readout (_read)
 _FLOAT = np.dtype(np.float64)
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
 POINTING_DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about world Y: the tool axis along -Z
@@ -280,6 +281,22 @@ class KukaBackend(Backend):
         self._hold_kd = 2.0 * opt.hold_damping_ratio * opt.hold_frequency
         self._Bt = np.zeros((_Z_SIZE, 7))  # torque map (rows: the _Z_* slots of z)
         self._Bt[_Z_GC] = np.eye(7)
+        # the trace from [z_k, z_{k+1}] (see _read): the state after the step,
+        # the forces at its start, copied by unit entries; the sensing columns per refresh
+        self._readout_template = R = np.zeros((2 * _Z_SIZE, 10))
+        for column, row in enumerate(
+            (
+                _Z_SIZE + _Z_X.start,
+                _Z_SIZE + _Z_X.start + 1,
+                _Z_SIZE + _Z_V.start,
+                _Z_SIZE + _Z_V.start + 1,
+                0,
+                1,
+                2,
+                3,
+            )
+        ):
+            R[row, column] = 1.0  # fmt: skip
         self._state_map = _state_map(self._C, self._hold_kp, self._hold_kd, self._orientation)
         # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each); the
         # loop of simulate() calls the module's functions with the client id (no partial).
@@ -351,12 +368,13 @@ class KukaBackend(Backend):
         M = np.array(self._mass_matrix(self._body, self._q), dtype=_FLOAT)
         J = self._jacobian_matrix()
         # a new array each time: a running simulate() keeps the old one for its earlier steps
-        S = np.zeros((2 * _Z_SIZE, 2))
+        readout = self._readout_template.copy()
+        S = readout[:, _OUT_SENSED]
         if not _refresh_maps(M, J, opt.max_task_inertia, self._state_map, self._posture_map,
                              self._hold_kp * self._height, self.physics_dt, opt.joint_damping,
                              self._Bt, S):  # fmt: skip
             self._assemble(M, J, S)
-        self._S = S
+        self._readout = readout
         lo, hi = self._limit_lists
         self._limits_armed = min(map(sub, self._q, lo)) < self._arm_band or (
             min(map(sub, hi, self._q)) < self._arm_band
@@ -446,7 +464,7 @@ class KukaBackend(Backend):
         q, qd, cg, z = self._q, self._qd, self._cg, self._z
         countdown = self._countdown
         zs = [z]  # the step vectors, state 0 (the last call's last) to state n
-        segments = [(0, self._S)]  # the sensing maps in force from each step on
+        segments = [(0, self._readout)]  # the readout maps in force from each step on
         walls = []  # (step, u_xy) where the reach wall made F differ from u
         it = iter(flat)
         try:
@@ -496,20 +514,18 @@ class KukaBackend(Backend):
                     self._refresh()
                     countdown = self._countdown
                     if k + 1 < n:
-                        segments.append((k + 1, self._S))
+                        segments.append((k + 1, self._readout))
         except BaseException:
             zs[-1][:4] = 0.0  # the force slots of the state kept are written by the next step
             raise
         finally:  # the state of the last step taken, even if PyBullet raised mid-way
             self._x, self._quat, self._v, self._w, self._z = x, quat, v, w, z
             self._q, self._qd, self._cg, self._countdown = q, qd, cg, countdown
-        Z = array(zs)
+        out = _read(array(zs), segments)
         for k, u0, u1 in walls:  # rare
-            Z[k, 0], Z[k, 1] = u0, u1
-        return StepTrace(
-            Z[1:, None, _Z_X.start : _Z_X.start + 2], Z[1:, None, _Z_V.start : _Z_V.start + 2],
-            Z[:-1, None, _Z_U], Z[:-1, None, _Z_F], _sense(Z, segments)[:, None, :],
-        )  # fmt: skip
+            out[k, 4], out[k, 5] = u0, u1
+        o = out.reshape(n, 1, 10)
+        return StepTrace(o[:, :, 0:2], o[:, :, 2:4], o[:, :, 4:6], o[:, :, 6:8], o[:, :, 8:10])
 
     def reset(self, position: np.ndarray, velocity: np.ndarray, envs=None) -> None:
         """Place the point at ``position`` (m, ``(1, 2)``), tool down, moving at ``velocity``.
@@ -721,20 +737,23 @@ def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> flo
     return inside
 
 
-def _sense(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
-    """Sensed planar forces ``(n, 2)`` from the ``n + 1`` stacked step vectors ``Z`` (C order):
-    step ``k``'s residual ``[Z[k], Z[k + 1]] @ S``, with the map ``S`` in force at step ``k``.
+def _read(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
+    """The trace ``(n, 10)`` from the ``n + 1`` stacked step vectors ``Z`` (C order): row ``k``
+    is ``[Z[k], Z[k + 1]] @ R`` with the readout ``R`` (92 x 10) in force at step ``k``.
 
-    ``[Z[k], Z[k + 1]]`` are adjacent in memory: row ``k`` of a strided ``(n, 92)`` view.
+    Columns: position and velocity after the step, robot force (``F``: the caller puts ``u``
+    back at the wall) and human force at its start (unit entries of ``R``: exact copies), then
+    the sensed force, step ``k``'s residual ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k -
+    tau_k)``. ``[Z[k], Z[k + 1]]`` are adjacent in memory: row ``k`` of a strided view.
     """
     n = Z.shape[0] - 1
     pairs = np.ndarray((n, 2 * _Z_SIZE), _FLOAT, Z, 0, Z.strides)
     if len(segments) == 1:
         return pairs.dot(segments[0][1])
-    out = np.empty((n, 2))
+    out = np.empty((n, 10))
     bounds = [k for k, _ in segments[1:]] + [n]
-    for (start, S), stop in zip(segments, bounds, strict=True):
-        np.dot(pairs[start:stop], S, out=out[start:stop])
+    for (start, R), stop in zip(segments, bounds, strict=True):
+        np.dot(pairs[start:stop], R, out=out[start:stop])
     return out
 
 
