@@ -30,16 +30,33 @@ joint ``joint_limit_margin`` inside its limits; near a singularity ``Lam`` is ca
 
 PyBullet calls per physics step: ``setJointMotorControlArray`` (torques), ``applyExternalForce``
 (with a human force), ``stepSimulation``, ``getJointStates`` (``q``, ``q'``), ``getLinkState``
-(the point's true pose and velocity, from the simulator's forward kinematics: never integrated
-from ``J q'``) and ``calculateInverseDynamics`` (``g + c``); ``calculateJacobian`` and
-``calculateMassMatrix`` only at a refresh. The per-step ``g + c`` is kept on measurement: held
-from one refresh to the next instead, it would save one call (~1.3 us, 5 % of a step) but
-raise the sensing error in a human arm's pull from 1.0 % to 2.7 % of the force and the
-refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (in that pull, at up to 0.7 m/s,
-``g + c`` moves by up to 0.42 N m between refreshes). Every other term of the law is linear in
-what these calls return once the quaternion's sign is chosen, so one ``(37,) @ (37, 7)`` product
-per step gives ``tau`` (the refresh folds the damping, the hold gains and the rotation error into
-the map).
+with ``computeLinkVelocity=1, computeForwardKinematics=1`` (the point's true pose and velocity,
+from the simulator's forward kinematics: never integrated from ``J q'``) and
+``calculateInverseDynamics`` (``g + c``); ``calculateJacobian`` and ``calculateMassMatrix`` only
+at a refresh. The loop calls the ``pybullet`` functions with the client id (no
+``BulletClient`` partial: ~0.3 us a step). Both ``getLinkState`` flags are needed: without
+forward kinematics, after ``stepSimulation`` the call returns the link pose of the previous
+forward kinematics (measured: exactly the last step's, 0.4 mm off at 0.4 m/s, the linear
+velocity 4e-4 m/s off), a step of delay for ~0.3 us. The per-step ``g + c`` is
+kept on measurement: held from one refresh to the next instead, it would save one call (~1.3 us,
+6 % of a step) but raise the sensing error in a human arm's pull from 1.0 % to 2.7 % of the
+force and the refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (in that pull, at up
+to 0.7 m/s, ``g + c`` moves by up to 0.42 N m between refreshes). The human force stays a force
+on the link (not folded into the joint torques as ``J' f``, which would save ~0.4 us a step
+with a human force; not measured further): with the 10-step refresh that ``J`` is stale, and
+the joint-torque sensing would no longer see the force through the dynamics but as a term of
+the commanded torque.
+
+Python per physics step: one step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the
+quaternion with its sign chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's
+``tau``), built in one ``np.array`` from the simulator's tuples; every term of the law is linear
+in it once the quaternion's sign is chosen, so one ``(46,) @ (46, 7)`` product gives ``tau``
+(the refresh folds the damping, the hold gains and the rotation error into the map), then a
+clip check by comparisons. Per call, the stacked vectors times one ``(92, 10)`` readout map
+give the whole trace, the sensed force included (``_read``). A refresh is one compiled (numba)
+call for the task maps and the torque and sensing maps (the numpy path of :func:`task_maps`
+where an inertia cap acts); the traces equal those of the earlier pure-numpy implementation to
+rounding (1.5e-11 N, 3e-14 m; tests).
 
 Batched contract (:class:`~hri_games.envs.backends.base.Backend`) with ``N = num_envs = 1``: one
 arm per PyBullet client; commands and states ``(1, 2)``, ``x_d`` and the trace ``(n, 1, 2)``.
@@ -697,7 +714,7 @@ def _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, jo
     the torque and sensing maps built on them, written into ``Bt`` and ``S``.
 
     Returns False, writing nothing, where a task inertia would be capped (the caller then
-    takes the numpy path): the same maps to rounding (tests), ~30 us less per refresh.
+    takes the numpy path): the same maps to rounding (tests); measured 4 us against 25 us.
     """
     LM, ok = _cholesky(M)
     if not ok:
