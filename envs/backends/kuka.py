@@ -42,10 +42,11 @@ kept on measurement: held from one refresh to the next instead, it would save on
 6 % of a step) but raise the sensing error in a human arm's pull from 1.0 % to 2.7 % of the
 force and the refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (in that pull, at up
 to 0.7 m/s, ``g + c`` moves by up to 0.42 N m between refreshes). The human force stays a force
-on the link (not folded into the joint torques as ``J' f``, which would save ~0.4 us a step
-with a human force; not measured further): with the 10-step refresh that ``J`` is stale, and
-the joint-torque sensing would no longer see the force through the dynamics but as a term of
-the commanded torque.
+on the link, not folded into the joint torques as ``J_xy' f`` (which would save ~0.4 us a step
+with a human force). Measured in a human arm's 50 N pull (1 s): folded with the ``J`` of every
+step, the motion is the same to 3e-15 m (the same generalized force); with the refresh's ``J``
+(10 steps) it is 0.31 mm off, five times the refresh's own effect. And the joint-torque sensing
+would no longer see the force through the dynamics but as a term of the commanded torque.
 
 Python per physics step: one step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the
 quaternion with its sign chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's
