@@ -115,7 +115,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass, fields
 from math import hypot, isfinite
-from operator import gt, lt, sub
+from operator import gt, lt
 
 import numpy as np
 from numba import njit
@@ -274,7 +274,7 @@ class KukaBackend(Backend):
             self.joint_upper - opt.joint_limit_margin,
         )
         self._soft_lists = (self._soft[0].tolist(), self._soft[1].tolist())
-        self._limit_lists = (self.joint_lower.tolist(), self.joint_upper.tolist())
+        self._limit_arrays = (self.joint_lower.copy(), self.joint_upper.copy())
         # The per-step limit check is armed (at a refresh) when a joint could enter the band
         # before the next refresh at the URDF's 10 rad/s joint speed limit.
         self._arm_band = opt.joint_limit_margin + 10.0 * opt.inertia_refresh_steps * self.physics_dt
@@ -381,22 +381,21 @@ class KukaBackend(Backend):
         One compiled call (:func:`_refresh_maps`) for the common case; where it declines (a
         capped task inertia, near a singularity) the numpy path :meth:`_assemble` does the same.
         """
-        opt = self.options
+        opt, body, q = self.options, self._body, self._q
         self._countdown = opt.inertia_refresh_steps
-        M = np.array(self._mass_matrix(self._body, self._q), dtype=_FLOAT)
-        J = self._jacobian_matrix()
+        mass = self._mass_matrix(body, q)  # tuples of floats, passed as they are
+        lin, ang = self._jacobian(body, EE_LINK, self._com, q, self._zeros, self._zeros)
         # a new array each time: a running simulate() keeps the old one for its earlier steps
         readout = self._readout_template.copy()
         S = readout[:, _OUT_SENSED]
-        if not _refresh_maps(M, J, opt.max_task_inertia, self._state_map, self._posture_map,
-                             self._hold_kp * self._height, self.physics_dt, opt.joint_damping,
-                             self._Bt, S):  # fmt: skip
-            self._assemble(M, J, S)
+        code = _refresh_from_tuples(mass, lin, ang, q, *self._limit_arrays, self._arm_band,
+                                    opt.max_task_inertia, self._state_map, self._posture_map,
+                                    self._hold_kp * self._height, self.physics_dt,
+                                    opt.joint_damping, self._Bt, S)  # fmt: skip
+        if not code & 1:  # declined: an inertia cap acts
+            self._assemble(np.array(mass, dtype=_FLOAT), np.array(lin + ang, dtype=_FLOAT), S)
         self._readout = readout
-        lo, hi = self._limit_lists
-        self._limits_armed = min(map(sub, self._q, lo)) < self._arm_band or (
-            min(map(sub, hi, self._q)) < self._arm_band
-        )
+        self._limits_armed = bool(code & 2)
 
     def _assemble(self, M: np.ndarray, J: np.ndarray, S: np.ndarray) -> None:
         """The torque map ``Bt`` (in place) and the sensing map ``S`` from :func:`task_maps`.
@@ -706,6 +705,32 @@ def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
             for j in range(p):
                 C[i, j] += a * B[k, j]
     return C
+
+
+@njit(cache=True, error_model="numpy")
+def _refresh_from_tuples(mass, lin, ang, q, lower, upper, band, max_inertia, state_map,
+                         posture_map, height_gain, dt, joint_damping, Bt, S) -> int:  # fmt: skip
+    """:func:`_refresh_maps` on the simulator's tuples (``calculateMassMatrix``, the two halves
+    of ``calculateJacobian``; no numpy conversion in Python), and the arming of the joint
+    barrier's per-step check: a joint closer than ``band`` to a limit. Returns ``1`` if the
+    maps were written, ``+ 2`` if armed."""
+    n = len(q)
+    M = np.empty((n, n))
+    J = np.empty((6, n))
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = mass[i][j]
+    for i in range(3):
+        for j in range(n):
+            J[i, j] = lin[i][j]
+            J[i + 3, j] = ang[i][j]
+    armed = False
+    for i in range(n):
+        if q[i] - lower[i] < band or upper[i] - q[i] < band:
+            armed = True
+    ok = _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt,
+                       joint_damping, Bt, S)  # fmt: skip
+    return int(ok) + 2 * int(armed)
 
 
 @njit(cache=True, error_model="numpy")
