@@ -684,11 +684,29 @@ def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
 @njit(cache=True, error_model="numpy")
 def _uncapped_inverse(L_inv: np.ndarray, max_inertia: float) -> tuple[np.ndarray, bool]:
     """``L_inv^-1``, and False where :func:`capped_inverse` would cap it (or not SPD)."""
+    n = L_inv.shape[0]
     L, ok = _cholesky(L_inv)
     if not ok:
         return L, False
-    inverse = _cho_solve(L, np.eye(L_inv.shape[0]))
-    return inverse, np.trace(inverse) <= max_inertia
+    eye = np.zeros((n, n))
+    for i in range(n):
+        eye[i, i] = 1.0
+    inverse = _cho_solve(L, eye)
+    trace = 0.0
+    for i in range(n):
+        trace += inverse[i, i]
+    return inverse, trace <= max_inertia
+
+
+@njit(cache=True, error_model="numpy")
+def _transpose(A: np.ndarray) -> np.ndarray:
+    """``A'`` in C order."""
+    n, m = A.shape
+    B = np.empty((m, n))
+    for i in range(n):
+        for j in range(m):
+            B[j, i] = A[i, j]
+    return B
 
 
 @njit(cache=True, error_model="numpy")
@@ -742,33 +760,66 @@ def _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, jo
     Returns False, writing nothing, where a task inertia would be capped (the caller then
     takes the numpy path): the same maps to rounding (tests); measured 4 us against 25 us.
     """
+    # explicit loops, C-order operands: quick to compile (array expressions and sliced
+    # assignments are not), one specialisation of each helper
+    n = M.shape[0]
     LM, ok = _cholesky(M)
     if not ok:
         return False
-    A = _cho_solve(LM, J.T.copy())  # M^-1 J', 7 x 6
+    A = _cho_solve(LM, _transpose(J))  # M^-1 J', n x 6
     L_inv = _mm(J, A)
     Lam, ok = _uncapped_inverse(L_inv, max_inertia)
     if not ok:
         return False
-    Lam_c, ok = _uncapped_inverse(L_inv[2:, 2:].copy(), max_inertia)
+    L_cc = np.empty((4, 4))
+    for i in range(4):
+        for j in range(4):
+            L_cc[i, j] = L_inv[2 + i, 2 + j]
+    Lam_c, ok = _uncapped_inverse(L_cc, max_inertia)
     if not ok:
         return False
-    JbarT = _mm(Lam, A.T)  # 6 x 7
-    T_c = _mm(J[2:].T, Lam_c)  # 7 x 4
-    T = np.empty((6, J.shape[1]))  # [T_F'; T_c']
-    T[:2] = J[:2] - _mm(T_c, L_inv[2:, :2]).T
-    T[2:] = T_c.T
-    P = np.eye(J.shape[1]) - _mm(J.T, JbarT)
-    Bt[0:2] = T[:2]
-    Bt[4:17] = _mm(state_map, T)
-    Bt[17:32] = _mm(posture_map, P.T)
-    Bt[31] += height_gain * T[2]
-    GT = JbarT[:2].T.copy()  # 7 x 2
-    MGT = _mm(M, GT) / dt
-    S[24:31] = GT * joint_damping - MGT  # rows 0-45: the step vector before the step
-    S[32:39] = GT
-    S[70:77] = MGT  # rows 46-91: the one after
-    S[85:92] = -GT
+    JbarT = _mm(Lam, _transpose(A))  # 6 x n
+    Jc_T = np.empty((n, 4))
+    for i in range(n):
+        for c in range(4):
+            Jc_T[i, c] = J[2 + c, i]
+    T_c = _mm(Jc_T, Lam_c)  # n x 4
+    T = np.empty((6, n))  # [T_F'; T_c'], T_F = J_f' - T_c (J_c A_f)
+    for i in range(n):
+        for r in range(2):
+            s = 0.0
+            for c in range(4):
+                s += T_c[i, c] * L_inv[2 + c, r]
+            T[r, i] = J[r, i] - s
+        for c in range(4):
+            T[2 + c, i] = T_c[i, c]
+    JJ = _mm(_transpose(J), JbarT)  # P = I - J' Jbar'
+    PT = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            PT[i, j] = (1.0 if i == j else 0.0) - JJ[j, i]
+    ST = _mm(state_map, T)
+    PP = _mm(posture_map, PT)
+    for j in range(n):
+        Bt[0, j] = T[0, j]
+        Bt[1, j] = T[1, j]
+        for i in range(13):
+            Bt[4 + i, j] = ST[i, j]
+        for i in range(15):
+            Bt[17 + i, j] = PP[i, j]
+        Bt[31, j] += height_gain * T[2, j]
+    GT = np.empty((n, 2))
+    for i in range(n):
+        for r in range(2):
+            GT[i, r] = JbarT[r, i]
+    MGT = _mm(M, GT)
+    for i in range(n):  # rows 0-45 of S: the step vector before the step; 46-91: after
+        for r in range(2):
+            mgt, g = MGT[i, r] / dt, GT[i, r]
+            S[24 + i, r] = g * joint_damping - mgt
+            S[32 + i, r] = g
+            S[70 + i, r] = mgt
+            S[85 + i, r] = -g
     return True
 
 
