@@ -301,21 +301,16 @@ class KukaBackend(Backend):
         self._Bt[_Z_GC] = np.eye(7)
         # the trace from [z_k, z_{k+1}] (see _read): the state after the step,
         # the forces at its start, copied by unit entries; the sensing columns per refresh
-        self._readout_template = R = np.zeros((2 * _Z_SIZE, 10))
-        for column, row in enumerate(
-            (
-                _Z_SIZE + _Z_X.start,
-                _Z_SIZE + _Z_X.start + 1,
-                _Z_SIZE + _Z_V.start,
-                _Z_SIZE + _Z_V.start + 1,
-                0,
-                1,
-                2,
-                3,
-            )
-        ):
-            R[row, column] = 1.0  # fmt: skip
+        x1, v1 = _Z_SIZE + _Z_X.start, _Z_SIZE + _Z_V.start  # x, x' of z_{k+1}
+        self._readout_template = np.zeros((2 * _Z_SIZE, 10))
+        self._readout_template[(x1, x1 + 1, v1, v1 + 1, 0, 1, 2, 3), range(8)] = 1.0
         self._state_map = _state_map(self._C, self._hold_kp, self._hold_kd, self._orientation)
+        self._refresh_steps = opt.inertia_refresh_steps
+        self._refresh_constants = (  # _refresh_from_tuples' arguments after S
+            *self._limit_arrays, self._arm_band, opt.max_task_inertia, self._state_map,
+            self._posture_map, self._hold_kp * self._height, self.physics_dt, opt.joint_damping,
+            self._Bt,
+        )  # fmt: skip
         # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each); the
         # loop of simulate() calls the module's functions with the client id (no partial).
         self._get_joint_states = client.getJointStates
@@ -381,17 +376,14 @@ class KukaBackend(Backend):
         One compiled call (:func:`_refresh_maps`) for the common case; where it declines (a
         capped task inertia, near a singularity) the numpy path :meth:`_assemble` does the same.
         """
-        opt, body, q = self.options, self._body, self._q
-        self._countdown = opt.inertia_refresh_steps
+        body, q = self._body, self._q
+        self._countdown = self._refresh_steps
         mass = self._mass_matrix(body, q)  # tuples of floats, passed as they are
         lin, ang = self._jacobian(body, EE_LINK, self._com, q, self._zeros, self._zeros)
         # a new array each time: a running simulate() keeps the old one for its earlier steps
         readout = self._readout_template.copy()
         S = readout[:, _OUT_SENSED]
-        code = _refresh_from_tuples(mass, lin, ang, q, *self._limit_arrays, self._arm_band,
-                                    opt.max_task_inertia, self._state_map, self._posture_map,
-                                    self._hold_kp * self._height, self.physics_dt,
-                                    opt.joint_damping, self._Bt, S)  # fmt: skip
+        code = _refresh_from_tuples(mass, lin, ang, q, S, *self._refresh_constants)
         if not code & 1:  # declined: an inertia cap acts
             self._assemble(np.array(mass, dtype=_FLOAT), np.array(lin + ang, dtype=_FLOAT), S)
         self._readout = readout
@@ -479,7 +471,7 @@ class KukaBackend(Backend):
         array, dot, fl = np.array, np.ndarray.dot, _FLOAT
         x, quat, v, w = self._x, self._quat, self._v, self._w
         q, qd, cg, z = self._q, self._qd, self._cg, self._z
-        countdown = self._countdown
+        countdown, armed = self._countdown, self._limits_armed
         zs = [z]  # the step vectors, state 0 (the last call's last) to state n
         segments = [(0, self._readout)]  # the readout maps in force from each step on
         walls = []  # (step, u_xy) where the reach wall made F differ from u
@@ -490,7 +482,8 @@ class KukaBackend(Backend):
                 u0, u1 = rf0 + K0 * (xd0 - x0), rf1 + K1 * (xd1 - x1)
                 r = hypot(x0, x1)
                 if r_lo <= r <= r_hi:
-                    z[0], z[1] = u0, u1
+                    z[0] = u0
+                    z[1] = u1
                 else:
                     z[0], z[1] = self._wall(x, v, r, u0, u1)
                     walls.append((k, u0, u1))
@@ -499,7 +492,7 @@ class KukaBackend(Backend):
                     f1 = hf1 + Kh1 * (hp1 - x1) - Dh1 * v[1]
                     z[2], z[3] = f0, f1
                 torque = dot(z, Bt)
-                if self._limits_armed and (any(map(lt, q, soft_lo)) or any(map(gt, q, soft_hi))):
+                if armed and (any(map(lt, q, soft_lo)) or any(map(gt, q, soft_hi))):
                     torque += self._limit_torque(q, qd)
                 tau = torque.tolist()
                 t0, t1, t2, t3, t4, t5, t6 = tau
@@ -529,7 +522,7 @@ class KukaBackend(Backend):
                 if countdown <= 0:
                     self._q = q
                     self._refresh()
-                    countdown = self._countdown
+                    countdown, armed = self._countdown, self._limits_armed
                     if k + 1 < n:
                         segments.append((k + 1, self._readout))
         except BaseException:
@@ -726,8 +719,8 @@ def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def _refresh_from_tuples(mass, lin, ang, q, lower, upper, band, max_inertia, state_map,
-                         posture_map, height_gain, dt, joint_damping, Bt, S) -> int:  # fmt: skip
+def _refresh_from_tuples(mass, lin, ang, q, S, lower, upper, band, max_inertia, state_map,
+                         posture_map, height_gain, dt, joint_damping, Bt) -> int:  # fmt: skip
     """:func:`_refresh_maps` on the simulator's tuples (``calculateMassMatrix``, the two halves
     of ``calculateJacobian``; no numpy conversion in Python), and the arming of the joint
     barrier's per-step check: a joint closer than ``band`` to a limit. Returns ``1`` if the
