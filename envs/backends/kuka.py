@@ -144,6 +144,7 @@ _Z_ONE, _Z_GC, _Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the
 _Z_SIZE = 46
 _BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
 _OUT_SENSED = slice(8, 10)  # the sensed force's columns of the readout (_read)
+_T0, _T1, _T2, _T3, _T4 = ((slice(None), slice(None), i) for i in range(5))  # trace fields
 _FLOAT = np.dtype(np.float64)
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
 POINTING_DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about world Y: the tool axis along -Z
@@ -534,8 +535,8 @@ class KukaBackend(Backend):
         out = _read(array(zs), segments)
         for k, u0, u1 in walls:  # rare
             out[k, 4], out[k, 5] = u0, u1
-        o = out.reshape(n, 1, 10)
-        return StepTrace(o[:, :, 0:2], o[:, :, 2:4], o[:, :, 4:6], o[:, :, 6:8], o[:, :, 8:10])
+        o = out.reshape(n, 1, 5, 2)  # the five fields, (n, 1, 2) views (indices built once)
+        return StepTrace(o[_T0], o[_T1], o[_T2], o[_T3], o[_T4])
 
     def reset(self, position: np.ndarray, velocity: np.ndarray, envs=None) -> None:
         """Place the point at ``position`` (m, ``(1, 2)``), tool down, moving at ``velocity``.
