@@ -55,9 +55,10 @@ in it once the quaternion's sign is chosen, so one ``(46,) @ (46, 7)`` product g
 (the refresh folds the damping, the hold gains and the rotation error into the map), then a
 clip check by comparisons. Per call, the stacked vectors times one ``(92, 10)`` readout map
 give the whole trace, the sensed force included (``_read``). A refresh is one compiled (numba)
-call for the task maps and the torque and sensing maps (the numpy path of :func:`task_maps`
-where an inertia cap acts); the traces equal those of the earlier pure-numpy implementation to
-rounding (1.5e-11 N, 3e-14 m; tests).
+call on the simulator's tuples for the task maps and the torque and sensing maps (the numpy
+path of :func:`task_maps` where an inertia cap acts): ~3.5 us of its ~13 us, the rest the two
+PyBullet calls; compiled once per install (~6 s, then cached). The traces equal those of the
+earlier pure-numpy implementation to rounding (1.5e-11 N, 3e-14 m; tests).
 
 Batched contract (:class:`~hri_games.envs.backends.base.Backend`) with ``N = num_envs = 1``: one
 arm per PyBullet client; commands and states ``(1, 2)``, ``x_d`` and the trace ``(n, 1, 2)``.
