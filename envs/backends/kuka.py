@@ -30,16 +30,35 @@ joint ``joint_limit_margin`` inside its limits; near a singularity ``Lam`` is ca
 
 PyBullet calls per physics step: ``setJointMotorControlArray`` (torques), ``applyExternalForce``
 (with a human force), ``stepSimulation``, ``getJointStates`` (``q``, ``q'``), ``getLinkState``
-(the point's true pose and velocity, from the simulator's forward kinematics: never integrated
-from ``J q'``) and ``calculateInverseDynamics`` (``g + c``); ``calculateJacobian`` and
-``calculateMassMatrix`` only at a refresh. The per-step ``g + c`` is kept on measurement: held
-from one refresh to the next instead, it would save one call (~1.3 us, 5 % of a step) but
-raise the sensing error in a human arm's pull from 1.0 % to 2.7 % of the force and the
-refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (in that pull, at up to 0.7 m/s,
-``g + c`` moves by up to 0.42 N m between refreshes). Every other term of the law is linear in
-what these calls return once the quaternion's sign is chosen, so one ``(37,) @ (37, 7)`` product
-per step gives ``tau`` (the refresh folds the damping, the hold gains and the rotation error into
-the map).
+with ``computeLinkVelocity=1, computeForwardKinematics=1`` (the point's true pose and velocity,
+from the simulator's forward kinematics: never integrated from ``J q'``) and
+``calculateInverseDynamics`` (``g + c``); ``calculateJacobian`` and ``calculateMassMatrix`` only
+at a refresh. The loop calls the ``pybullet`` functions with the client id (no
+``BulletClient`` partial: ~0.3 us a step). Both ``getLinkState`` flags are needed: without
+forward kinematics, after ``stepSimulation`` the call returns the link pose of the previous
+forward kinematics (measured: exactly the last step's, 0.4 mm off at 0.4 m/s, the linear
+velocity 4e-4 m/s off), a step of delay for ~0.3 us. The per-step ``g + c`` is
+kept on measurement: held from one refresh to the next instead, it would save one call (~1.3 us,
+6 % of a step) but raise the sensing error in a human arm's pull from 1.0 % to 2.7 % of the
+force and the refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (in that pull, at up
+to 0.7 m/s, ``g + c`` moves by up to 0.42 N m between refreshes). The human force stays a force
+on the link, not folded into the joint torques as ``J_xy' f`` (which would save ~0.4 us a step
+with a human force). Measured in a human arm's 50 N pull (1 s): folded with the ``J`` of every
+step, the motion is the same to 3e-15 m (the same generalized force); with the refresh's ``J``
+(10 steps) it is 0.31 mm off, five times the refresh's own effect. And the joint-torque sensing
+would no longer see the force through the dynamics but as a term of the commanded torque.
+
+Python per physics step: one step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the
+quaternion with its sign chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's
+``tau``), built in one ``np.array`` from the simulator's tuples; every term of the law is linear
+in it once the quaternion's sign is chosen, so one ``(46,) @ (46, 7)`` product gives ``tau``
+(the refresh folds the damping, the hold gains and the rotation error into the map), then a
+clip check by comparisons. Per call, the stacked vectors times one ``(92, 10)`` readout map
+give the whole trace, the sensed force included (``_read``). A refresh is one compiled (numba)
+call on the simulator's tuples for the task maps and the torque and sensing maps (the numpy
+path of :func:`task_maps` where an inertia cap acts): ~3.5 us of its ~13 us, the rest the two
+PyBullet calls; compiled once per install (~6 s, then cached). The traces equal those of the
+earlier pure-numpy implementation to rounding (1.5e-11 N, 3e-14 m; tests).
 
 Batched contract (:class:`~hri_games.envs.backends.base.Backend`) with ``N = num_envs = 1``: one
 arm per PyBullet client; commands and states ``(1, 2)``, ``x_d`` and the trace ``(n, 1, 2)``.
@@ -97,9 +116,10 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass, fields
 from math import hypot, isfinite
-from operator import gt, lt, sub
+from operator import gt, lt
 
 import numpy as np
+from numba import njit
 
 from hri_games._validation import as_numbers, as_vector, check_positive_scalar
 from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
@@ -111,15 +131,21 @@ __all__ = ["EE_LINK", "IIWA14_TORQUE_LIMITS", "KukaBackend", "KukaOptions"]
 
 URDF = "kuka_iiwa/model.urdf"
 EE_LINK = 6  # lbr_iiwa_link_7
-# Rows of the torque map ``Bt`` (``tau = z @ Bt``), z = [u_xy, x, x', quat, omega, q, q', 1, g + c]
-# (37 entries): every term of the control law is linear in the state the simulator reports
-# (module docstring), so the refresh folds the damping, the hold gains and the orientation error
-# into ``Bt`` and a physics step does one product instead of scalar arithmetic in Python.
-_BT_FORCE, _BT_STATE = slice(0, 2), slice(2, 15)  # u_xy; x (3), x' (3), quat (4), omega (3)
-_BT_POSTURE, _BT_REST, _BT_GC = slice(15, 30), 29, slice(30, 37)  # q, q', 1 (rows 15-29); g + c
-_BT_ROWS = 37
-# Rows of the sensing map ``S``: the residual [q'_{k+1}, q'_k, (g + c)_k, tau_k] per step.
-_MAP_ROWS = 28
+# The step vector ``z`` (46 entries), one fresh array per physics step: built from what the
+# simulator reports right after the step (state k), then the force slots are written at the start
+# of step k (``u_xy``, or ``F_xy`` at the reach wall; the human force). Every term of the control
+# law is linear in it (module docstring), so the refresh folds the damping, the hold gains and the
+# orientation error into the torque map ``Bt`` (``tau = z @ Bt``, rows zero where a slot does not
+# act) and a physics step does one product instead of scalar arithmetic in Python. The slots of
+# the trace (position, velocity, forces) and of the sensing residual are read back from the
+# stacked vectors at the end of a call.
+_Z_U, _Z_F, _Z_X, _Z_V = slice(0, 2), slice(2, 4), slice(4, 7), slice(7, 10)  # u_xy, f_xy, x, x'
+_Z_QUAT, _Z_W, _Z_Q, _Z_QD = slice(10, 14), slice(14, 17), slice(17, 24), slice(24, 31)
+_Z_ONE, _Z_GC, _Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the step before
+_Z_SIZE = 46
+_BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
+_OUT_SENSED = slice(8, 10)  # the sensed force's columns of the readout (_read)
+_T0, _T1, _T2, _T3, _T4 = ((slice(None), slice(None), i) for i in range(5))  # trace fields
 _FLOAT = np.dtype(np.float64)
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
 POINTING_DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about world Y: the tool axis along -Z
@@ -220,11 +246,13 @@ class KukaBackend(Backend):
             self._build()
             self.reach_limits = opt.reach_limits or self._reachable_annulus()
             self._r_lo, self._r_hi = self.reach_limits
+            pb = self.sim.pb  # the module's functions with this client's id passed in
             self._loop_constants = (  # simulate()'s locals, unpacked from one tuple
-                self._body, self._joints, self._motors, self._step, self._external_force,
-                self._torque_mode, self._world_frame, self._get_joint_states,
-                self._get_link_state, self._inverse_dynamics, self._zeros, self._r_lo,
-                self._r_hi, self._orientation, self._Bt, *self._tau_lists, *self._soft_lists,
+                self._body, self._joints, self.sim.client_id, pb.setJointMotorControlArray,
+                pb.stepSimulation, pb.applyExternalForce, self._torque_mode, self._world_frame,
+                pb.getJointStates, pb.getLinkState, pb.calculateInverseDynamics, self._zeros,
+                self._r_lo, self._r_hi, self._orientation, self._Bt, *self._tau_lists,
+                opt.torque_limits, *self._soft_lists,
             )  # fmt: skip
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
@@ -238,6 +266,8 @@ class KukaBackend(Backend):
             sim.load_urdf("plane", "plane.urdf")
         body = sim.load_urdf("arm", URDF, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE)
         self._body, self._joints = body, list(range(client.getNumJoints(body)))
+        if len(self._joints) != 7:  # pragma: no cover - the loop is written for the iiwa's 7
+            raise RuntimeError(f"{URDF} has {len(self._joints)} joints, the backend expects 7")
         info = [client.getJointInfo(body, j) for j in self._joints]
         self.joint_lower = np.array([i[8] for i in info])
         self.joint_upper = np.array([i[9] for i in info])
@@ -246,7 +276,7 @@ class KukaBackend(Backend):
             self.joint_upper - opt.joint_limit_margin,
         )
         self._soft_lists = (self._soft[0].tolist(), self._soft[1].tolist())
-        self._limit_lists = (self.joint_lower.tolist(), self.joint_upper.tolist())
+        self._limit_arrays = (self.joint_lower.copy(), self.joint_upper.copy())
         # The per-step limit check is armed (at a refresh) when a joint could enter the band
         # before the next refresh at the URDF's 10 rad/s joint speed limit.
         self._arm_band = opt.joint_limit_margin + 10.0 * opt.inertia_refresh_steps * self.physics_dt
@@ -269,10 +299,22 @@ class KukaBackend(Backend):
         self._hold_kp = opt.hold_frequency**2
         self._height, self._orientation = opt.plane_height, opt.orientation
         self._hold_kd = 2.0 * opt.hold_damping_ratio * opt.hold_frequency
-        self._Bt = np.zeros((_BT_ROWS, 7))  # torque map (rows: the _BT_* slices)
-        self._Bt[_BT_GC] = np.eye(7)
+        self._Bt = np.zeros((_Z_SIZE, 7))  # torque map (rows: the _Z_* slots of z)
+        self._Bt[_Z_GC] = np.eye(7)
+        # the trace from [z_k, z_{k+1}] (see _read): the state after the step,
+        # the forces at its start, copied by unit entries; the sensing columns per refresh
+        x1, v1 = _Z_SIZE + _Z_X.start, _Z_SIZE + _Z_V.start  # x, x' of z_{k+1}
+        self._readout_template = np.zeros((2 * _Z_SIZE, 10))
+        self._readout_template[(x1, x1 + 1, v1, v1 + 1, 0, 1, 2, 3), range(8)] = 1.0
         self._state_map = _state_map(self._C, self._hold_kp, self._hold_kd, self._orientation)
-        # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each).
+        self._refresh_steps = opt.inertia_refresh_steps
+        self._refresh_constants = (  # _refresh_from_tuples' arguments after S
+            *self._limit_arrays, self._arm_band, opt.max_task_inertia, self._state_map,
+            self._posture_map, self._hold_kp * self._height, self.physics_dt, opt.joint_damping,
+            self._Bt,
+        )  # fmt: skip
+        # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each); the
+        # loop of simulate() calls the module's functions with the client id (no partial).
         self._get_joint_states = client.getJointStates
         self._get_link_state = client.getLinkState
         self._jacobian = client.calculateJacobian
@@ -324,37 +366,56 @@ class KukaBackend(Backend):
         link = self._get_link_state(body, EE_LINK, 1, 1)  # with velocity, forward kinematics
         self._cg = self._inverse_dynamics(body, self._q, self._qd, self._zeros)  # g + c
         self._x, self._quat, self._v, self._w = link[0], link[1], link[6], link[7]
+        self._z = _step_vector(self._orientation, self._x, self._quat, self._v, self._w,
+                               self._q, self._qd, self._cg, self._zeros)  # fmt: skip
         self._countdown -= 1
         if self._countdown <= 0:
             self._refresh()
 
     def _refresh(self) -> None:
-        """Jacobian, mass matrix and the maps built on them (multi-rate, module docstring)."""
+        """Jacobian, mass matrix and the maps built on them (multi-rate, module docstring).
+
+        One compiled call (:func:`_refresh_maps`) for the common case; where it declines (a
+        capped task inertia, near a singularity) the numpy path :meth:`_assemble` does the same.
+        """
+        body, q = self._body, self._q
+        self._countdown = self._refresh_steps
+        mass = self._mass_matrix(body, q)  # tuples of floats, passed as they are
+        lin, ang = self._jacobian(body, EE_LINK, self._com, q, self._zeros, self._zeros)
+        # a new array each time: a running simulate() keeps the old one for its earlier steps
+        readout = self._readout_template.copy()
+        S = readout[:, _OUT_SENSED]
+        code = _refresh_from_tuples(mass, lin, ang, q, S, *self._refresh_constants)
+        if not code & 1:  # declined: an inertia cap acts
+            self._assemble(np.array(mass, dtype=_FLOAT), np.array(lin + ang, dtype=_FLOAT), S)
+        self._readout = readout
+        self._limits_armed = bool(code & 2)
+
+    def _assemble(self, M: np.ndarray, J: np.ndarray, S: np.ndarray) -> None:
+        """The torque map ``Bt`` (in place) and the sensing map ``S`` from :func:`task_maps`.
+
+        ``S`` (92 x 2) acts on the step vectors before and after a step, side by side: the
+        residual ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k - tau_k)`` of step ``k``.
+        """
         opt, Bt = self.options, self._Bt
-        self._countdown = opt.inertia_refresh_steps
-        M = np.array(self._mass_matrix(self._body, self._q))
-        maps = task_maps(M, self._jacobian_matrix(), 2, opt.max_task_inertia)
+        maps = task_maps(M, J, 2, opt.max_task_inertia)
         P, GT = maps["P"], maps["G"].T
         T = np.concatenate((maps["T_F"].T, maps["T_c"].T))  # [T_F'; T_c'], 6 x 7
-        Bt[_BT_FORCE] = T[:2]
+        Bt[_Z_U] = T[:2]
         np.matmul(self._state_map, T, out=Bt[_BT_STATE])
         # the posture rows [-K_q P'; -D_q P'; (P K_q q_rest)'] = W' P', W' constant (15 x 7)
         np.matmul(self._posture_map, P.T, out=Bt[_BT_POSTURE])
-        Bt[_BT_REST] += (self._hold_kp * self._height) * T[2]  # the height set-point
-        # sensed = [q'_{k+1}, q'_k, (g + c)_k, tau_k] @ S = G (M q'' + g + c + D_j q' - tau);
-        # a new array each time: a running simulate() keeps the old one for its earlier steps
+        Bt[_Z_ONE] += (self._hold_kp * self._height) * T[2]  # the height set-point
         MGT = M @ GT  # M symmetric: (G M)' = M G'
         MGT /= self.physics_dt
-        self._S = np.concatenate((MGT, GT * opt.joint_damping - MGT, GT, -GT))
-        lo, hi = self._limit_lists
-        self._limits_armed = min(map(sub, self._q, lo)) < self._arm_band or (
-            min(map(sub, hi, self._q)) < self._arm_band
-        )
+        before, after = S[:_Z_SIZE], S[_Z_SIZE:]
+        before[_Z_QD], before[_Z_GC] = GT * opt.joint_damping - MGT, GT
+        after[_Z_QD], after[_Z_TAU] = MGT, -GT
 
     def _jacobian_matrix(self) -> np.ndarray:
         """The 6 x 7 geometric Jacobian ``[J_v; J_omega]`` of the point, at the current state."""
         lin, ang = self._jacobian(self._body, EE_LINK, self._com, self._q, self._zeros, self._zeros)
-        return np.array(lin + ang)
+        return np.array(lin + ang, dtype=_FLOAT)
 
     def position(self) -> np.ndarray:
         """End-effector position in the plane (m), world X, Y: ``(1, 2)``, a copy."""
@@ -395,7 +456,8 @@ class KukaBackend(Backend):
         ``command`` fields ``(1, 2)``, ``x_d`` ``(n, 1, 2)``; the trace fields are ``(n, 1, 2)``.
         The control law of the module docstring, written out in one loop over plain floats:
         at this size a numpy call costs more than the arithmetic it does, so numpy serves only
-        the one 37 x 7 product that gives the torques.
+        the step vector ``z`` and its one product with the torque map; the trace and the
+        sensing are read from the stacked step vectors once per call.
         """
         rf0, rf1, K0, K1, hf0, hf1, hp0, hp1, Kh0, Kh1, Dh0, Dh1 = _unpack(command)
         flat = _unpack_x_d(x_d)
@@ -405,62 +467,77 @@ class KukaBackend(Backend):
             )
         n = len(flat) // 2
         human = any((hf0, hf1, Kh0, Kh1, Dh0, Dh1))
-        (body, joints, motors, step, push, mode, frame, joint_states, link_state,
-         inverse_dynamics, zeros, r_lo, r_hi, (ax, ay, az, aw), Bt, tau_lo, tau_hi, soft_lo,
-         soft_hi) = self._loop_constants  # fmt: skip
-        array = np.array
+        (body, joints, cid, motors, step, push, mode, frame, joint_states, link_state,
+         inverse_dynamics, zeros, r_lo, r_hi, (ax, ay, az, aw), Bt, tau_lo, tau_hi,
+         (L0, L1, L2, L3, L4, L5, L6), soft_lo, soft_hi) = self._loop_constants  # fmt: skip
+        array, dot, fl = np.array, np.ndarray.dot, _FLOAT
         x, quat, v, w = self._x, self._quat, self._v, self._w
-        q, qd, cg = self._q, self._qd, self._cg
-        countdown, S = self._countdown, self._S
-        segments = [(0, S)]  # the sensing map in force from each step on
-        rows = []  # per step: the trace's x, v, u, f, then the sensing residual
-        f0 = f1 = 0.0
+        q, qd, cg, z = self._q, self._qd, self._cg, self._z
+        countdown, armed = self._countdown, self._limits_armed
+        zs = [z]  # the step vectors, state 0 (the last call's last) to state n
+        segments = [(0, self._readout)]  # the readout maps in force from each step on
+        walls = []  # (step, u_xy) where the reach wall made F differ from u
         it = iter(flat)
         try:
             for k, (xd0, xd1) in enumerate(zip(it, it, strict=True)):
-                u0, u1 = rf0 + K0 * (xd0 - x[0]), rf1 + K1 * (xd1 - x[1])
-                F0, F1 = u0, u1
-                r = hypot(x[0], x[1])
-                if not r_lo <= r <= r_hi:
-                    F0, F1 = self._wall(x, v, r, F0, F1)
-                # q and -q are one orientation: take the one on the target's side (the error
-                # the short way round, quaternion_error's sign)
-                if ax * quat[0] + ay * quat[1] + az * quat[2] + aw * quat[3] < 0.0:
-                    quat = (-quat[0], -quat[1], -quat[2], -quat[3])
-                z = array((F0, F1, *x, *v, *quat, *w, *q, *qd, 1.0, *cg))
-                torque = z @ Bt
-                if self._limits_armed and (any(map(lt, q, soft_lo)) or any(map(gt, q, soft_hi))):
+                x0, x1 = x[0], x[1]
+                u0, u1 = rf0 + K0 * (xd0 - x0), rf1 + K1 * (xd1 - x1)
+                r = hypot(x0, x1)
+                if r_lo <= r <= r_hi:
+                    z[0] = u0
+                    z[1] = u1
+                else:
+                    z[0], z[1] = self._wall(x, v, r, u0, u1)
+                    walls.append((k, u0, u1))
+                if human:
+                    f0 = hf0 + Kh0 * (hp0 - x0) - Dh0 * v[0]
+                    f1 = hf1 + Kh1 * (hp1 - x1) - Dh1 * v[1]
+                    z[2], z[3] = f0, f1
+                torque = dot(z, Bt)
+                if armed and (any(map(lt, q, soft_lo)) or any(map(gt, q, soft_hi))):
                     torque += self._limit_torque(q, qd)
                 tau = torque.tolist()
-                if any(map(lt, tau, tau_lo)) or any(map(gt, tau, tau_hi)):  # rare: clip
-                    tau = list(map(min, map(max, tau, tau_lo), tau_hi))
-                motors(body, joints, mode, forces=tau)
+                t0, t1, t2, t3, t4, t5, t6 = tau
+                if not (-L0 <= t0 <= L0 and -L1 <= t1 <= L1 and -L2 <= t2 <= L2
+                        and -L3 <= t3 <= L3 and -L4 <= t4 <= L4 and -L5 <= t5 <= L5
+                        and -L6 <= t6 <= L6):  # fmt: skip
+                    tau = list(map(min, map(max, tau, tau_lo), tau_hi))  # rare: clip
+                motors(body, joints, mode, forces=tau, physicsClientId=cid)
                 if human:
-                    f0 = hf0 + Kh0 * (hp0 - x[0]) - Dh0 * v[0]
-                    f1 = hf1 + Kh1 * (hp1 - x[1]) - Dh1 * v[1]
-                    push(body, EE_LINK, (f0, f1, 0.0), x, frame)
-                step()
-                q_next, qd_next, _, _ = zip(*joint_states(body, joints), strict=True)
-                link = link_state(body, EE_LINK, 1, 1)
+                    push(body, EE_LINK, (f0, f1, 0.0), x, frame, cid)
+                step(cid)
+                j0, j1, j2, j3, j4, j5, j6 = joint_states(body, joints, cid)
+                q = (j0[0], j1[0], j2[0], j3[0], j4[0], j5[0], j6[0])
+                qd = (j0[1], j1[1], j2[1], j3[1], j4[1], j5[1], j6[1])
+                link = link_state(body, EE_LINK, 1, 1, cid)
                 x, quat, v, w = link[0], link[1], link[6], link[7]
-                rows.append((x[0], x[1], v[0], v[1], u0, u1, f0, f1, *qd_next, *qd, *cg, *tau))
-                q, qd = q_next, qd_next
-                cg = inverse_dynamics(body, q, qd, zeros)
+                cg = inverse_dynamics(body, q, qd, zeros, physicsClientId=cid)  # 5th: flags
+                # q and -q are one orientation: z takes the one on the target's side (the
+                # error the short way round, quaternion_error's sign)
+                b0, b1, b2, b3 = quat
+                if ax * b0 + ay * b1 + az * b2 + aw * b3 < 0.0:
+                    b0, b1, b2, b3 = -b0, -b1, -b2, -b3
+                z = array((0.0, 0.0, 0.0, 0.0, *x, *v, b0, b1, b2, b3, *w, *q, *qd, 1.0, *cg,
+                           *tau), fl)  # fmt: skip
+                zs.append(z)
                 countdown -= 1
                 if countdown <= 0:
                     self._q = q
                     self._refresh()
-                    countdown, S = self._countdown, self._S
+                    countdown, armed = self._countdown, self._limits_armed
                     if k + 1 < n:
-                        segments.append((k + 1, S))
+                        segments.append((k + 1, self._readout))
+        except BaseException:
+            zs[-1][:4] = 0.0  # the force slots of the state kept are written by the next step
+            raise
         finally:  # the state of the last step taken, even if PyBullet raised mid-way
-            self._x, self._quat, self._v, self._w = x, quat, v, w
+            self._x, self._quat, self._v, self._w, self._z = x, quat, v, w, z
             self._q, self._qd, self._cg, self._countdown = q, qd, cg, countdown
-        R = np.array(rows)
-        return StepTrace(
-            R[:, None, 0:2], R[:, None, 2:4], R[:, None, 4:6], R[:, None, 6:8],
-            _sense(R[:, 8:], segments)[:, None, :],
-        )  # fmt: skip
+        out = _read(array(zs), segments)
+        for k, u0, u1 in walls:  # rare
+            out[k, 4], out[k, 5] = u0, u1
+        o = out.reshape(n, 1, 5, 2)  # the five fields, (n, 1, 2) views (indices built once)
+        return StepTrace(o[_T0], o[_T1], o[_T2], o[_T3], o[_T4])
 
     def reset(self, position: np.ndarray, velocity: np.ndarray, envs=None) -> None:
         """Place the point at ``position`` (m, ``(1, 2)``), tool down, moving at ``velocity``.
@@ -559,6 +636,188 @@ def _state_map(C, kp: float, kd: float, target) -> np.ndarray:
     return H
 
 
+@njit(cache=True, error_model="numpy")
+def _cholesky(A: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Lower Cholesky factor of a symmetric ``A``; False if ``A`` is not positive definite."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return L, False
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+    return L, True
+
+
+@njit(cache=True, error_model="numpy")
+def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``X`` with ``L L' X = B`` (``L`` lower triangular)."""
+    n, m = B.shape
+    X = B.copy()
+    for c in range(m):
+        for i in range(n):  # L y = b
+            s = X[i, c]
+            for k in range(i):
+                s -= L[i, k] * X[k, c]
+            X[i, c] = s / L[i, i]
+        for i in range(n - 1, -1, -1):  # L' x = y
+            s = X[i, c]
+            for k in range(i + 1, n):
+                s -= L[k, i] * X[k, c]
+            X[i, c] = s / L[i, i]
+    return X
+
+
+@njit(cache=True, error_model="numpy")
+def _uncapped_inverse(L_inv: np.ndarray, max_inertia: float) -> tuple[np.ndarray, bool]:
+    """``L_inv^-1``, and False where :func:`capped_inverse` would cap it (or not SPD)."""
+    n = L_inv.shape[0]
+    L, ok = _cholesky(L_inv)
+    if not ok:
+        return L, False
+    eye = np.zeros((n, n))
+    for i in range(n):
+        eye[i, i] = 1.0
+    inverse = _cho_solve(L, eye)
+    trace = 0.0
+    for i in range(n):
+        trace += inverse[i, i]
+    return inverse, trace <= max_inertia
+
+
+@njit(cache=True, error_model="numpy")
+def _transpose(A: np.ndarray) -> np.ndarray:
+    """``A'`` in C order."""
+    n, m = A.shape
+    B = np.empty((m, n))
+    for i in range(n):
+        for j in range(m):
+            B[j, i] = A[i, j]
+    return B
+
+
+@njit(cache=True, error_model="numpy")
+def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` in loops: at these sizes a BLAS call costs more than the arithmetic."""
+    n, m = A.shape
+    p = B.shape[1]
+    C = np.zeros((n, p))
+    for i in range(n):
+        for k in range(m):
+            a = A[i, k]
+            if a == 0.0:  # the state and posture maps are sparse
+                continue
+            for j in range(p):
+                C[i, j] += a * B[k, j]
+    return C
+
+
+@njit(cache=True, error_model="numpy")
+def _refresh_from_tuples(mass, lin, ang, q, S, lower, upper, band, max_inertia, state_map,
+                         posture_map, height_gain, dt, joint_damping, Bt) -> int:  # fmt: skip
+    """:func:`_refresh_maps` on the simulator's tuples (``calculateMassMatrix``, the two halves
+    of ``calculateJacobian``; no numpy conversion in Python), and the arming of the joint
+    barrier's per-step check: a joint closer than ``band`` to a limit. Returns ``1`` if the
+    maps were written, ``+ 2`` if armed."""
+    n = len(q)
+    M = np.empty((n, n))
+    J = np.empty((6, n))
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = mass[i][j]
+    for i in range(3):
+        for j in range(n):
+            J[i, j] = lin[i][j]
+            J[i + 3, j] = ang[i][j]
+    armed = False
+    for i in range(n):
+        if q[i] - lower[i] < band or upper[i] - q[i] < band:
+            armed = True
+    ok = _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt,
+                       joint_damping, Bt, S)  # fmt: skip
+    return int(ok) + 2 * int(armed)
+
+
+@njit(cache=True, error_model="numpy")
+def _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, joint_damping, Bt,
+                  S) -> bool:  # fmt: skip
+    """:meth:`KukaBackend._assemble` compiled: :func:`task_maps` (two force-driven rows) and
+    the torque and sensing maps built on them, written into ``Bt`` and ``S``.
+
+    Returns False, writing nothing, where a task inertia would be capped (the caller then
+    takes the numpy path): the same maps to rounding (tests); measured 4 us against 25 us.
+    """
+    # explicit loops, C-order operands: quick to compile (array expressions and sliced
+    # assignments are not), one specialisation of each helper
+    n = M.shape[0]
+    LM, ok = _cholesky(M)
+    if not ok:
+        return False
+    A = _cho_solve(LM, _transpose(J))  # M^-1 J', n x 6
+    L_inv = _mm(J, A)
+    Lam, ok = _uncapped_inverse(L_inv, max_inertia)
+    if not ok:
+        return False
+    L_cc = np.empty((4, 4))
+    for i in range(4):
+        for j in range(4):
+            L_cc[i, j] = L_inv[2 + i, 2 + j]
+    Lam_c, ok = _uncapped_inverse(L_cc, max_inertia)
+    if not ok:
+        return False
+    JbarT = _mm(Lam, _transpose(A))  # 6 x n
+    Jc_T = np.empty((n, 4))
+    for i in range(n):
+        for c in range(4):
+            Jc_T[i, c] = J[2 + c, i]
+    T_c = _mm(Jc_T, Lam_c)  # n x 4
+    T = np.empty((6, n))  # [T_F'; T_c'], T_F = J_f' - T_c (J_c A_f)
+    for i in range(n):
+        for r in range(2):
+            s = 0.0
+            for c in range(4):
+                s += T_c[i, c] * L_inv[2 + c, r]
+            T[r, i] = J[r, i] - s
+        for c in range(4):
+            T[2 + c, i] = T_c[i, c]
+    JJ = _mm(_transpose(J), JbarT)  # P = I - J' Jbar'
+    PT = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            PT[i, j] = (1.0 if i == j else 0.0) - JJ[j, i]
+    ST = _mm(state_map, T)
+    PP = _mm(posture_map, PT)
+    for j in range(n):
+        Bt[0, j] = T[0, j]
+        Bt[1, j] = T[1, j]
+        for i in range(13):
+            Bt[4 + i, j] = ST[i, j]
+        for i in range(15):
+            Bt[17 + i, j] = PP[i, j]
+        Bt[31, j] += height_gain * T[2, j]
+    GT = np.empty((n, 2))
+    for i in range(n):
+        for r in range(2):
+            GT[i, r] = JbarT[r, i]
+    MGT = _mm(M, GT)
+    for i in range(n):  # rows 0-45 of S: the step vector before the step; 46-91: after
+        for r in range(2):
+            mgt, g = MGT[i, r] / dt, GT[i, r]
+            S[24 + i, r] = g * joint_damping - mgt
+            S[32 + i, r] = g
+            S[70 + i, r] = mgt
+            S[85 + i, r] = -g
+    return True
+
+
 def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> float:
     """The boundary of ``good`` between a ``good(inside)`` and a bad ``outside`` point."""
     while abs(outside - inside) > tolerance:
@@ -567,15 +826,35 @@ def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> flo
     return inside
 
 
-def _sense(R: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
-    """Sensed planar forces ``(n, 2)``: each step's ``[q'_{k+1}, q'_k, (g + c)_k, tau_k] @ S``."""
+def _read(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
+    """The trace ``(n, 10)`` from the ``n + 1`` stacked step vectors ``Z`` (C order): row ``k``
+    is ``[Z[k], Z[k + 1]] @ R`` with the readout ``R`` (92 x 10) in force at step ``k``.
+
+    Columns: position and velocity after the step, robot force (``F``: the caller puts ``u``
+    back at the wall) and human force at its start (unit entries of ``R``: exact copies), then
+    the sensed force, step ``k``'s residual ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k -
+    tau_k)``. ``[Z[k], Z[k + 1]]`` are adjacent in memory: row ``k`` of a strided view.
+    """
+    n = Z.shape[0] - 1
+    pairs = np.ndarray((n, 2 * _Z_SIZE), _FLOAT, Z, 0, Z.strides)
     if len(segments) == 1:
-        return R @ segments[0][1]
-    out = np.empty((R.shape[0], 2))
-    bounds = [k for k, _ in segments[1:]] + [R.shape[0]]
-    for (start, S), stop in zip(segments, bounds, strict=True):
-        np.matmul(R[start:stop], S, out=out[start:stop])
+        return pairs.dot(segments[0][1])
+    out = np.empty((n, 10))
+    bounds = [k for k, _ in segments[1:]] + [n]
+    for (start, R), stop in zip(segments, bounds, strict=True):
+        np.dot(pairs[start:stop], R, out=out[start:stop])
     return out
+
+
+def _step_vector(target, x, quat, v, w, q, qd, cg, tau) -> np.ndarray:
+    """The step vector ``z`` of a state (force slots zero), the quaternion on ``target``'s side."""
+    ax, ay, az, aw = target
+    b0, b1, b2, b3 = quat
+    if ax * b0 + ay * b1 + az * b2 + aw * b3 < 0.0:
+        b0, b1, b2, b3 = -b0, -b1, -b2, -b3
+    return np.array(
+        (0.0, 0.0, 0.0, 0.0, *x, *v, b0, b1, b2, b3, *w, *q, *qd, 1.0, *cg, *tau), _FLOAT
+    )
 
 
 def _unpack(command: PhysicsCommand, m: int = 2) -> tuple[float, ...]:
