@@ -11,6 +11,19 @@ metric                               unit  definition
 ``exploitability_local_human``       s     the same for the human
 ``exploitability_local_status``            ``ok``, ``diverged`` (the episode terminated or
                                            failed), ``unstable_fit``, ``no_best_response``
+``exploitability_tv_robot``          s     the robot's cost gain from its finite-horizon best
+                                           response in the time-varying linear game along the
+                                           played episode (:func:`hri_games.agents.
+                                           exploitability.finite_horizon_exploitability`):
+                                           every pair, adaptive and learned included; cheap,
+                                           always computed
+``exploitability_tv_human``          s     the same for the human
+``exploitability_tv_status``               ``ok``, ``diverged``, ``too_short``
+``exploitability_tv_source``               each agent's law (:mod:`hri_games.agents.
+                                           played_laws`): ``robot=...;human=...``
+``exploitability_tv_cost_check``     1     the recursion's cost of the played laws over the
+                                           episode's own cost (1 where the sampled game is the
+                                           env's: one physics step per control step)
 ``exploitability_trained_robot``     s     the robot's cost gain from a best response trained
                                            against the frozen human
                                            (:func:`hri_games.agents.exploitability.
@@ -65,11 +78,13 @@ from hri_games.agents.exploitability import (
     rendered_spring,
     trained_exploitability,
 )
+from hri_games.agents.finite_horizon import best_response, played_cost
 from hri_games.agents.local_best_response import (
     episode_arrays,
     fit_local_pair,
     local_exploitability,
 )
+from hri_games.agents.played_laws import episode_game
 
 __all__ = ["fast_loop_at_peak", "game_metrics"]
 
@@ -98,6 +113,25 @@ def _local(steps: list[dict], robot, human, dt: float, diverged: bool) -> dict[s
         "exploitability_local_status": "ok" if statuses == {"ok"} else "/".join(sorted(statuses)),
         **{f"exploitability_local_{a}": out[a][1] for a in AGENTS},
     }
+
+
+def _finite_horizon(steps, robot, human, cell, diverged: bool) -> dict[str, Any]:
+    keys = ("exploitability_tv_robot", "exploitability_tv_human", "exploitability_tv_cost_check")
+    status = "diverged" if diverged else "too_short" if len(steps) < 3 else "ok"
+    out: dict[str, Any] = {**dict.fromkeys(keys, math.nan), "exploitability_tv_source": ""}
+    if status == "ok":
+        physics_dt = float(cell.env_kwargs.get("physics_dt", 1e-3))
+        # The runner does not keep the reset's state: the horizon starts at the first step's end.
+        game, source = episode_game(robot, human, steps[0], steps[1:], dt=cell.control_dt,
+                                    substeps=round(cell.control_dt / physics_dt),
+                                    cost=getattr(human, "true_cost", None))  # fmt: skip
+        own = played_cost(game)
+        episode = sum(float(s["cost"]) for s in steps[1:])
+        out["exploitability_tv_cost_check"] = own / episode if episode else math.nan
+        out["exploitability_tv_source"] = ";".join(f"{a}={source[a]}" for a in AGENTS)
+        for agent in AGENTS:
+            out[f"exploitability_tv_{agent}"] = max(0.0, own - best_response(game, agent)[0])
+    return {"exploitability_tv_status": status, **out}
 
 
 def _trained(cell, build_agents) -> dict[str, Any]:
@@ -146,6 +180,7 @@ def game_metrics(cell, robot, human, played: dict, build_agents) -> dict[str, An
     """The metrics of the module docstring for one cell's played episode."""
     diverged = played["status"] != "ok" or bool(played["terminated"])
     record = _local(played["steps"], robot, human, cell.control_dt, diverged)
+    record.update(_finite_horizon(played["steps"], robot, human, cell, diverged))
     margin, fast, _ = fast_loop_at_peak(robot, human, played)
     record["fast_loop_eigenvalue"], record["fast_loop_fast_eigenvalue"] = margin, fast
     if cell.exploitability is not None:

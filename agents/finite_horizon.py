@@ -1,0 +1,193 @@
+"""Finite-horizon best response in the time-varying linear game sampled along a played episode.
+
+Along one episode of ``N`` control steps the pair plays, to first order around what it played,
+the time-varying affine game (``e = [x - x_h; x']`` the error state of (2), ``k`` the step)::
+
+    e_{k+1} = Phi_k e_k + G1_k a1_k + G2_k a2_k + d_k,      stage cost  w_k' S_k w_k,
+    w_k = [e_k; a1_k; a2_k],      a_i = -L_i,k e + ff_i,k   (each agent's local law)
+
+``a_i`` is agent ``i``'s *held* input of the step: its force, or for a law the env renders inside
+the step (a stiffness-mode spring, an impedance-mode arm) the correction held on top of it, the
+rendered part ``-K_k e`` being folded into ``Phi_k`` (as in
+:func:`hri_games.agents.local_best_response.rendered_arm_game`). ``d_k`` is what the played
+states leave unexplained, the exogenous part: the intent's step ``-(x_h,k+1 - x_h,k)``.
+``ff_i,k = a_i,k + L_i,k e_k`` makes each law reproduce the played input on the played state, so
+the recursion with both laws frozen returns the episode's own cost (the check).
+
+The deviator ``i``'s best response to the partner's frozen law is the finite-horizon LQ problem
+on the augmented state ``z = [e; 1]`` (affine terms as a constant state), solved by the backward
+Riccati recursion (dynamic programming, e.g. Bertsekas, *Dynamic Programming and Optimal
+Control*, Vol. I, Sec. 4.1)::
+
+    V_N = 0,   H_k = [M_k N_k]' S_k [M_k N_k] + [A_k B_k]' V_{k+1} [A_k B_k],
+    V_k = H_zz - H_za H_aa^{-1} H_az,   a_k* = -H_aa^{-1} H_az z_k               (R)
+
+(``A_k, B_k``: ``z``'s dynamics with the partner folded in; ``M_k, N_k``: ``w_k`` from ``z``
+and ``a``). The played law's cost is the same recursion without the minimisation,
+``V_k = T_k' S_k T_k + Abar_k' V_{k+1} Abar_k``. Exploitability of ``i``:
+``z_0' (V_0^played - V_0^BR) z_0 >= 0``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import block_diag, expm
+
+from hri_games.cost import QuadraticCost
+from hri_games.games.continuous import _van_loan_doubling
+from hri_games.model import ImpedanceModel
+
+__all__ = ["FiniteHorizonGame", "best_response", "played_cost", "sampled_steps"]
+
+AGENTS = ("robot", "human")
+
+
+@dataclass(frozen=True)
+class FiniteHorizonGame:
+    """The game of the module docstring over ``N`` steps (``n`` states, ``m`` inputs each):
+    ``Phi (N, n, n)``, ``G1``, ``G2 (N, n, m)``, ``S (N, n + 2m, n + 2m)``, ``d (N, n)``,
+    the laws ``L1``, ``L2 (N, m, n)`` and ``ff1``, ``ff2 (N, m)``, and ``e0 (n,)``."""
+
+    Phi: np.ndarray
+    G1: np.ndarray
+    G2: np.ndarray
+    S: np.ndarray
+    d: np.ndarray
+    L1: np.ndarray
+    L2: np.ndarray
+    ff1: np.ndarray
+    ff2: np.ndarray
+    e0: np.ndarray
+
+    @classmethod
+    def from_played(cls, Phi, G1, G2, S, e, a1, a2, L1, L2) -> FiniteHorizonGame:
+        """The game whose laws reproduce the played ``e (N + 1, n)``, ``a1``, ``a2 (N, m)``:
+        ``d_k`` the dynamics' residual, ``ff_i,k = a_i,k + L_i,k e_k``."""
+        e, a1, a2 = (np.asarray(v, dtype=float) for v in (e, a1, a2))
+        N = len(a1)
+        if e.shape[0] != N + 1 or len(a2) != N or len(Phi) != N:
+            raise ValueError(
+                f"e must have N + 1 = {N + 1} rows and every per-step array N, got e {e.shape}, "
+                f"a1 {a1.shape}, a2 {a2.shape}, Phi {np.shape(Phi)}"
+            )
+        step = lambda M, v: np.einsum("kij,kj->ki", M, v)  # noqa: E731
+        d = e[1:] - step(Phi, e[:-1]) - step(G1, a1) - step(G2, a2)
+        ff1, ff2 = a1 + step(L1, e[:-1]), a2 + step(L2, e[:-1])
+        return cls(Phi, G1, G2, S, d, np.asarray(L1, float), np.asarray(L2, float), ff1, ff2, e[0])
+
+    @property
+    def sizes(self) -> tuple[int, int, int]:
+        """``(N, n, m)``."""
+        N, n, m = self.G1.shape
+        return N, n, m
+
+
+def _law_matrices(L, ff) -> np.ndarray:
+    """``[-L_k, ff_k]`` ``(N, m, n + 1)``: the inputs ``a = -L e + ff`` as maps of ``z``."""
+    return np.concatenate([-L, ff[:, :, None]], axis=2)
+
+
+def _augmented(game: FiniteHorizonGame, G, T) -> np.ndarray:
+    """``z``'s dynamics ``[[Phi + G T_e, G T_1 + d], [0, 1]]`` ``(N, n + 1, n + 1)`` with the
+    inputs ``G a = G T z`` folded in (``T = 0``: none)."""
+    N, n, _ = game.sizes
+    A = np.zeros((N, n + 1, n + 1))
+    A[:, :n, :n], A[:, :n, n], A[:, n, n] = game.Phi, game.d, 1.0
+    A[:, :n] += G @ T
+    return A
+
+
+def _backward(stage, A, B=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(V_0, gains)`` of (R) (``B`` None: no input, the played laws' evaluation); ``stage``
+    ``(N, p, p)`` on ``[z; a]``, ``A`` ``(N, n + 1, n + 1)``, ``B`` ``(N, n + 1, m)``."""
+    N, q = len(A), A.shape[1]
+    AB = A if B is None else np.concatenate([A, B], axis=2)
+    V = np.zeros((q, q))
+    gains = np.zeros((N, stage.shape[1] - q, q))
+    for k in range(N - 1, -1, -1):
+        H = stage[k] + AB[k].T @ V @ AB[k]
+        if B is None:
+            V = H
+        else:  # H_aa is positive definite (R > 0): minimise over a
+            gains[k] = np.linalg.solve(H[q:, q:], H[q:, :q])
+            V = H[:q, :q] - H[:q, q:] @ gains[k]
+        V = 0.5 * (V + V.T)
+    return V, gains
+
+
+def _z0(game: FiniteHorizonGame) -> np.ndarray:
+    return np.r_[game.e0, 1.0]
+
+
+def played_cost(game: FiniteHorizonGame) -> float:
+    """The cost of the played laws by the recursion of the module docstring: ``z_0' V_0 z_0``."""
+    N, n, _ = game.sizes
+    T = np.concatenate([_law_matrices(game.L1, game.ff1), _law_matrices(game.L2, game.ff2)], 1)
+    W = np.concatenate([np.tile(np.eye(n, n + 1), (N, 1, 1)), T], axis=1)  # w = W z
+    stage = np.transpose(W, (0, 2, 1)) @ game.S @ W
+    V, _ = _backward(stage, _augmented(game, np.concatenate([game.G1, game.G2], 2), T))
+    return float(_z0(game) @ V @ _z0(game))
+
+
+def best_response(game: FiniteHorizonGame, agent: str) -> tuple[float, np.ndarray]:
+    """``(cost, gains)``: the deviator ``agent``'s best-response cost by (R) against the
+    partner's frozen law, and its law ``a_k = -gains[k] z_k`` (``(N, m, n + 1)``, on
+    ``z = [e; 1]``: feedback and feedforward)."""
+    if agent not in AGENTS:
+        raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}")
+    N, n, m = game.sizes
+    mine, other = (slice(n, n + m), slice(n + m, n + 2 * m))
+    G_me, G_other, T = game.G1, game.G2, _law_matrices(game.L2, game.ff2)
+    if agent == "human":
+        mine, other = other, mine
+        G_me, G_other, T = game.G2, game.G1, _law_matrices(game.L1, game.ff1)
+    # w = [e; a1; a2] = MN [z; a]: e = [I 0] z, the deviator's input a, the partner's T z
+    MN = np.zeros((N, n + 2 * m, n + 1 + m))
+    MN[:, :n, :n] = np.eye(n)
+    MN[:, mine, n + 1 :] = np.eye(m)
+    MN[:, other, : n + 1] = T
+    stage = np.transpose(MN, (0, 2, 1)) @ game.S @ MN
+    B = np.concatenate([G_me, np.zeros((N, 1, m))], axis=1)
+    V, gains = _backward(stage, _augmented(game, G_other, T), B)
+    return float(_z0(game) @ V @ _z0(game)), gains
+
+
+def sampled_steps(
+    model: ImpedanceModel, cost: QuadraticCost, dt: float, K_r, K_a, *, rectangle: bool
+) -> tuple[np.ndarray, ...]:
+    """``(Phi, G1, G2, S)`` per step for rendered gains ``K_r``, ``K_a`` ``(N, m, n)`` (robot
+    spring, human arm; zeros for held forces), the plant model (2) sampled exactly at ``dt``.
+
+    ``rectangle=True`` (a control step of one physics step): the stage cost is the env's own,
+    the rectangle rule at the step's start, ``dt [e; u; f]' W [e; u; f]`` with
+    ``u = -K_r e + a1``, ``f = -K_a e + a2`` (Rewards of :mod:`hri_games.envs.coassembly_v1`);
+    ``Phi`` and ``G`` by one batched ``expm`` of ``[[A - B K_r - B K_a, B, B], [0, 0, 0]] dt``.
+    Otherwise the stage cost is the exact integral (Van Loan with doubling, as
+    :func:`~hri_games.agents.local_best_response.rendered_arm_game`), once per distinct gain
+    pair; the env's rectangle rule on its physics samples then differs by O(physics_dt)."""
+    A, B = model.state_space()
+    n, m = B.shape
+    K_r, K_a = np.asarray(K_r, dtype=float), np.asarray(K_a, dtype=float)
+    N = len(K_r)
+    W = block_diag(cost.Q1, cost.Q2, cost.R1, cost.R2)
+    L = np.tile(np.eye(n + 2 * m), (N, 1, 1))
+    L[:, n : n + m, :n] = -K_r
+    L[:, n + m :, :n] = -K_a
+    F = np.zeros((N, n + 2 * m, n + 2 * m))
+    F[:, :n, :n] = A - B @ K_r - B @ K_a
+    F[:, :n, n : n + m] = B
+    F[:, :n, n + m :] = B
+    Ad, S = np.empty_like(F), np.empty_like(F)
+    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+    for k in range(N):  # once per distinct gain pair (scipy's batched expm is slower)
+        key = K_r[k].tobytes() + K_a[k].tobytes()
+        if key not in cache:
+            if rectangle:
+                cache[key] = (expm(F[k] * dt), dt * L[k].T @ W @ L[k])
+            else:
+                Phi_k, (S_k,) = _van_loan_doubling(F[k], [L[k].T @ W @ L[k]], dt)
+                cache[key] = (Phi_k, 0.5 * (S_k + S_k.T))
+        Ad[k], S[k] = cache[key]
+    return Ad[:, :n, :n], Ad[:, :n, n : n + m], Ad[:, :n, n + m :], S
