@@ -113,7 +113,7 @@ def test_long_horizon_approaches_the_infinite_horizon_exploitability():
     assert min(exact) > 1e-3
     for agent, value in zip(("robot", "human"), exact, strict=True):
         gain = played_cost(game) - best_response(game, agent)[0]
-        assert gain == pytest.approx(value, rel=1e-6)
+        assert gain == pytest.approx(value, rel=1e-10)  # measured 5e-14 (1 s: 4e-9)
 
 
 HOLD = Scenario(
@@ -202,7 +202,7 @@ def test_time_varying_partner_best_response_played_in_the_env(mode, deviators):
         assert not diverged
         # the partner is frozen exactly (a schedule; a memoryless LQ law): the env agrees with
         # the recursion up to the finite differences and the actions' float32 rounding
-        assert played_br[agent] == pytest.approx(br_cost, rel=1e-4)
+        assert played_br[agent] == pytest.approx(br_cost, rel=1e-8)  # measured 4e-11
     out = finite_horizon_exploitability(robot, human, env_kwargs=KHZ, episodes=[3, 4],
                                         reset_options=OPTIONS)  # fmt: skip
     for agent in ("robot", "human"):
