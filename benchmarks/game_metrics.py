@@ -16,7 +16,9 @@ metric                               unit  definition
                                            played episode (:func:`hri_games.agents.
                                            exploitability.finite_horizon_exploitability`):
                                            every pair, adaptive and learned included; cheap,
-                                           always computed
+                                           always computed. The best response knows the
+                                           episode's intent path in advance: an upper bound on
+                                           what a causal deviation gains
 ``exploitability_tv_human``          s     the same for the human
 ``exploitability_tv_status``               ``ok``, ``diverged``, ``too_short``
 ``exploitability_tv_source``               each agent's law (:mod:`hri_games.agents.
