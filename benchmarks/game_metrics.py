@@ -72,6 +72,7 @@ from typing import Any
 
 import numpy as np
 
+from hri_games.agents.adaptive import divergence
 from hri_games.agents.adaptive_law import AdaptiveConfig, fast_loop_jacobian
 from hri_games.agents.exploitability import (
     BestResponseBudget,
@@ -180,7 +181,15 @@ def fast_loop_at_peak(robot, human, played: dict) -> tuple[float, float, dict]:
 
 def game_metrics(cell, robot, human, played: dict, build_agents) -> dict[str, Any]:
     """The metrics of the module docstring for one cell's played episode."""
-    diverged = played["status"] != "ok" or bool(played["terminated"])
+    # Diverged as the runner's flag defines it (hri_games.agents.adaptive.divergence): an episode
+    # that ended, failed, or whose robot's own law diverged has no exploitability.
+    internal = played.get("internal_stiffness")
+    diverged = (
+        played["status"] != "ok"
+        or bool(played["terminated"])
+        or getattr(robot, "diverged", False) is True
+        or bool(internal and divergence(internal))
+    )
     record = _local(played["steps"], robot, human, cell.control_dt, diverged)
     record.update(_finite_horizon(played["steps"], robot, human, cell, diverged))
     margin, fast, _ = fast_loop_at_peak(robot, human, played)
