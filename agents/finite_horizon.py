@@ -39,7 +39,8 @@ from hri_games.cost import QuadraticCost
 from hri_games.games.continuous import _van_loan_doubling
 from hri_games.model import ImpedanceModel
 
-__all__ = ["FiniteHorizonGame", "best_response", "played_cost", "sampled_steps"]
+__all__ = ["FiniteHorizonGame", "best_response", "exploitability", "played_cost", "recorded_cost",
+           "sampled_steps"]  # fmt: skip
 
 AGENTS = ("robot", "human")
 
@@ -60,6 +61,7 @@ class FiniteHorizonGame:
     ff1: np.ndarray
     ff2: np.ndarray
     e0: np.ndarray
+    played: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # recorded (e, a1, a2)
 
     @classmethod
     def from_played(cls, Phi, G1, G2, S, e, a1, a2, L1, L2) -> FiniteHorizonGame:
@@ -75,7 +77,8 @@ class FiniteHorizonGame:
         step = lambda M, v: np.einsum("kij,kj->ki", M, v)  # noqa: E731
         d = e[1:] - step(Phi, e[:-1]) - step(G1, a1) - step(G2, a2)
         ff1, ff2 = a1 + step(L1, e[:-1]), a2 + step(L2, e[:-1])
-        return cls(Phi, G1, G2, S, d, np.asarray(L1, float), np.asarray(L2, float), ff1, ff2, e[0])
+        L1, L2 = np.asarray(L1, float), np.asarray(L2, float)
+        return cls(Phi, G1, G2, S, d, L1, L2, ff1, ff2, e[0], (e, a1, a2))
 
     @property
     def sizes(self) -> tuple[int, int, int]:
@@ -119,6 +122,20 @@ def _backward(stage, A, B=None) -> tuple[np.ndarray, np.ndarray]:
 
 def _z0(game: FiniteHorizonGame) -> np.ndarray:
     return np.r_[game.e0, 1.0]
+
+
+def recorded_cost(game: FiniteHorizonGame) -> float:
+    """``sum_k w_k' S_k w_k`` on the recorded ``(e, a1, a2)`` of :meth:`~FiniteHorizonGame.
+    from_played`: the played laws' cost without propagating anything. The recursion
+    (:func:`played_cost`) gives the same in exact arithmetic, but where the played laws'
+    linearised loop is expansive (a learned policy's finite-difference gains over thousands of
+    steps) its ``V_k`` grows without bound and ``z_0' V_0 z_0`` is lost to cancellation; the
+    best response's recursion stays bounded (the deviator's input stabilises it)."""
+    if game.played is None:
+        raise ValueError("recorded_cost needs a game built by FiniteHorizonGame.from_played")
+    e, a1, a2 = game.played
+    w = np.concatenate([e[:-1], a1, a2], axis=1)
+    return float(np.einsum("ki,kij,kj->", w, game.S, w))
 
 
 def played_cost(game: FiniteHorizonGame) -> float:
@@ -191,3 +208,17 @@ def sampled_steps(
                 cache[key] = (Phi_k, 0.5 * (S_k + S_k.T))
         Ad[k], S[k] = cache[key]
     return Ad[:, :n, :n], Ad[:, :n, n : n + m], Ad[:, :n, n + m :], S
+
+
+def exploitability(game: FiniteHorizonGame, rtol: float = 1e-6) -> dict[str, tuple[str, float]]:
+    """Per agent ``(status, gain)``: the recorded cost minus the best response's, ``"ok"``, or
+    ``"ill_conditioned"`` (NaN) where the recursion's best-response cost is not finite, is
+    negative or exceeds the recorded cost by more than ``rtol`` (impossible in exact
+    arithmetic: the played law is one of the responses)."""
+    own = recorded_cost(game)
+    out = {}
+    for agent in AGENTS:
+        best = best_response(game, agent)[0]
+        sane = np.isfinite(best) and -rtol * own <= best <= own * (1.0 + rtol)
+        out[agent] = ("ok", max(0.0, own - best)) if sane else ("ill_conditioned", float("nan"))
+    return out

@@ -20,12 +20,16 @@ metric                               unit  definition
                                            episode's intent path in advance: an upper bound on
                                            what a causal deviation gains
 ``exploitability_tv_human``          s     the same for the human
-``exploitability_tv_status``               ``ok``, ``diverged``, ``too_short``
+``exploitability_tv_status``               ``ok``, ``diverged``, ``too_short``,
+                                           ``ill_conditioned`` (a best-response recursion
+                                           failed its check)
 ``exploitability_tv_source``               each agent's law (:mod:`hri_games.agents.
                                            played_laws`): ``robot=...;human=...``
 ``exploitability_tv_cost_check``     1     the recursion's cost of the played laws over the
                                            episode's own cost (1 where the sampled game is the
-                                           env's: one physics step per control step)
+                                           env's, one physics step per control step; far from 1
+                                           where the played laws' linearised loop is expansive:
+                                           the gain uses the recorded cost, exact, instead)
 ``exploitability_trained_robot``     s     the robot's cost gain from a best response trained
                                            against the frozen human
                                            (:func:`hri_games.agents.exploitability.
@@ -81,7 +85,8 @@ from hri_games.agents.exploitability import (
     rendered_spring,
     trained_exploitability,
 )
-from hri_games.agents.finite_horizon import best_response, played_cost
+from hri_games.agents.finite_horizon import exploitability as fh_exploitability
+from hri_games.agents.finite_horizon import played_cost
 from hri_games.agents.local_best_response import (
     episode_arrays,
     fit_local_pair,
@@ -128,12 +133,14 @@ def _finite_horizon(steps, robot, human, cell, diverged: bool) -> dict[str, Any]
         game, source = episode_game(robot, human, steps[0], steps[1:], dt=cell.control_dt,
                                     substeps=round(cell.control_dt / physics_dt),
                                     cost=getattr(human, "true_cost", None))  # fmt: skip
-        own = played_cost(game)
         episode = sum(float(s["cost"]) for s in steps[1:])
-        out["exploitability_tv_cost_check"] = own / episode if episode else math.nan
+        out["exploitability_tv_cost_check"] = played_cost(game) / episode if episode else math.nan
         out["exploitability_tv_source"] = ";".join(f"{a}={source[a]}" for a in AGENTS)
-        for agent in AGENTS:
-            out[f"exploitability_tv_{agent}"] = max(0.0, own - best_response(game, agent)[0])
+        estimates = fh_exploitability(game)
+        statuses = {s for s, _ in estimates.values()}
+        status = "ok" if statuses == {"ok"} else "/".join(sorted(statuses - {"ok"}))
+        for agent, (_, gain) in estimates.items():
+            out[f"exploitability_tv_{agent}"] = gain
     return {"exploitability_tv_status": status, **out}
 
 

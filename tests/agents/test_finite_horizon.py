@@ -239,3 +239,38 @@ def test_bad_input_is_refused():
         FiniteHorizonGame.from_played(game.Phi, game.G1, game.G2, game.S, e, a, a, game.L1, game.L2)
     with pytest.raises(TypeError, match="robot cannot be frozen"):
         finite_horizon_exploitability(object(), make_human("passive"), env_kwargs=KHZ, episodes=[0])
+
+
+def test_recorded_cost_and_an_expansive_played_loop():
+    """The recorded cost is the played cost on a stable game; where the played laws' loop is
+    expansive over a long horizon the recursion's played cost is lost, the recorded one and the
+    best response's recursion are not."""
+    from hri_games.agents.finite_horizon import exploitability, recorded_cost
+
+    rng = np.random.default_rng(5)
+    game = random_game(rng, 4)
+    e, a1, a2 = [game.e0], [], []
+    for k in range(4):  # the laws played forward: the record
+        a1.append(-game.L1[k] @ e[-1] + game.ff1[k])
+        a2.append(-game.L2[k] @ e[-1] + game.ff2[k])
+        e.append(game.Phi[k] @ e[-1] + game.G1[k] @ a1[-1] + game.G2[k] @ a2[-1] + game.d[k])
+    built = FiniteHorizonGame.from_played(game.Phi, game.G1, game.G2, game.S, np.array(e),
+                                          np.array(a1), np.array(a2), game.L1, game.L2)  # fmt: skip
+    assert recorded_cost(built) == pytest.approx(played_cost(game), rel=1e-10)
+    np.testing.assert_allclose(built.d, game.d, rtol=1e-9, atol=1e-12)
+    # a scalar-like expansive loop: e' = 1.05 e + a1 + a2 over 2000 steps, both laws 0 (the
+    # record stays bounded by its own inputs: a1 = -1.05 e cancels the growth)
+    N = 2000
+    Phi = np.repeat((1.05 * np.eye(4))[None], N, axis=0)
+    G = np.repeat(np.eye(4, 2)[None], N, axis=0)
+    S = np.repeat(np.eye(8)[None], N, axis=0)
+    e = np.zeros((N + 1, 4))
+    e[0, :2] = 1.0
+    a1 = np.zeros((N, 2))
+    a1[0] = -1.05 * e[0, :2]
+    zeros = np.zeros((N, 2, 4))
+    built = FiniteHorizonGame.from_played(Phi, G, G, S, e, a1, np.zeros((N, 2)), zeros, zeros)
+    assert recorded_cost(built) == pytest.approx(2.0 + 2 * 1.05**2)
+    assert abs(played_cost(built) - recorded_cost(built)) > 1.0  # the recursion's cancellation
+    for status, gain in exploitability(built).values():
+        assert status == "ok" and 0.0 <= gain <= recorded_cost(built)
