@@ -20,7 +20,7 @@ metric                               unit  definition
                                            episode's intent path in advance: an upper bound on
                                            what a causal deviation gains
 ``exploitability_tv_human``          s     the same for the human
-``exploitability_tv_status``               ``ok``, ``diverged``, ``too_short``,
+``exploitability_tv_status``               ``ok``, ``diverged``, ``too_short``, ``general_sum``,
                                            ``ill_conditioned`` (a best-response recursion
                                            failed its check)
 ``exploitability_tv_source``               each agent's law (:mod:`hri_games.agents.
@@ -126,6 +126,8 @@ def _local(steps: list[dict], robot, human, dt: float, diverged: bool) -> dict[s
 def _finite_horizon(steps, robot, human, cell, diverged: bool) -> dict[str, Any]:
     keys = ("exploitability_tv_robot", "exploitability_tv_human", "exploitability_tv_cost_check")
     status = "diverged" if diverged else "too_short" if len(steps) < 3 else "ok"
+    if status == "ok" and cell.env_kwargs.get("game", "coordination") != "coordination":
+        status = "general_sum"  # the sampled game bears the human's cost for both agents
     out: dict[str, Any] = {**dict.fromkeys(keys, math.nan), "exploitability_tv_source": ""}
     if status == "ok":
         physics_dt = float(cell.env_kwargs.get("physics_dt", 1e-3))

@@ -237,6 +237,10 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="e must have N \\+ 1 = 4 rows"):
         e, a = np.zeros((3, 4)), np.zeros((3, 2))  # N = 3 steps need N + 1 = 4 states
         FiniteHorizonGame.from_played(game.Phi, game.G1, game.G2, game.S, e, a, a, game.L1, game.L2)
+    with pytest.raises(ValueError, match=r"env_kwargs\['game'\] must be 'coordination'"):
+        general = {**KHZ, "game": "general_sum"}
+        finite_horizon_exploitability(make_robot("stiff"), make_human("passive"),
+                                      env_kwargs=general, episodes=[0])  # fmt: skip
     with pytest.raises(TypeError, match="robot cannot be frozen"):
         finite_horizon_exploitability(object(), make_human("passive"), env_kwargs=KHZ, episodes=[0])
 
