@@ -18,7 +18,9 @@ metric                               unit  definition
                                            every pair, adaptive and learned included; cheap,
                                            always computed. The best response knows the
                                            episode's intent path in advance: an upper bound on
-                                           what a causal deviation gains
+                                           what a causal deviation gains, dominated by that
+                                           knowledge where the intent moves (a Nash pair gets
+                                           most of its cost in case 2)
 ``exploitability_tv_human``          s     the same for the human
 ``exploitability_tv_status``               ``ok``, ``diverged``, ``too_short``, ``general_sum``,
                                            ``ill_conditioned`` (a best-response recursion
