@@ -11,6 +11,27 @@ metric                               unit  definition
 ``exploitability_local_human``       s     the same for the human
 ``exploitability_local_status``            ``ok``, ``diverged`` (the episode terminated or
                                            failed), ``unstable_fit``, ``no_best_response``
+``exploitability_tv_robot``          s     the robot's cost gain from its finite-horizon best
+                                           response in the time-varying linear game along the
+                                           played episode (:func:`hri_games.agents.
+                                           exploitability.finite_horizon_exploitability`):
+                                           every pair, adaptive and learned included; cheap,
+                                           always computed. The best response knows the
+                                           episode's intent path in advance: an upper bound on
+                                           what a causal deviation gains, dominated by that
+                                           knowledge where the intent moves (a Nash pair gets
+                                           most of its cost in case 2)
+``exploitability_tv_human``          s     the same for the human
+``exploitability_tv_status``               ``ok``, ``diverged``, ``too_short``, ``general_sum``,
+                                           ``ill_conditioned`` (a best-response recursion
+                                           failed its check)
+``exploitability_tv_source``               each agent's law (:mod:`hri_games.agents.
+                                           played_laws`): ``robot=...;human=...``
+``exploitability_tv_cost_check``     1     the recursion's cost of the played laws over the
+                                           episode's own cost (1 where the sampled game is the
+                                           env's, one physics step per control step; far from 1
+                                           where the played laws' linearised loop is expansive:
+                                           the gain uses the recorded cost, exact, instead)
 ``exploitability_trained_robot``     s     the robot's cost gain from a best response trained
                                            against the frozen human
                                            (:func:`hri_games.agents.exploitability.
@@ -57,6 +78,7 @@ from typing import Any
 
 import numpy as np
 
+from hri_games.agents.adaptive import divergence
 from hri_games.agents.adaptive_law import AdaptiveConfig, fast_loop_jacobian
 from hri_games.agents.exploitability import (
     BestResponseBudget,
@@ -65,11 +87,14 @@ from hri_games.agents.exploitability import (
     rendered_spring,
     trained_exploitability,
 )
+from hri_games.agents.finite_horizon import exploitability as fh_exploitability
+from hri_games.agents.finite_horizon import played_cost
 from hri_games.agents.local_best_response import (
     episode_arrays,
     fit_local_pair,
     local_exploitability,
 )
+from hri_games.agents.played_laws import episode_game
 
 __all__ = ["fast_loop_at_peak", "game_metrics"]
 
@@ -98,6 +123,29 @@ def _local(steps: list[dict], robot, human, dt: float, diverged: bool) -> dict[s
         "exploitability_local_status": "ok" if statuses == {"ok"} else "/".join(sorted(statuses)),
         **{f"exploitability_local_{a}": out[a][1] for a in AGENTS},
     }
+
+
+def _finite_horizon(steps, robot, human, cell, diverged: bool) -> dict[str, Any]:
+    keys = ("exploitability_tv_robot", "exploitability_tv_human", "exploitability_tv_cost_check")
+    status = "diverged" if diverged else "too_short" if len(steps) < 3 else "ok"
+    if status == "ok" and cell.env_kwargs.get("game", "coordination") != "coordination":
+        status = "general_sum"  # the sampled game bears the human's cost for both agents
+    out: dict[str, Any] = {**dict.fromkeys(keys, math.nan), "exploitability_tv_source": ""}
+    if status == "ok":
+        physics_dt = float(cell.env_kwargs.get("physics_dt", 1e-3))
+        # The runner does not keep the reset's state: the horizon starts at the first step's end.
+        game, source = episode_game(robot, human, steps[0], steps[1:], dt=cell.control_dt,
+                                    substeps=round(cell.control_dt / physics_dt),
+                                    cost=getattr(human, "true_cost", None))  # fmt: skip
+        episode = sum(float(s["cost"]) for s in steps[1:])
+        out["exploitability_tv_cost_check"] = played_cost(game) / episode if episode else math.nan
+        out["exploitability_tv_source"] = ";".join(f"{a}={source[a]}" for a in AGENTS)
+        estimates = fh_exploitability(game)
+        statuses = {s for s, _ in estimates.values()}
+        status = "ok" if statuses == {"ok"} else "/".join(sorted(statuses - {"ok"}))
+        for agent, (_, gain) in estimates.items():
+            out[f"exploitability_tv_{agent}"] = gain
+    return {"exploitability_tv_status": status, **out}
 
 
 def _trained(cell, build_agents) -> dict[str, Any]:
@@ -144,8 +192,17 @@ def fast_loop_at_peak(robot, human, played: dict) -> tuple[float, float, dict]:
 
 def game_metrics(cell, robot, human, played: dict, build_agents) -> dict[str, Any]:
     """The metrics of the module docstring for one cell's played episode."""
-    diverged = played["status"] != "ok" or bool(played["terminated"])
+    # Diverged as the runner's flag defines it (hri_games.agents.adaptive.divergence): an episode
+    # that ended, failed, or whose robot's own law diverged has no exploitability.
+    internal = played.get("internal_stiffness")
+    diverged = (
+        played["status"] != "ok"
+        or bool(played["terminated"])
+        or getattr(robot, "diverged", False) is True
+        or bool(internal and divergence(internal))
+    )
     record = _local(played["steps"], robot, human, cell.control_dt, diverged)
+    record.update(_finite_horizon(played["steps"], robot, human, cell, diverged))
     margin, fast, _ = fast_loop_at_peak(robot, human, played)
     record["fast_loop_eigenvalue"], record["fast_loop_fast_eigenvalue"] = margin, fast
     if cell.exploitability is not None:
