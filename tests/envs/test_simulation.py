@@ -9,13 +9,7 @@ from hri_games.envs.simulation import AGENTS, Simulation, StepResult
 
 
 def _snapshot(result: StepResult) -> dict:
-    out = {}
-    for name, value in result._asdict().items():
-        if isinstance(value, dict):
-            out.update({f"{name}/{k}": np.array(v, copy=True) for k, v in value.items()})
-        else:
-            out[name] = np.array(value, copy=True)
-    return out
+    return {name: np.array(getattr(result, name), copy=True) for name in StepResult._fields}
 
 
 def test_step_result_is_frozen_and_kept_by_later_steps_and_resets():
@@ -64,18 +58,19 @@ def test_live_window_equals_the_formula_path_and_its_buffers_last_until_the_next
         refs.start(i, scenario, 12000, grid=False, cache=False)
     k = rng.integers(0, 12000, 6)
     win = refs.window(k)
-    kept = {name: np.copy(getattr(win, name)) for name in vars(win)}
+    kept = [np.copy(a) for a in win.samples(10)]
     t = (k + np.arange(11)[:, None]) * 1e-3
     x_d, v_d, x_h, v_h, engaged = refs.paths.evaluate(t, velocity="last")
-    for name, want in [("x_d", x_d), ("x_h", x_h), ("x_d_dot", v_d[-1]), ("x_h_dot", v_h[-1]),
-                       ("engaged", engaged[-1])]:  # fmt: skip
-        np.testing.assert_array_equal(getattr(win, name), want, err_msg=name)
-    one = refs.window(k + 5, rows=[4], end_only=True)
+    names = ("x_d", "x_h", "x_d_dot", "x_h_dot", "engaged")
+    for name, got, want in zip(names, win.samples(10),
+                               (x_d, x_h, v_d[-1], v_h[-1], engaged[-1]), strict=True):  # fmt: skip
+        np.testing.assert_array_equal(got, want, err_msg=name)
+    one = refs.window(k + 5, rows=[4], end_only=True).samples(0)
     want = refs.paths.evaluate(((k[4] + 5) * 1e-3) * np.ones((1, 1)), rows=[4], velocity="last")
-    np.testing.assert_array_equal(one.x_h, want[2])
-    np.testing.assert_array_equal(one.x_h_dot, want[3][-1])
-    for name, value in kept.items():  # a rows window leaves the all-env buffers alone
-        np.testing.assert_array_equal(getattr(win, name), value, err_msg=name)
+    np.testing.assert_array_equal(one[1], want[2])
+    np.testing.assert_array_equal(one[3], want[3][-1])
+    for name, got, value in zip(names, win.samples(10), kept, strict=True):
+        np.testing.assert_array_equal(got, value, err_msg=name)  # a rows window left them alone
     assert refs.window(k + 10).x_d is win.x_d  # the next all-env window rewrites them
 
 
@@ -150,8 +145,8 @@ def test_compiled_step_equals_the_backend_trace_path_bit_for_bit(kwargs):
     for _ in range(150):
         actions = rng.uniform(-1.2, 1.2, (3, width))
         results = [sim.step(actions) for sim in sims]
-        for name, a, b in zip(StepResult._fields, *results, strict=True):
-            np.testing.assert_array_equal(a, b, err_msg=name)
+        for name in StepResult._fields:
+            np.testing.assert_array_equal(*(getattr(r, name) for r in results), err_msg=name)
     for i in range(3):  # and the episodes that follow a reset
         rows = [sim.reset_env(i, seed=99) for sim in sims]
         np.testing.assert_array_equal(*rows)
