@@ -54,6 +54,16 @@ class Window(NamedTuple):
         """``(x_d, x_h, x_d_dot, x_h_dot, engaged)``."""
         return self[:5]
 
+    def desired(self, n: int) -> np.ndarray:
+        """``x_d`` at the starts of the ``n`` physics steps, ``(n, N, m)``: what a backend's
+        ``simulate`` takes (a view where the tables allow, else a gather)."""
+        if self.x_d.shape[1] == len(self.start) and self.limit == 0:  # live: one column per env
+            return self.x_d[:n]
+        if len(self.start) == 1:  # one env on a grid
+            first = min(int(self.start[0]), self.limit)
+            return self.x_d[first : first + n]
+        return self.samples(n)[0][:n]
+
     def samples(self, n: int) -> tuple[np.ndarray, ...]:
         """``x_d``, ``x_h`` ``(n + 1, N, m)``, ``x_d_dot``, ``x_h_dot`` ``(N, m)``, ``engaged``
         ``(N,)``: the window materialised (for callers outside the compiled step)."""

@@ -299,8 +299,7 @@ class Simulation:
         else:
             command = self._commands
             stages.commands(actions, c, episodes, command)
-            x_d = win.samples(self.substeps)[0]
-            trace = self.backend.simulate(PhysicsCommand(*command), x_d[:-1])
+            trace = self.backend.simulate(PhysicsCommand(*command), win.desired(self.substeps))
             stages.finish(c, episodes, command, *trace, tables, win.start, win.limit, win.column,
                           noise, drift, state, results)  # fmt: skip
         self._state = self._result_state = state
