@@ -110,10 +110,10 @@ def result_dtype(m: int) -> np.dtype:
 
 def result_columns(m: int) -> dict[str, slice]:
     """The columns of each :func:`result_dtype` field in a row read as flat float64."""
-    dtype = result_dtype(m)
+    fields = result_dtype(m).fields
+    assert fields is not None  # a structured dtype
     out = {}
-    for name in dtype.names:
-        field, offset = dtype.fields[name][:2]
+    for name, (field, offset, *_) in fields.items():
         start = offset // 8
         out[name] = slice(start, start + field.itemsize // 8)
     return out

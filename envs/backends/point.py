@@ -191,9 +191,9 @@ def _simulate_diagonal(envs, h, command, x_d, pos, vel, u, f):
 @njit(cache=True, error_model="numpy")
 def _advance_coupled(Ad, Bd, x, v, robot_force, K, human_force, point, K_h, D_h, x_d, pos,
                      vel, u, f):  # fmt: skip
-    """As :func:`advance_env` for a full ``M_d`` or ``C_d``, for every env: per env, ``z = [x; x']`` steps
-    by ``z <- Ad z + Bd r`` with ``Ad`` ``(N, 2m, 2m)``, ``Bd`` ``(N, 2m, m)``; arrays are
-    ``(N, m)`` and ``(n, N, m)``."""
+    """As :func:`advance_env` for a full ``M_d`` or ``C_d``, for every env: per env,
+    ``z = [x; x']`` steps by ``z <- Ad z + Bd r`` with ``Ad`` ``(N, 2m, 2m)``, ``Bd``
+    ``(N, 2m, m)``; arrays are ``(N, m)`` and ``(n, N, m)``."""
     n, N, m = x_d.shape
     z, r = np.empty(2 * m), np.empty(m)
     for j in range(n):
