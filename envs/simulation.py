@@ -231,7 +231,10 @@ class Simulation:
             raise ValueError(f"options['randomize'] must be a bool, got {random_variant!r}")
         scenario = randomize(base, rng) if random_variant else base
         offset = options.get("initial_offset", 0.0)
-        span = float(np.max(np.subtract(scenario.workspace_high, scenario.workspace_low)))
+        span = max(
+            float(h) - float(lo)
+            for h, lo in zip(scenario.workspace_high, scenario.workspace_low, strict=True)
+        )
         number = isinstance(offset, int | float) and not isinstance(offset, bool)
         if number and not (offset >= 0.0 and math.isfinite(offset)):
             raise ValueError(f"options['initial_offset'] must be finite and >= 0 m, got {offset}")
@@ -240,13 +243,13 @@ class Simulation:
         check_episode_length(scenario.duration, self.config.physics_dt, "options: ")
         self._start_episode(i, scenario, random_variant)
         episode = self.episodes[i]
-        x0 = scenario.reference(0.0)[0]
+        win = self.references.window(self.episodes["k"], rows=[i], end_only=True)
+        x0 = win.desired(1)[0, 0]  # x_d(0), from the evaluator the steps read
         if offset > 0.0:
             x0 = x0 + rng.uniform(-offset, offset, self.m)
         episode["x"], episode["v"] = x0, 0.0
         self.backend.reset(self.episodes["x"][i : i + 1], self.episodes["v"][i : i + 1], envs=[i])
         measured = self.noise.reset(i, rng, reseeded)
-        win = self.references.window(self.episodes["k"], rows=[i], end_only=True)
         if self._state is self._result_state:
             self._state = self._state.copy()  # the last StepResult keeps its own rows
         noise = np.zeros((1, self.m)) + measured
