@@ -185,7 +185,9 @@ Version History
   (10-3000 N/m on a log scale, for learners). Results differ from v0. Later in v1, with
   the same behaviour: the step compiled by numba (exp of the exact discretisation now from the
   system's libm: results agree with the first v1 to about 1e-11, no episode ends otherwise on
-  the tested set) and a same-step autoreset mode for the native vector env.
+  the tested set) and a same-step autoreset mode for the native vector env; then the whole
+  point step in one compiled call (results bit for bit those before it) and a leaner kuka
+  controller loop (results within 1e-10 relative).
 - v0: initial release (point and kuka backends, coordination and general-sum games).
 """
 
