@@ -203,11 +203,6 @@ class Simulation:
         for the envs reset since (read-only by convention)."""
         return self._state
 
-    @property
-    def penalty(self) -> dict[str, np.ndarray]:
-        """Each env's termination penalty per agent, ``(N,)`` arrays (copies)."""
-        return {agent: self.episodes["penalty"][:, j].copy() for j, agent in enumerate(AGENTS)}
-
     # -- episodes ----------------------------------------------------------------------------
     def reset_env(self, i: int, seed=None, options: dict | None = None) -> np.ndarray:
         """Start a new episode of env ``i``; ``seed`` (int or SeedSequence) re-seeds its generator.
