@@ -109,14 +109,17 @@ def _backward(stage, A, B=None) -> tuple[np.ndarray, np.ndarray]:
     AB = A if B is None else np.concatenate([A, B], axis=2)
     V = np.zeros((q, q))
     gains = np.zeros((N, stage.shape[1] - q, q))
-    for k in range(N - 1, -1, -1):
-        H = stage[k] + AB[k].T @ V @ AB[k]
-        if B is None:
-            V = H
-        else:  # H_aa is positive definite (R > 0): minimise over a
-            gains[k] = np.linalg.solve(H[q:, q:], H[q:, :q])
-            V = H[:q, :q] - H[:q, q:] @ gains[k]
-        V = 0.5 * (V + V.T)
+    # An expansive played loop makes V overflow (recorded_cost's docstring); the callers test the
+    # result for finiteness and report a status, so the overflow is not a warning here.
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(N - 1, -1, -1):
+            H = stage[k] + AB[k].T @ V @ AB[k]
+            if B is None:
+                V = H
+            else:  # H_aa is positive definite (R > 0): minimise over a
+                gains[k] = np.linalg.solve(H[q:, q:], H[q:, :q])
+                V = H[:q, :q] - H[:q, q:] @ gains[k]
+            V = 0.5 * (V + V.T)
     return V, gains
 
 
