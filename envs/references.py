@@ -75,8 +75,9 @@ class Window(NamedTuple):
 
 
 class Grid:
-    """One scenario's samples at ``k = 0 .. length - 1``, stored ``(length, 1, m)`` (a slice of
-    rows is then directly the window of a batch of one) and ``(length, 1)``."""
+    """One scenario's samples at ``k = 0 .. length - 1``, stored ``(length, 1, m)`` and
+    ``(length, 1)``: the tables of a grid :class:`Window` (one column, read from each env's start
+    row)."""
 
     def __init__(self, scenario: Scenario, length: int, physics_dt: float) -> None:
         paths = ScenarioBatch(1, scenario.reference.m)
