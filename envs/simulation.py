@@ -17,6 +17,7 @@ it).
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -53,7 +54,7 @@ __all__ = ["AGENTS", "COST_TERM_KEYS", "TERMS", "Simulation", "StepResult"]
 COST_TERM_KEYS = tuple(f"cost_{term}" for term in TERMS)  # info keys of the integrated terms
 
 
-class StepResult:
+class StepResult(tuple):
     """What one control step of ``N`` envs produced (immutable); every array has the env axis
     first, the agent axis (where there is one) in :data:`AGENTS` order (robot, human), and none
     is written after the step returns.
@@ -73,20 +74,15 @@ class StepResult:
         u_mean, f_mean: ``(N, m)`` robot and human forces averaged over the physics steps.
     """
 
-    __slots__ = ("flat", "state", "values")
+    # A tuple underneath, ``StepResult((state, flat, values))`` (tuple's own constructor, one C
+    # call: a Python __init__ cost a quarter of the compiled step), immutable by construction.
+    __slots__ = ()
     _fields = ("state", "reward", "cost", "terms", "terminated", "truncated", "safety", "u_mean",
                "f_mean")  # fmt: skip
-    state: np.ndarray
-    values: np.ndarray
-    flat: np.ndarray
 
-    def __init__(self, state: np.ndarray, flat: np.ndarray, values: np.ndarray) -> None:
-        object.__setattr__(self, "state", state)
-        object.__setattr__(self, "flat", flat)
-        object.__setattr__(self, "values", values)
-
-    def __setattr__(self, name, value):
-        raise AttributeError(f"StepResult is immutable (cannot set {name!r})")
+    state = property(operator.itemgetter(0), doc="``(N, size)`` state rows after the step.")
+    flat = property(operator.itemgetter(1), doc="The result records as float64 ``(N * K,)``.")
+    values = property(operator.itemgetter(2), doc="``(N,)`` result records.")
 
     @property
     def reward(self) -> np.ndarray:
@@ -288,7 +284,7 @@ class Simulation:
         win = self.references.window(self.episodes["k"])
         state = np.empty((N, self.state_size))
         flat = np.empty(N * self._result_width)  # float64, read as records by the stages
-        results = flat.view(self._result_dtype)
+        results = np.frombuffer(flat, self._result_dtype)  # (a third of .view()'s cost)
         c, episodes, drift = self.constants, self.episodes, self.noise.drift
         tables = win.tables
         if self._compiled:
@@ -301,7 +297,7 @@ class Simulation:
             stages.finish(c, episodes, command, *trace, tables, win.start, win.limit, win.column,
                           noise, drift, state, results)  # fmt: skip
         self._state = self._result_state = state
-        return StepResult(state, flat, results)
+        return StepResult((state, flat, results))
 
 
 def _constants(c: CoAssemblyConfig, scale, offset, noisy: bool) -> np.ndarray:
