@@ -26,6 +26,37 @@ Control*, Vol. I, Sec. 4.1)::
 and ``a``). The played law's cost is the same recursion without the minimisation,
 ``V_k = T_k' S_k T_k + Abar_k' V_{k+1} Abar_k``. Exploitability of ``i``:
 ``z_0' (V_0^played - V_0^BR) z_0 >= 0``.
+
+That best response sees the whole future of the exogenous terms (``d_k``: the intent's steps;
+the partner's ``ff_k``, which moves with the intent: a spring's ``K (x_d - x_h)``): where the
+intent moves it is an oracle, an UPPER bound on what a causal deviation gains.
+
+**Causal response** (:func:`causal_response`): the certainty-equivalent receding deviator. At
+step ``k`` it knows the present (``e_k``, the partner's ``ff_k`` and the present step's
+``d_k``) and the game's matrices (plant, rendered impedances, the partner's gains: the frozen
+law's structure), and plans as if the intent stays where it is now: ``d_s = 0`` and the
+partner's ``ff_s = ff_k`` for ``s > k``. It plays the plan's first action and re-plans. Why
+this forecast: the intents are minimum-jerk moves between rests, at rest at every via point; a
+causal deviator knows neither the next point nor the move's remaining time, and "it stays" is
+wrong by at most the rest of the current move, where holding the present velocity
+(``d_s = d_k``) would carry a seconds-long move over the whole remaining horizon (metres, out of
+the workspace) and is wrong at every rest. It is also the forecast the stationary LQ laws are
+designed under (a constant target), so a stationary Nash pair is its own CE response up to the
+horizon's end. The plan is (R) on ``y = [e; f; 1]`` (``f`` the held feed-forward, a constant
+state)::
+
+    e_{s+1} = (Phi_s - G_o,s L_o,s) e + G_o,s f + G_s a + [s = k] d_k,    a_o = -L_o,s e + f   (C)
+
+Only the last column of step ``k``'s dynamics depends on ``k``: the plan's value from step
+``s > k`` on, ``V^C_s``, is the same for every ``k < s`` (the quadratic part does not depend on
+the exogenous terms, the linear part is linear in them: ``y`` carries both). One backward pass
+of ``V^C`` gives every step's action, ``a_k = -Gamma_k [e_k; ff_o,k; 1]`` (``H_k`` of (R) with
+``d_k`` in step ``k``'s column): O(N), not N recursions. Its cost is then evaluated forward in
+the true game (true ``d``, true ``ff``). The CE law is one causal deviation and so is the played
+law: ``max(0, recorded - CE)`` is a LOWER bound on the causal exploitability, the oracle gain
+the upper one (:func:`bracket`). The caveat: the matrices are known to the CE plan, so a partner
+whose gains themselves move with the intent (an adaptive stiffness, rendered as recorded) lends
+it that part of the future.
 """
 
 from __future__ import annotations
@@ -39,8 +70,9 @@ from hri_games.cost import QuadraticCost
 from hri_games.games.continuous import _van_loan_doubling
 from hri_games.model import ImpedanceModel
 
-__all__ = ["FiniteHorizonGame", "best_response", "exploitability", "played_cost", "recorded_cost",
-           "sampled_steps"]  # fmt: skip
+__all__ = ["Bracket", "FiniteHorizonGame", "best_response", "bracket", "causal_response",
+           "exploitability", "played_cost", "recorded_cost", "sampled_steps",
+           "simulated_cost"]  # fmt: skip
 
 AGENTS = ("robot", "human")
 
@@ -151,18 +183,25 @@ def played_cost(game: FiniteHorizonGame) -> float:
     return float(_z0(game) @ V @ _z0(game))
 
 
+def _roles(game: FiniteHorizonGame, agent: str):
+    """``(mine, other, G_me, G_other, L_other, ff_other)``: the deviator's and the partner's
+    slots in ``w``, their input matrices and the partner's law."""
+    if agent not in AGENTS:
+        raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}")
+    _, n, m = game.sizes
+    robot, human = slice(n, n + m), slice(n + m, n + 2 * m)
+    if agent == "robot":
+        return robot, human, game.G1, game.G2, game.L2, game.ff2
+    return human, robot, game.G2, game.G1, game.L1, game.ff1
+
+
 def best_response(game: FiniteHorizonGame, agent: str) -> tuple[float, np.ndarray]:
     """``(cost, gains)``: the deviator ``agent``'s best-response cost by (R) against the
     partner's frozen law, and its law ``a_k = -gains[k] z_k`` (``(N, m, n + 1)``, on
     ``z = [e; 1]``: feedback and feedforward)."""
-    if agent not in AGENTS:
-        raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}")
     N, n, m = game.sizes
-    mine, other = (slice(n, n + m), slice(n + m, n + 2 * m))
-    G_me, G_other, T = game.G1, game.G2, _law_matrices(game.L2, game.ff2)
-    if agent == "human":
-        mine, other = other, mine
-        G_me, G_other, T = game.G2, game.G1, _law_matrices(game.L1, game.ff1)
+    mine, other, G_me, G_other, L_other, ff_other = _roles(game, agent)
+    T = _law_matrices(L_other, ff_other)
     # w = [e; a1; a2] = MN [z; a]: e = [I 0] z, the deviator's input a, the partner's T z
     MN = np.zeros((N, n + 2 * m, n + 1 + m))
     MN[:, :n, :n] = np.eye(n)
@@ -172,6 +211,61 @@ def best_response(game: FiniteHorizonGame, agent: str) -> tuple[float, np.ndarra
     B = np.concatenate([G_me, np.zeros((N, 1, m))], axis=1)
     V, gains = _backward(stage, _augmented(game, G_other, T), B)
     return float(_z0(game) @ V @ _z0(game)), gains
+
+
+def causal_response(game: FiniteHorizonGame, agent: str) -> tuple[float, np.ndarray]:
+    """``(cost, gains)``: the certainty-equivalent receding deviator of the module docstring
+    (plan (C)), its cost evaluated forward in the true game (:func:`simulated_cost`) and the law
+    it played, ``a_k = -gains[k] z_k`` (``(N, m, n + 1)`` on ``z = [e; 1]``, as
+    :func:`best_response`'s: the feed-forward column has the true ``ff_o,k`` and ``d_k`` in)."""
+    N, n, m = game.sizes
+    mine, other, G_me, G_other, L_other, ff_other = _roles(game, agent)
+    q = n + m + 1  # y = [e; f; 1]
+    AB = np.zeros((N, q, q + m))  # y_{s+1} = [A B] [y; a] of (C) without the present d_k
+    AB[:, :n, :n] = game.Phi - G_other @ L_other
+    AB[:, :n, n : n + m] = G_other
+    AB[:, n:q, n:q] = np.eye(m + 1)
+    AB[:, :n, q:] = G_me
+    # w = [e; a1; a2] = MN [y; a]: e, the deviator's a, the partner's -L_o e + f
+    MN = np.zeros((N, n + 2 * m, q + m))
+    MN[:, :n, :n] = np.eye(n)
+    MN[:, mine, q:] = np.eye(m)
+    MN[:, other, :n] = -L_other
+    MN[:, other, n : n + m] = np.eye(m)
+    stage = np.transpose(MN, (0, 2, 1)) @ game.S @ MN
+    V = np.zeros((q, q))  # V^C_N
+    Gamma = np.zeros((N, m, q))
+    with np.errstate(over="ignore", invalid="ignore"):  # as _backward
+        for k in range(N - 1, -1, -1):
+            H = stage[k] + AB[k].T @ V @ AB[k]
+            # Step k's own plan has the present intent step: [A B] + [d_k; 0] c' (c: y's
+            # constant), which changes only H_ay, by B' V [d_k; 0] in the constant's column.
+            H_ay = H[q:, :q].copy()
+            H_ay[:, -1] += AB[k, :, q:].T @ (V[:, :n] @ game.d[k])
+            plan, Gamma[k] = np.split(np.linalg.solve(H[q:, q:], np.c_[H[q:, :q], H_ay]), 2, 1)
+            V = H[:q, :q] - H[:q, q:] @ plan  # V^C_k: from a plan started before k (d_k: 0)
+            V = 0.5 * (V + V.T)
+    # a_k = -Gamma_k [e_k; ff_o,k; 1]: on z = [e; 1] the held ff_o,k joins the constant
+    feedforward = np.einsum("kij,kj->ki", Gamma[:, :, n : n + m], ff_other) + Gamma[:, :, -1]
+    gains = np.concatenate([Gamma[:, :, :n], feedforward[:, :, None]], axis=2)
+    return simulated_cost(game, agent, gains), gains
+
+
+def simulated_cost(game: FiniteHorizonGame, agent: str, gains: np.ndarray) -> float:
+    """The true game's cost, forward, of the deviator ``agent`` playing ``a_k = -gains[k] z_k``
+    (``(N, m, n + 1)``) against the partner's frozen law (inf where the loop overflows)."""
+    N, _, _ = game.sizes
+    _roles(game, agent)  # checks the name
+    me = AGENTS.index(agent)
+    e, total = np.asarray(game.e0, dtype=float).copy(), 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(N):
+            a = [-game.L1[k] @ e + game.ff1[k], -game.L2[k] @ e + game.ff2[k]]
+            a[me] = -gains[k, :, :-1] @ e - gains[k, :, -1]
+            w = np.concatenate([e, a[0], a[1]])
+            total += w @ game.S[k] @ w
+            e = game.Phi[k] @ e + game.G1[k] @ a[0] + game.G2[k] @ a[1] + game.d[k]
+    return float(total) if np.isfinite(total) else float("inf")
 
 
 def sampled_steps(
@@ -211,6 +305,39 @@ def sampled_steps(
                 cache[key] = (Phi_k, 0.5 * (S_k + S_k.T))
         Ad[k], S[k] = cache[key]
     return Ad[:, :n, :n], Ad[:, :n, n : n + m], Ad[:, :n, n + m :], S
+
+
+@dataclass(frozen=True)
+class Bracket:
+    """One deviator's bracket of the causal exploitability (module docstring): ``status``
+    (as :func:`exploitability`'s), the ``oracle`` gain (upper bound), the ``causal`` gain
+    ``max(0, causal_raw)`` (lower bound) and ``causal_raw``, recorded minus CE cost (negative
+    where the CE forecast does worse than the played law; ``-inf`` where its loop overflowed)."""
+
+    status: str
+    oracle: float
+    causal: float
+    causal_raw: float
+
+
+def bracket(game: FiniteHorizonGame, rtol: float = 1e-6) -> dict[str, Bracket]:
+    """Per agent the :class:`Bracket`: :func:`exploitability`'s oracle gain and status, and the
+    :func:`causal_response`'s gain. ``"ill_conditioned"`` (every number NaN) also where the CE
+    cost is below the oracle's by more than ``rtol`` of the recorded cost (impossible in exact
+    arithmetic: the oracle is the minimum over every response)."""
+    own = recorded_cost(game)
+    out = {}
+    for agent in AGENTS:
+        best = best_response(game, agent)[0]
+        causal = causal_response(game, agent)[0]
+        sane = np.isfinite(best) and -rtol * own <= best <= own * (1.0 + rtol)
+        if sane and causal >= best - rtol * own:
+            raw = own - causal
+            out[agent] = Bracket("ok", max(0.0, own - best), max(0.0, raw), raw)
+        else:
+            nan = float("nan")
+            out[agent] = Bracket("ill_conditioned", nan, nan, nan)
+    return out
 
 
 def exploitability(game: FiniteHorizonGame, rtol: float = 1e-6) -> dict[str, tuple[str, float]]:

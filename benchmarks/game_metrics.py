@@ -17,14 +17,22 @@ metric                               unit  definition
                                            exploitability.finite_horizon_exploitability`):
                                            every pair, adaptive and learned included; cheap,
                                            always computed. The best response knows the
-                                           episode's intent path in advance: an upper bound on
-                                           what a causal deviation gains, dominated by that
-                                           knowledge where the intent moves (a Nash pair gets
-                                           most of its cost in case 2)
+                                           episode's intent path in advance: the ORACLE gain,
+                                           an upper bound on what a causal deviation gains
 ``exploitability_tv_human``          s     the same for the human
+``exploitability_causal_robot``      s     the robot's cost gain from the certainty-equivalent
+                                           receding deviator in the same game (:func:`hri_games.
+                                           agents.finite_horizon.causal_response`: it knows the
+                                           present, plans as if the intent stays where it is),
+                                           ``max(0, raw)``: a LOWER bound on the causal
+                                           exploitability; with the oracle, a bracket
+``exploitability_causal_human``      s     the same for the human
+``exploitability_causal_raw_robot``  s     the CE gain before ``max(0, .)`` (negative where its
+                                           forecast does worse than the played law)
+``exploitability_causal_raw_human``  s     the same for the human
 ``exploitability_tv_status``               ``ok``, ``diverged``, ``too_short``, ``general_sum``,
                                            ``ill_conditioned`` (a best-response recursion
-                                           failed its check)
+                                           failed its check); the status of both bounds
 ``exploitability_tv_source``               each agent's law (:mod:`hri_games.agents.
                                            played_laws`): ``robot=...;human=...``
 ``exploitability_tv_cost_check``     1     the recursion's cost of the played laws over the
@@ -87,7 +95,7 @@ from hri_games.agents.exploitability import (
     rendered_spring,
     trained_exploitability,
 )
-from hri_games.agents.finite_horizon import exploitability as fh_exploitability
+from hri_games.agents.finite_horizon import bracket as fh_bracket
 from hri_games.agents.finite_horizon import played_cost
 from hri_games.agents.local_best_response import (
     episode_arrays,
@@ -126,7 +134,8 @@ def _local(steps: list[dict], robot, human, dt: float, diverged: bool) -> dict[s
 
 
 def _finite_horizon(steps, robot, human, cell, diverged: bool) -> dict[str, Any]:
-    keys = ("exploitability_tv_robot", "exploitability_tv_human", "exploitability_tv_cost_check")
+    keys = [f"exploitability_{kind}_{a}" for kind in ("tv", "causal", "causal_raw") for a in AGENTS]
+    keys.append("exploitability_tv_cost_check")
     status = "diverged" if diverged else "too_short" if len(steps) < 3 else "ok"
     if status == "ok" and cell.env_kwargs.get("game", "coordination") != "coordination":
         status = "general_sum"  # the sampled game bears the human's cost for both agents
@@ -140,11 +149,13 @@ def _finite_horizon(steps, robot, human, cell, diverged: bool) -> dict[str, Any]
         episode = sum(float(s["cost"]) for s in steps[1:])
         out["exploitability_tv_cost_check"] = played_cost(game) / episode if episode else math.nan
         out["exploitability_tv_source"] = ";".join(f"{a}={source[a]}" for a in AGENTS)
-        estimates = fh_exploitability(game)
-        statuses = {s for s, _ in estimates.values()}
+        estimates = fh_bracket(game)
+        statuses = {b.status for b in estimates.values()}
         status = "ok" if statuses == {"ok"} else "/".join(sorted(statuses - {"ok"}))
-        for agent, (_, gain) in estimates.items():
-            out[f"exploitability_tv_{agent}"] = gain
+        for agent, b in estimates.items():
+            out[f"exploitability_tv_{agent}"] = b.oracle
+            out[f"exploitability_causal_{agent}"] = b.causal
+            out[f"exploitability_causal_raw_{agent}"] = b.causal_raw
     return {"exploitability_tv_status": status, **out}
 
 

@@ -93,8 +93,11 @@ _METRIC_TABLE = (
     ("safety", "exploitability_human", "exploit. human", "s", False),
     ("safety", "exploitability_local_robot", "local exploit. robot", "s", False),
     ("safety", "exploitability_local_human", "local exploit. human", "s", False),
-    ("safety", "exploitability_tv_robot", "finite-horizon exploit. robot", "s", False),
-    ("safety", "exploitability_tv_human", "finite-horizon exploit. human", "s", False),
+    # the finite-horizon bracket (hri_games.agents.finite_horizon): oracle above, causal below
+    ("safety", "exploitability_tv_robot", "finite-horizon oracle robot (upper)", "s", False),
+    ("safety", "exploitability_causal_robot", "finite-horizon causal robot (lower)", "s", False),
+    ("safety", "exploitability_tv_human", "finite-horizon oracle human (upper)", "s", False),
+    ("safety", "exploitability_causal_human", "finite-horizon causal human (lower)", "s", False),
     ("safety", "exploitability_trained_robot", "trained exploit. robot", "s", False),
     ("safety", "exploitability_trained_human", "trained exploit. human", "s", False),
     ("safety", "fast_loop_eigenvalue", "fast-loop margin", "1/s", False),
