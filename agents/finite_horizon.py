@@ -240,9 +240,11 @@ def causal_response(game: FiniteHorizonGame, agent: str) -> tuple[float, np.ndar
             H = stage[k] + AB[k].T @ V @ AB[k]
             # Step k's own plan has the present intent step: [A B] + [d_k; 0] c' (c: y's
             # constant), which changes only H_ay, by B' V [d_k; 0] in the constant's column.
-            H_ay = H[q:, :q].copy()
-            H_ay[:, -1] += AB[k, :, q:].T @ (V[:, :n] @ game.d[k])
-            plan, Gamma[k] = np.split(np.linalg.solve(H[q:, q:], np.c_[H[q:, :q], H_ay]), 2, 1)
+            rhs = np.concatenate((H[q:, :q], AB[k, :, q:].T @ (V[:, :n] @ game.d[k, :, None])), 1)
+            solved = np.linalg.solve(H[q:, q:], rhs)
+            plan = solved[:, :q]
+            Gamma[k] = plan
+            Gamma[k, :, -1] += solved[:, q]
             V = H[:q, :q] - H[:q, q:] @ plan  # V^C_k: from a plan started before k (d_k: 0)
             V = 0.5 * (V + V.T)
     # a_k = -Gamma_k [e_k; ff_o,k; 1]: on z = [e; 1] the held ff_o,k joins the constant
@@ -254,17 +256,32 @@ def causal_response(game: FiniteHorizonGame, agent: str) -> tuple[float, np.ndar
 def simulated_cost(game: FiniteHorizonGame, agent: str, gains: np.ndarray) -> float:
     """The true game's cost, forward, of the deviator ``agent`` playing ``a_k = -gains[k] z_k``
     (``(N, m, n + 1)``) against the partner's frozen law (inf where the loop overflows)."""
-    N, _, _ = game.sizes
-    _roles(game, agent)  # checks the name
-    me = AGENTS.index(agent)
-    e, total = np.asarray(game.e0, dtype=float).copy(), 0.0
+    N, n, m = game.sizes
+    mine, other, G_me, G_other, L_other, ff_other = _roles(game, agent)
+    gains = np.asarray(gains, dtype=float)
+    if gains.shape != (N, m, n + 1):
+        raise ValueError(f"gains must have shape (N, m, n + 1) = {(N, m, n + 1)}, got "
+                         f"{gains.shape}")  # fmt: skip
+    # The closed loop is affine, e_{k+1} = F_k e_k + c_k and w_k = W_k e_k + w0_k: batched, so
+    # that the loop over the steps has one product and one sum per step.
+    W = np.zeros((N, n + 2 * m, n))
+    W[:, :n] = np.eye(n)
+    W[:, mine], W[:, other] = -gains[:, :, :n], -L_other
+    w0 = np.zeros((N, n + 2 * m))
+    w0[:, mine], w0[:, other] = -gains[:, :, n], ff_other
+    F = game.Phi - G_me @ gains[:, :, :n] - G_other @ L_other
+    c = (
+        game.d
+        - np.einsum("kij,kj->ki", G_me, gains[:, :, n])
+        + np.einsum("kij,kj->ki", G_other, ff_other)
+    )
+    e = np.empty((N, n))
+    e[0] = game.e0
     with np.errstate(over="ignore", invalid="ignore"):
-        for k in range(N):
-            a = [-game.L1[k] @ e + game.ff1[k], -game.L2[k] @ e + game.ff2[k]]
-            a[me] = -gains[k, :, :-1] @ e - gains[k, :, -1]
-            w = np.concatenate([e, a[0], a[1]])
-            total += w @ game.S[k] @ w
-            e = game.Phi[k] @ e + game.G1[k] @ a[0] + game.G2[k] @ a[1] + game.d[k]
+        for k in range(N - 1):
+            e[k + 1] = F[k] @ e[k] + c[k]
+        w = np.einsum("kij,kj->ki", W, e) + w0
+        total = np.einsum("ki,kij,kj->", w, game.S, w)
     return float(total) if np.isfinite(total) else float("inf")
 
 

@@ -6,7 +6,10 @@
   :func:`hri_games.games.discrete_exploitability` (one DARE);
 - in the env, with a partner whose stiffness changes every step: the recursion's cost of the
   played laws against the episode's own cost, and the best response's cost against the cost of
-  that best response played in the env.
+  that best response played in the env;
+- the causal (certainty-equivalent receding) response: its O(N) pass against N re-solved
+  backward recursions, against the oracle where nothing exogenous moves (and the DARE), below
+  the oracle everywhere, and on the LQ-Nash pair where the intent moves.
 """
 
 from __future__ import annotations
@@ -19,7 +22,15 @@ import pytest
 from hri_games import games
 from hri_games.agents import make_human, make_robot
 from hri_games.agents.exploitability import _play_records, finite_horizon_exploitability
-from hri_games.agents.finite_horizon import FiniteHorizonGame, best_response, played_cost
+from hri_games.agents.finite_horizon import (
+    FiniteHorizonGame,
+    best_response,
+    bracket,
+    causal_response,
+    played_cost,
+    recorded_cost,
+    simulated_cost,
+)
 from hri_games.agents.played_laws import episode_game
 from hri_games.cost import QuadraticCost
 from hri_games.interface import (
@@ -114,6 +125,9 @@ def test_long_horizon_approaches_the_infinite_horizon_exploitability():
     for agent, value in zip(("robot", "human"), exact, strict=True):
         gain = played_cost(game) - best_response(game, agent)[0]
         assert gain == pytest.approx(value, rel=1e-10)  # measured 5e-14 (1 s: 4e-9)
+        # nothing exogenous: the causal response is the oracle, so the stationary value too
+        causal = played_cost(game) - causal_response(game, agent)[0]
+        assert causal == pytest.approx(value, rel=1e-10)
 
 
 HOLD = Scenario(
@@ -234,6 +248,10 @@ def test_bad_input_is_refused():
     game = random_game(np.random.default_rng(0), 3)
     with pytest.raises(ValueError, match="agent must be one of"):
         best_response(game, "both")
+    with pytest.raises(ValueError, match="agent must be one of"):
+        causal_response(game, "both")
+    with pytest.raises(ValueError, match=r"gains must have shape \(N, m, n \+ 1\) = \(3, 2, 5\)"):
+        simulated_cost(game, "robot", np.zeros((3, 2, 4)))
     with pytest.raises(ValueError, match="e must have N \\+ 1 = 4 rows"):
         e, a = np.zeros((3, 4)), np.zeros((3, 2))  # N = 3 steps need N + 1 = 4 states
         FiniteHorizonGame.from_played(game.Phi, game.G1, game.G2, game.S, e, a, a, game.L1, game.L2)
@@ -249,7 +267,7 @@ def test_recorded_cost_and_an_expansive_played_loop():
     """The recorded cost is the played cost on a stable game; where the played laws' loop is
     expansive over a long horizon the recursion's played cost is lost, the recorded one and the
     best response's recursion are not."""
-    from hri_games.agents.finite_horizon import exploitability, recorded_cost
+    from hri_games.agents.finite_horizon import exploitability
 
     rng = np.random.default_rng(5)
     game = random_game(rng, 4)
@@ -278,3 +296,133 @@ def test_recorded_cost_and_an_expansive_played_loop():
     assert abs(played_cost(built) - recorded_cost(built)) > 1.0  # the recursion's cancellation
     for status, gain in exploitability(built).values():
         assert status == "ok" and 0.0 <= gain <= recorded_cost(built)
+
+
+def receding_by_brute_force(game, agent):
+    """The CE deviator of finite_horizon's docstring the slow way, O(N^2): at every step k, the
+    whole backward recursion (best_response) on the remaining steps with the forecast exogenous
+    terms (the present d_k, then 0; the partner's ff_k held), the plan's first action played in
+    the true game. Returns the open-loop inputs it played."""
+    N, n, _ = game.sizes
+    e, inputs = game.e0.copy(), []
+    for k in range(N):
+        d = np.zeros((N - k, n))
+        d[0] = game.d[k]
+        ff1, ff2 = game.ff1[k:], game.ff2[k:]
+        if agent == "robot":  # the partner's feed-forward held at its present value
+            ff2 = np.repeat(game.ff2[k][None], N - k, axis=0)
+        else:
+            ff1 = np.repeat(game.ff1[k][None], N - k, axis=0)
+        tail = FiniteHorizonGame(game.Phi[k:], game.G1[k:], game.G2[k:], game.S[k:], d,
+                                 game.L1[k:], game.L2[k:], ff1, ff2, e)  # fmt: skip
+        a = -best_response(tail, agent)[1][0] @ np.r_[e, 1.0]
+        inputs.append(a)
+        a1 = a if agent == "robot" else -game.L1[k] @ e + game.ff1[k]
+        a2 = a if agent == "human" else -game.L2[k] @ e + game.ff2[k]
+        e = game.Phi[k] @ e + game.G1[k] @ a1 + game.G2[k] @ a2 + game.d[k]
+    return np.array(inputs)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_causal_response_is_the_receding_plan_re_solved_at_every_step(seed):
+    game = random_game(np.random.default_rng(seed), 7)
+    for agent, me in (("robot", 1), ("human", 2)):
+        inputs = receding_by_brute_force(game, agent)
+        reference = simulate(game, me, inputs)  # the test's own forward evaluation
+        cost, gains = causal_response(game, agent)
+        assert cost == pytest.approx(reference, rel=1e-10)  # measured 4e-16
+        # its law, played in closed loop, is the brute force's inputs
+        e, played = game.e0.copy(), []
+        for k in range(7):
+            played.append(-gains[k] @ np.r_[e, 1.0])
+            a1 = played[-1] if me == 1 else -game.L1[k] @ e + game.ff1[k]
+            a2 = played[-1] if me == 2 else -game.L2[k] @ e + game.ff2[k]
+            e = game.Phi[k] @ e + game.G1[k] @ a1 + game.G2[k] @ a2 + game.d[k]
+        np.testing.assert_allclose(played, inputs, rtol=1e-10, atol=1e-10 * np.abs(inputs).max())
+        assert simulated_cost(game, agent, gains) == cost
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_causal_response_is_the_oracle_when_nothing_exogenous_moves(seed):
+    from dataclasses import replace
+
+    rng = np.random.default_rng(seed)
+    game = random_game(rng, 8)
+    # d = 0 and the partner's feed-forward constant: the forecast is the truth (the deviator's
+    # own ff, which it replaces, may move)
+    still = replace(game, d=np.zeros_like(game.d), ff1=np.repeat(game.ff1[:1], 8, axis=0),
+                    ff2=np.repeat(game.ff2[:1], 8, axis=0))  # fmt: skip
+    for agent in ("robot", "human"):
+        oracle, oracle_gains = best_response(still, agent)
+        causal, causal_gains = causal_response(still, agent)
+        assert causal == pytest.approx(oracle, rel=1e-10)
+        np.testing.assert_allclose(causal_gains, oracle_gains, rtol=1e-8, atol=1e-10)
+        # with the intent moving, the oracle does better (random d: strictly)
+        assert best_response(game, agent)[0] < causal_response(game, agent)[0]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_causal_gain_never_exceeds_the_oracle_gain(seed):
+    rng = np.random.default_rng(100 + seed)
+    game = random_game(rng, int(rng.integers(2, 12)))
+    own = played_cost(game)
+    for agent in ("robot", "human"):
+        oracle, causal = best_response(game, agent)[0], causal_response(game, agent)[0]
+        assert causal >= oracle - 1e-9 * own  # the oracle minimises over every response
+    e, a1, a2 = [game.e0], [], []
+    for k in range(game.sizes[0]):  # the laws played forward: a record for bracket
+        a1.append(-game.L1[k] @ e[-1] + game.ff1[k])
+        a2.append(-game.L2[k] @ e[-1] + game.ff2[k])
+        e.append(game.Phi[k] @ e[-1] + game.G1[k] @ a1[-1] + game.G2[k] @ a2[-1] + game.d[k])
+    built = FiniteHorizonGame.from_played(game.Phi, game.G1, game.G2, game.S, np.array(e),
+                                          np.array(a1), np.array(a2), game.L1, game.L2)  # fmt: skip
+    for agent, b in bracket(built).items():
+        assert b.status == "ok"
+        assert 0.0 <= b.causal <= b.oracle
+        assert b.causal == max(0.0, b.causal_raw)
+        assert b.causal_raw == pytest.approx(own - causal_response(built, agent)[0], rel=1e-9)
+
+
+ONE_MOVE = Scenario(  # case 1's first move, shortened: x_h = x_d moves, nothing else
+    name="one_move",
+    via_points=((0.40, -0.20), (0.50, 0.0)),
+    move_durations=(1.5,),
+    rest_durations=(0.2, 0.3),
+    duration=2.0,
+)
+
+
+@pytest.mark.parametrize(("scenario", "dt"), [(ONE_MOVE, 1e-3), ("case2", 1e-2)])
+def test_lq_nash_pair_bracket_where_the_intent_moves(scenario, dt):
+    """The LQ-Nash robot and the LQ human are a Nash pair of the stationary game (constant
+    common target). Where only the intent's motion is exogenous (``x_h = x_d`` moving), the
+    oracle's gain is its anticipation and the causal gain is small. In case 2 the human's
+    intent leaves the robot's ``x_d``: the robot's law ``-K [x - x_d; x']`` then holds a
+    feed-forward ``K_p (x_d - x_h)`` against the (common, the human's) cost, a causal loss:
+    the causal gain is near the oracle's, and the explicit causal deviation "the played
+    feedback without that feed-forward" gains nearly as much."""
+    robot, human = make_robot("lq_nash", dt=dt), make_human("lq_optimal", dt=dt)
+    env = {"scenario": scenario, "control_dt": dt}
+    ((_, diverged, reset, steps),) = _play_records(robot, human, env_kwargs=env, episodes=[0],
+                                                  reset_options=None)  # fmt: skip
+    assert not diverged
+    game, _ = episode_game(robot, human, reset, steps, dt=dt, substeps=1)
+    own = recorded_cost(game)
+    out = bracket(game)
+    if scenario is ONE_MOVE:
+        assert np.max(np.abs(game.ff1)) < 1e-4  # x_d = x_h: no feed-forward to speak of
+        for b in out.values():
+            assert b.status == "ok" and b.oracle > 0.3 * own  # measured 0.52 of the cost
+            # The residual: the present step's intent motion, which the CE deviator feeds
+            # forward and the stationary laws (designed for a constant target) do not, plus
+            # the horizon's end; measured 0.07 of the oracle gain at 1 kHz (0.23 at 10 ms,
+            # where one step carries 10 times more of the move).
+            assert 0.0 <= b.causal < 0.1 * b.oracle
+    else:
+        N, _, m = game.sizes
+        no_feedforward = np.concatenate([game.L1, np.zeros((N, m, 1))], axis=2)
+        dropped = own - simulated_cost(game, "robot", no_feedforward)
+        assert dropped > 0.9 * out["robot"].oracle  # measured 3.24 s of 3.36
+        assert out["robot"].causal >= 0.95 * dropped  # measured 3.26 s
+        for b in out.values():
+            assert b.status == "ok" and 0.9 * b.oracle <= b.causal <= b.oracle  # measured 0.97
