@@ -39,11 +39,10 @@ partner's ``ff_s = ff_k`` for ``s > k``. It plays the plan's first action and re
 this forecast: the intents are minimum-jerk moves between rests, at rest at every via point; a
 causal deviator knows neither the next point nor the move's remaining time, and "it stays" is
 wrong by at most the rest of the current move, where holding the present velocity
-(``d_s = d_k``) would carry a seconds-long move over the whole remaining horizon (metres, out of
-the workspace) and is wrong at every rest. It is also the forecast the stationary LQ laws are
-designed under (a constant target), so a stationary Nash pair is its own CE response up to the
-horizon's end. The plan is (R) on ``y = [e; f; 1]`` (``f`` the held feed-forward, a constant
-state)::
+(``d_s = d_k``) would carry a move of a few cm/s over the whole remaining horizon (in case 2
+tenths of a metre, against moves of 0.1-0.2 m) and is wrong at every rest. It is also the
+forecast the stationary LQ laws are designed under (a constant target). The plan is (R) on
+``y = [e; f; 1]`` (``f`` the held feed-forward, a constant state)::
 
     e_{s+1} = (Phi_s - G_o,s L_o,s) e + G_o,s f + G_s a + [s = k] d_k,    a_o = -L_o,s e + f   (C)
 
@@ -54,9 +53,18 @@ of ``V^C`` gives every step's action, ``a_k = -Gamma_k [e_k; ff_o,k; 1]`` (``H_k
 ``d_k`` in step ``k``'s column): O(N), not N recursions. Its cost is then evaluated forward in
 the true game (true ``d``, true ``ff``). The CE law is one causal deviation and so is the played
 law: ``max(0, recorded - CE)`` is a LOWER bound on the causal exploitability, the oracle gain
-the upper one (:func:`bracket`). The caveat: the matrices are known to the CE plan, so a partner
-whose gains themselves move with the intent (an adaptive stiffness, rendered as recorded) lends
-it that part of the future.
+the upper one (:func:`bracket`).
+
+What "causal" assumes: the state is ``e = x - x_h``, so the deviator knows the intent's
+present position (the human does; the robot's observation has no ``x_h``: for the robot the
+bound is the gain of a robot told the present intent), and the matrices are known to the plan,
+so a partner whose gains themselves move with the intent (an adaptive stiffness, rendered as
+recorded) lends it that part of the future. Where only the intent's motion is exogenous
+(``x_h = x_d`` moving) the LQ-Nash pair's causal gain is small, what the present step's
+motion and the horizon's end give (7 % of the oracle's, one move at 1 kHz: the tests); in case
+2 it is not: the LQ-Nash robot holds ``-K_p (x - x_d)`` while the intent has left ``x_d``, a
+feed-forward ``K_p (x_d - x_h)`` against the common cost, and a causal deviator drops it
+(nearly all of the oracle's gain there).
 """
 
 from __future__ import annotations

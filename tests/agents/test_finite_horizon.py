@@ -224,6 +224,9 @@ def test_time_varying_partner_best_response_played_in_the_env(mode, deviators):
         assert est.status == "ok" and len(est.samples) == 2 and est.low <= est.gain <= est.high
         assert est.details["cost_check"] == pytest.approx([1.0, 1.0], rel=1e-9)
     assert out["human"].samples[0] == pytest.approx(cost["human"] - best_response(game, "human")[0])
+    causal = out["human"].details["causal_gain"]
+    assert causal[0] == pytest.approx(cost["human"] - causal_response(game, "human")[0])
+    assert all(c <= s + 1e-12 for c, s in zip(causal, out["human"].samples, strict=True))
 
 
 def test_adaptive_and_learned_policies_get_a_number():
@@ -418,6 +421,14 @@ def test_lq_nash_pair_bracket_where_the_intent_moves(scenario, dt):
             # the horizon's end; measured 0.07 of the oracle gain at 1 kHz (0.23 at 10 ms,
             # where one step carries 10 times more of the move).
             assert 0.0 <= b.causal < 0.1 * b.oracle
+        # the CE law played in the env (a time-varying affine law on [x - x_d; x'; 1], x_d = x_h
+        # here) against the LQ human (linear: the sampled game is the env's) costs what the
+        # forward evaluation in the game says
+        cost, gains = causal_response(game, "robot")
+        ((played, diverged, _, _),) = _play_records(Replay(gains, "robot"), human, env_kwargs=env,
+                                                    episodes=[0], reset_options=None)  # fmt: skip
+        assert not diverged
+        assert played["robot"] == pytest.approx(cost, rel=1e-8)  # measured 3e-9 (float32 actions)
     else:
         N, _, m = game.sizes
         no_feedforward = np.concatenate([game.L1, np.zeros((N, m, 1))], axis=2)
