@@ -22,7 +22,7 @@ import numpy as np
 
 from hri_games._validation import check_number
 from hri_games.envs import stages
-from hri_games.envs.backends import PhysicsCommand, make_backend
+from hri_games.envs.backends import make_backend
 from hri_games.envs.backends.point import PointBackend
 from hri_games.envs.config import (
     CoAssemblyConfig,
@@ -297,8 +297,8 @@ class Simulation:
         else:
             command = self._commands
             stages.commands(actions, c, episodes, command)
-            trace = self.backend.simulate(PhysicsCommand(*command), win.desired(self.substeps))
-            stages.finish(c, episodes, command, *trace, tables, win.start, win.limit, win.column,
+            trace = self.backend.simulate_packed(command, win.desired(self.substeps))
+            stages.finish(c, episodes, command, trace, tables, win.start, win.limit, win.column,
                           noise, drift, state, results)  # fmt: skip
         self._state = self._result_state = state
         return StepResult(state, flat, results)

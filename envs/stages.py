@@ -19,8 +19,8 @@ Two drivers run them for ``N`` envs:
   diagonal model, whose physics is compiled too). Each env's physics trace is ``n x m`` scratch,
   so nothing ``N``-sized is written between the stages, and one call per control step leaves the
   shell of a single env little to do;
-- :func:`commands` then the backend's ``simulate`` then :func:`finish`: any other backend (kuka,
-  a full impedance model), the trace in between.
+- :func:`commands` then the backend's ``simulate_packed`` then :func:`finish`: any other backend
+  (kuka, a full impedance model), the packed trace in between.
 
 Both compute the same numbers, bit for bit (tested). The per-env records are numpy structured
 arrays (:func:`constants_dtype`, :func:`episode_dtype`, :func:`result_dtype`): one argument each,
@@ -337,24 +337,27 @@ def commands(actions, constants, episodes, out):
 
 
 @njit(cache=True, error_model="numpy")
-def finish(constants, episodes, command, pos, vel, u, f, sensed, window, start, limit, column,
-           noise, drift, state, results):  # fmt: skip
-    """Stages 3 and 4 for ``N`` envs after the backend's ``simulate``: ``command`` ``(6, N, m)``
-    as :func:`commands` wrote it, the trace fields ``(n, N, m)``; the rest as
-    :func:`point_step`."""
-    c, (n, N, m) = constants[0], u.shape
-    own, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
+def finish(constants, episodes, command, trace, window, start, limit, column, noise, drift, state,
+           results):  # fmt: skip
+    """Stages 3 and 4 for ``N`` envs after the backend's ``simulate_packed``: ``command``
+    ``(6, N, m)`` as :func:`commands` wrote it, ``trace`` ``(n, N, 5, m)`` (position, velocity,
+    robot force, human force, sensed force along axis 2); the rest as :func:`point_step`."""
+    c, (n, N, _, m) = constants[0], trace.shape
+    own, scratch, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
     sums = np.empty((5, m, m))
     x_d, x_h = window[0], window[1]
     for i in range(N):
         episode, row, col = episodes[i], min(start[i], limit), column[i]
         own[:] = command[:, i]
-        trace[0], trace[1], trace[2], trace[3] = pos[:, i], vel[:, i], u[:, i], f[:, i]
-        integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
-        _end_step(episode, trace, results[i])
-        _last_samples(c, episode, own, trace, last)
+        for j in range(n):
+            for t in range(4):
+                for a in range(m):
+                    scratch[t, j, a] = trace[j, i, t, a]
+        integrate_env(c, episode, scratch, x_h, x_d, row, col, sums, results[i])
+        _end_step(episode, scratch, results[i])
+        _last_samples(c, episode, own, scratch, last)
         for a in range(m):  # the backend's sensed force (kuka: the joint-torque estimate)
-            last[0, a] = sensed[n - 1, i, a]
+            last[0, a] = trace[n - 1, i, 4, a]
         state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
 
 

@@ -83,6 +83,13 @@ class Backend(ABC):
         """Run ``len(x_d)`` physics steps under ``command`` (``(N, m)`` fields); ``x_d`` is
         ``(n, N, m)`` (m). Returns a :class:`StepTrace` of ``(n, N, m)`` fields."""
 
+    def simulate_packed(self, command: np.ndarray, x_d: np.ndarray) -> np.ndarray:
+        """:meth:`simulate` on packed arrays, for the env's own step: ``command`` ``(6, N, m)``,
+        the :class:`PhysicsCommand` fields stacked in order; returns the trace ``(n, N, 5, m)``,
+        the :class:`StepTrace` fields in order along axis 2 (read it before the next call). This
+        default stacks :meth:`simulate`'s; a backend may override it to skip the named tuples."""
+        return np.stack(self.simulate(PhysicsCommand(*command), x_d), axis=2)
+
     @abstractmethod
     def position(self) -> np.ndarray:
         """End-effector positions in the plane (m), ``(N, m)``, a copy."""

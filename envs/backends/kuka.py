@@ -459,8 +459,18 @@ class KukaBackend(Backend):
         the step vector ``z`` and its one product with the torque map; the trace and the
         sensing are read from the stacked step vectors once per call.
         """
-        rf0, rf1, K0, K1, hf0, hf1, hp0, hp1, Kh0, Kh1, Dh0, Dh1 = _unpack(command)
-        flat = _unpack_x_d(x_d)
+        o = self._run(_unpack(command), _unpack_x_d(x_d))
+        return StepTrace(o[_T0], o[_T1], o[_T2], o[_T3], o[_T4])  # (n, 1, 2) views
+
+    def simulate_packed(self, command: np.ndarray, x_d: np.ndarray) -> np.ndarray:
+        """:meth:`simulate` on packed arrays (base.py): ``command`` ``(6, 1, 2)``, the trace
+        ``(n, 1, 5, 2)``; no named tuple or field views either way (~2 us of a 1 kHz step)."""
+        return self._run(_unpack_packed(command), _unpack_x_d(x_d))
+
+    def _run(self, values, flat: list[float]) -> np.ndarray:
+        """The loop of :meth:`simulate` on the command's 12 floats and ``x_d`` as a flat list;
+        returns the trace ``(n, 1, 5, 2)``."""
+        rf0, rf1, K0, K1, hf0, hf1, hp0, hp1, Kh0, Kh1, Dh0, Dh1 = values
         if not self.sim.connected:
             raise RuntimeError(
                 "simulate() on a closed kuka backend (env.close() was called): make a new env"
@@ -517,8 +527,9 @@ class KukaBackend(Backend):
                 b0, b1, b2, b3 = quat
                 if ax * b0 + ay * b1 + az * b2 + aw * b3 < 0.0:
                     b0, b1, b2, b3 = -b0, -b1, -b2, -b3
-                z = array((0.0, 0.0, 0.0, 0.0, *x, *v, b0, b1, b2, b3, *w, *q, *qd, 1.0, *cg,
-                           *tau), fl)  # fmt: skip
+                # from a list: numpy reads a list ~0.3 us faster than the same tuple
+                z = array([0.0, 0.0, 0.0, 0.0, *x, *v, b0, b1, b2, b3, *w, *q, *qd, 1.0, *cg,
+                           *tau], fl)  # fmt: skip
                 zs.append(z)
                 countdown -= 1
                 if countdown <= 0:
@@ -536,8 +547,7 @@ class KukaBackend(Backend):
         out = _read(array(zs), segments)
         for k, u0, u1 in walls:  # rare
             out[k, 4], out[k, 5] = u0, u1
-        o = out.reshape(n, 1, 5, 2)  # the five fields, (n, 1, 2) views (indices built once)
-        return StepTrace(o[_T0], o[_T1], o[_T2], o[_T3], o[_T4])
+        return out.reshape(n, 1, 5, 2)  # the five fields along axis 2
 
     def reset(self, position: np.ndarray, velocity: np.ndarray, envs=None) -> None:
         """Place the point at ``position`` (m, ``(1, 2)``), tool down, moving at ``velocity``.
@@ -836,6 +846,8 @@ def _read(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
     tau_k)``. ``[Z[k], Z[k + 1]]`` are adjacent in memory: row ``k`` of a strided view.
     """
     n = Z.shape[0] - 1
+    if n == 1:  # a 1 kHz call: the same one row, without the strided view's constructor
+        return Z.reshape(1, 2 * _Z_SIZE).dot(segments[0][1])
     pairs = np.ndarray((n, 2 * _Z_SIZE), _FLOAT, Z, 0, Z.strides)
     if len(segments) == 1:
         return pairs.dot(segments[0][1])
@@ -882,6 +894,22 @@ def _unpack(command: PhysicsCommand, m: int = 2) -> tuple[float, ...]:
             raise NonFiniteError(f"command.{name} must be finite, got {value}")
     rows = np.array([getattr(command, name)[0] for name in COMMAND_FIELDS], dtype=float)
     return tuple(rows.ravel().tolist())
+
+
+def _unpack_packed(command: np.ndarray, m: int = 2) -> list[float]:
+    """The packed command ``(6, 1, m)`` (the fields of :class:`PhysicsCommand` in order) as 12
+    plain floats, checked as :func:`_unpack` checks the named tuple."""
+    if type(command) is np.ndarray and command.shape == (6, 1, m) and command.dtype == _FLOAT:
+        values = command.ravel().tolist()
+        if isfinite(sum(values)):
+            return values
+    command = np.asarray(command)
+    if command.ndim != 3 or command.shape[0] != len(COMMAND_FIELDS):
+        raise ValueError(
+            f"command must have shape (6, 1, {m}) (the PhysicsCommand fields of the kuka "
+            f"backend's one env), got {command.shape}"
+        )
+    return list(_unpack(PhysicsCommand(*command), m))
 
 
 def _unpack_x_d(x_d: np.ndarray, m: int = 2) -> list[float]:
