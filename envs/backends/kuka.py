@@ -48,13 +48,16 @@ step, the motion is the same to 3e-15 m (the same generalized force); with the r
 (10 steps) it is 0.31 mm off, five times the refresh's own effect. And the joint-torque sensing
 would no longer see the force through the dynamics but as a term of the commanded torque.
 
-Python per physics step: one step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the
-quaternion with its sign chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's
-``tau``), built in one ``np.array`` from the simulator's tuples; every term of the law is linear
-in it once the quaternion's sign is chosen, so one ``(46,) @ (46, 7)`` product gives ``tau``
-(the refresh folds the damping, the hold gains and the rotation error into the map), then a
-clip check by comparisons. Per call, the stacked vectors times one ``(92, 10)`` readout map
-give the whole trace, the sensed force included (``_read``). A refresh is one compiled (numba)
+Per physics step, one compiled call (:func:`_control`) between the PyBullet calls: it writes the
+step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the quaternion with its sign
+chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's ``tau``) from the simulator's
+tuples into the call's ``(n + 1, 46)`` buffer; every term of the law is linear in it once the
+quaternion's sign is chosen, so one ``(46,) @ (46, 7)`` product gives ``tau`` (the refresh folds
+the damping, the hold gains and the rotation error into the map), then the guards and the clip.
+It replaced ~25 Python statements and three numpy calls a step with the same operations in the
+same order (and the same BLAS product), so the traces are the same bit for bit (tests); measured
+~2 us a step less. Per call, the stacked vectors times one ``(92, 10)`` readout map give the
+whole trace, the sensed force included (``_read``). A refresh is one compiled (numba)
 call on the simulator's tuples for the task maps and the torque and sensing maps (the numpy
 path of :func:`task_maps` where an inertia cap acts): ~3.5 us of its ~13 us, the rest the two
 PyBullet calls; compiled once per install (~6 s, then cached). The traces equal those of the
@@ -116,7 +119,6 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass, fields
 from math import hypot, isfinite
-from operator import gt, lt
 
 import numpy as np
 from numba import njit
@@ -131,14 +133,14 @@ __all__ = ["EE_LINK", "IIWA14_TORQUE_LIMITS", "KukaBackend", "KukaOptions"]
 
 URDF = "kuka_iiwa/model.urdf"
 EE_LINK = 6  # lbr_iiwa_link_7
-# The step vector ``z`` (46 entries), one fresh array per physics step: built from what the
-# simulator reports right after the step (state k), then the force slots are written at the start
-# of step k (``u_xy``, or ``F_xy`` at the reach wall; the human force). Every term of the control
-# law is linear in it (module docstring), so the refresh folds the damping, the hold gains and the
-# orientation error into the torque map ``Bt`` (``tau = z @ Bt``, rows zero where a slot does not
-# act) and a physics step does one product instead of scalar arithmetic in Python. The slots of
-# the trace (position, velocity, forces) and of the sensing residual are read back from the
-# stacked vectors at the end of a call.
+# The step vector ``z`` (46 entries), one row of the call's buffer per physics step: written at
+# the start of step k from what the simulator reported after the step before (state k), with the
+# force slots of step k (``u_xy``, or ``F_xy`` at the reach wall; the human force). Every term
+# of the control law is linear in it (module docstring), so the refresh folds the damping, the
+# hold gains and the orientation error into the torque map ``Bt`` (``tau = z @ Bt``, rows zero
+# where a slot does not act) and a physics step does one product instead of scalar arithmetic.
+# The slots of the trace (position, velocity, forces) and of the sensing residual are read back
+# from the stacked vectors at the end of a call.
 _Z_U, _Z_F, _Z_X, _Z_V = slice(0, 2), slice(2, 4), slice(4, 7), slice(7, 10)  # u_xy, f_xy, x, x'
 _Z_QUAT, _Z_W, _Z_Q, _Z_QD = slice(10, 14), slice(14, 17), slice(17, 24), slice(24, 31)
 _Z_ONE, _Z_GC, _Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the step before
@@ -247,12 +249,16 @@ class KukaBackend(Backend):
             self.reach_limits = opt.reach_limits or self._reachable_annulus()
             self._r_lo, self._r_hi = self.reach_limits
             pb = self.sim.pb  # the module's functions with this client's id passed in
+            self._law = np.array(  # _control's constants (the _P_* slots)
+                (*self._orientation, self._r_lo, self._r_hi, opt.wall_stiffness,
+                 opt.wall_damping, opt.joint_limit_stiffness, opt.joint_limit_damping,
+                 *opt.torque_limits, *self._soft[0], *self._soft[1]), _FLOAT,
+            )  # fmt: skip
             self._loop_constants = (  # simulate()'s locals, unpacked from one tuple
                 self._body, self._joints, self.sim.client_id, pb.setJointMotorControlArray,
                 pb.stepSimulation, pb.applyExternalForce, self._torque_mode, self._world_frame,
                 pb.getJointStates, pb.getLinkState, pb.calculateInverseDynamics, self._zeros,
-                self._r_lo, self._r_hi, self._orientation, self._Bt, *self._tau_lists,
-                opt.torque_limits, *self._soft_lists,
+                self._Bt, self._law,
             )  # fmt: skip
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
@@ -275,7 +281,6 @@ class KukaBackend(Backend):
             self.joint_lower + opt.joint_limit_margin,
             self.joint_upper - opt.joint_limit_margin,
         )
-        self._soft_lists = (self._soft[0].tolist(), self._soft[1].tolist())
         self._limit_arrays = (self.joint_lower.copy(), self.joint_upper.copy())
         # The per-step limit check is armed (at a refresh) when a joint could enter the band
         # before the next refresh at the URDF's 10 rad/s joint speed limit.
@@ -290,7 +295,6 @@ class KukaBackend(Backend):
         client.setJointMotorControlArray(body, self._joints, pb.VELOCITY_CONTROL, forces=[0.0] * 7)
         self._com = list(client.getDynamicsInfo(body, EE_LINK)[3])  # the point, in link 7
         self._zeros = [0.0] * len(self._joints)
-        self._tau_lists = ([-t for t in opt.torque_limits], list(opt.torque_limits))
         eye = np.eye(len(self._joints))
         self._posture_map = np.vstack(
             (-opt.posture_stiffness * eye, -opt.posture_damping * eye,
@@ -366,8 +370,7 @@ class KukaBackend(Backend):
         link = self._get_link_state(body, EE_LINK, 1, 1)  # with velocity, forward kinematics
         self._cg = self._inverse_dynamics(body, self._q, self._qd, self._zeros)  # g + c
         self._x, self._quat, self._v, self._w = link[0], link[1], link[6], link[7]
-        self._z = _step_vector(self._orientation, self._x, self._quat, self._v, self._w,
-                               self._q, self._qd, self._cg, self._zeros)  # fmt: skip
+        self._tau = (0.0,) * 7  # the torque of the step before, in the next step vector
         self._countdown -= 1
         if self._countdown <= 0:
             self._refresh()
@@ -433,22 +436,6 @@ class KukaBackend(Backend):
         """Joint angles (rad, 7), a copy."""
         return np.array(self._q)
 
-    # -- control law: the guards, off the common path ----------------------------------------
-    def _wall(self, x, v, r: float, F0: float, F1: float) -> tuple[float, float]:
-        """Add the reach wall: a radial spring-damper outside ``reach_limits``."""
-        opt = self.options
-        e0, e1 = x[0] / r, x[1] / r
-        depth = (self._r_lo - r) if r < self._r_lo else (self._r_hi - r)  # signed, inwards
-        push = opt.wall_stiffness * depth - opt.wall_damping * (v[0] * e0 + v[1] * e1)
-        return F0 + push * e0, F1 + push * e1
-
-    def _limit_torque(self, q, qd) -> np.ndarray:
-        """Spring-damper out of the ``joint_limit_margin`` band, not projected: near a limit the
-        joint wins over the task, instead of the controller fighting the simulator's limit."""
-        q, qd, opt = np.array(q), np.array(qd), self.options
-        depth = np.minimum(q - self._soft[0], 0.0) + np.maximum(q - self._soft[1], 0.0)
-        return -opt.joint_limit_stiffness * depth - opt.joint_limit_damping * (depth != 0.0) * qd
-
     # -- Backend API -----------------------------------------------------------------------
     def simulate(self, command: PhysicsCommand, x_d: np.ndarray) -> StepTrace:
         """Run ``len(x_d)`` physics steps under ``command`` (base.py force law).
@@ -459,60 +446,43 @@ class KukaBackend(Backend):
         the step vector ``z`` and its one product with the torque map; the trace and the
         sensing are read from the stacked step vectors once per call.
         """
-        o = self._run(_unpack(command), _unpack_x_d(x_d))
+        values = _unpack(command)
+        o = self._run(values, np.array(values, _FLOAT), _unpack_x_d(x_d))
         return StepTrace(o[_T0], o[_T1], o[_T2], o[_T3], o[_T4])  # (n, 1, 2) views
 
     def simulate_packed(self, command: np.ndarray, x_d: np.ndarray) -> np.ndarray:
         """:meth:`simulate` on packed arrays (base.py): ``command`` ``(6, 1, 2)``, the trace
         ``(n, 1, 5, 2)``; no named tuple or field views either way (~2 us of a 1 kHz step)."""
-        return self._run(_unpack_packed(command), _unpack_x_d(x_d))
+        values, array = _unpack_packed(command)
+        return self._run(values, array, _unpack_x_d(x_d))
 
-    def _run(self, values, flat: list[float]) -> np.ndarray:
-        """The loop of :meth:`simulate` on the command's 12 floats and ``x_d`` as a flat list;
-        returns the trace ``(n, 1, 5, 2)``."""
-        rf0, rf1, K0, K1, hf0, hf1, hp0, hp1, Kh0, Kh1, Dh0, Dh1 = values
+    def _run(self, values, command: np.ndarray, x_d: np.ndarray) -> np.ndarray:
+        """The loop of :meth:`simulate` on the command's 12 floats (``values``, and as the
+        ``(12,)`` array ``command``) and ``x_d`` ``(n, 2)``; returns the trace ``(n, 1, 5, 2)``."""
         if not self.sim.connected:
             raise RuntimeError(
                 "simulate() on a closed kuka backend (env.close() was called): make a new env"
             )
-        n = len(flat) // 2
-        human = any((hf0, hf1, Kh0, Kh1, Dh0, Dh1))
+        n = len(x_d)
+        human = any(values[4:6]) or any(values[8:])  # a force or an arm (a point alone: no)
         (body, joints, cid, motors, step, push, mode, frame, joint_states, link_state,
-         inverse_dynamics, zeros, r_lo, r_hi, (ax, ay, az, aw), Bt, tau_lo, tau_hi,
-         (L0, L1, L2, L3, L4, L5, L6), soft_lo, soft_hi) = self._loop_constants  # fmt: skip
-        array, dot, fl = np.array, np.ndarray.dot, _FLOAT
+         inverse_dynamics, zeros, Bt, law) = self._loop_constants  # fmt: skip
         x, quat, v, w = self._x, self._quat, self._v, self._w
-        q, qd, cg, z = self._q, self._qd, self._cg, self._z
+        q, qd, cg, tau = self._q, self._qd, self._cg, self._tau
         countdown, armed = self._countdown, self._limits_armed
-        zs = [z]  # the step vectors, state 0 (the last call's last) to state n
+        Z = np.empty((n + 1, _Z_SIZE))  # the step vectors, state 0 (the last call's last) to n
         segments = [(0, self._readout)]  # the readout maps in force from each step on
         walls = []  # (step, u_xy) where the reach wall made F differ from u
-        it = iter(flat)
         try:
-            for k, (xd0, xd1) in enumerate(zip(it, it, strict=True)):
-                x0, x1 = x[0], x[1]
-                u0, u1 = rf0 + K0 * (xd0 - x0), rf1 + K1 * (xd1 - x1)
-                r = hypot(x0, x1)
-                if r_lo <= r <= r_hi:
-                    z[0] = u0
-                    z[1] = u1
-                else:
-                    z[0], z[1] = self._wall(x, v, r, u0, u1)
+            for k in range(n):
+                # the control law of step k (and z_k written): one compiled call
+                applied, f0, f1, wall, u0, u1 = _control(
+                    Z, k, x, quat, v, w, q, qd, cg, tau, hypot(x[0], x[1]), command, x_d, Bt,
+                    law, human, armed,
+                )  # fmt: skip
+                if wall:  # rare
                     walls.append((k, u0, u1))
-                if human:
-                    f0 = hf0 + Kh0 * (hp0 - x0) - Dh0 * v[0]
-                    f1 = hf1 + Kh1 * (hp1 - x1) - Dh1 * v[1]
-                    z[2], z[3] = f0, f1
-                torque = dot(z, Bt)
-                if armed and (any(map(lt, q, soft_lo)) or any(map(gt, q, soft_hi))):
-                    torque += self._limit_torque(q, qd)
-                tau = torque.tolist()
-                t0, t1, t2, t3, t4, t5, t6 = tau
-                if not (-L0 <= t0 <= L0 and -L1 <= t1 <= L1 and -L2 <= t2 <= L2
-                        and -L3 <= t3 <= L3 and -L4 <= t4 <= L4 and -L5 <= t5 <= L5
-                        and -L6 <= t6 <= L6):  # fmt: skip
-                    tau = list(map(min, map(max, tau, tau_lo), tau_hi))  # rare: clip
-                motors(body, joints, mode, forces=tau, physicsClientId=cid)
+                motors(body, joints, mode, forces=applied, physicsClientId=cid)
                 if human:
                     push(body, EE_LINK, (f0, f1, 0.0), x, frame, cid)
                 step(cid)
@@ -522,15 +492,7 @@ class KukaBackend(Backend):
                 link = link_state(body, EE_LINK, 1, 1, cid)
                 x, quat, v, w = link[0], link[1], link[6], link[7]
                 cg = inverse_dynamics(body, q, qd, zeros, physicsClientId=cid)  # 5th: flags
-                # q and -q are one orientation: z takes the one on the target's side (the
-                # error the short way round, quaternion_error's sign)
-                b0, b1, b2, b3 = quat
-                if ax * b0 + ay * b1 + az * b2 + aw * b3 < 0.0:
-                    b0, b1, b2, b3 = -b0, -b1, -b2, -b3
-                # from a list: numpy reads a list ~0.3 us faster than the same tuple
-                z = array([0.0, 0.0, 0.0, 0.0, *x, *v, b0, b1, b2, b3, *w, *q, *qd, 1.0, *cg,
-                           *tau], fl)  # fmt: skip
-                zs.append(z)
+                tau = applied  # in the next step vector (state k + 1 complete)
                 countdown -= 1
                 if countdown <= 0:
                     self._q = q
@@ -538,13 +500,11 @@ class KukaBackend(Backend):
                     countdown, armed = self._countdown, self._limits_armed
                     if k + 1 < n:
                         segments.append((k + 1, self._readout))
-        except BaseException:
-            zs[-1][:4] = 0.0  # the force slots of the state kept are written by the next step
-            raise
         finally:  # the state of the last step taken, even if PyBullet raised mid-way
-            self._x, self._quat, self._v, self._w, self._z = x, quat, v, w, z
+            self._x, self._quat, self._v, self._w, self._tau = x, quat, v, w, tau
             self._q, self._qd, self._cg, self._countdown = q, qd, cg, countdown
-        out = _read(array(zs), segments)
+        _state_vector(Z[n], law, x, quat, v, w, q, qd, cg, tau)  # the force slots: zero
+        out = _read(Z, segments)
         for k, u0, u1 in walls:  # rare
             out[k, 4], out[k, 5] = u0, u1
         return out.reshape(n, 1, 5, 2)  # the five fields along axis 2
@@ -828,6 +788,86 @@ def _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, jo
     return True
 
 
+# Slots of _control's constant vector ``law``: the target quaternion, the reach wall (radii,
+# stiffness, damping), the joint barrier (stiffness, damping), the torque limits, the soft limits.
+_P_QUAT, _P_WALL, _P_BARRIER, _P_TAU, _P_LOW, _P_HIGH = 0, 4, 8, 10, 17, 24
+
+
+@njit(cache=True, error_model="numpy")
+def _state_vector(z, law, x, quat, v, w, q, qd, cg, tau) -> None:
+    """Write the step vector of a state into ``z`` (46), the force slots zero; the quaternion
+    on the target's side (``q`` and ``-q`` are one orientation: the error the short way round,
+    quaternion_error's sign)."""
+    b0, b1, b2, b3 = quat
+    if law[0] * b0 + law[1] * b1 + law[2] * b2 + law[3] * b3 < 0.0:
+        b0, b1, b2, b3 = -b0, -b1, -b2, -b3
+    z[0] = z[1] = z[2] = z[3] = 0.0
+    for i in range(3):
+        z[4 + i] = x[i]
+        z[7 + i] = v[i]
+        z[14 + i] = w[i]
+    z[10], z[11], z[12], z[13] = b0, b1, b2, b3
+    for i in range(7):
+        z[17 + i] = q[i]
+        z[24 + i] = qd[i]
+        z[32 + i] = cg[i]
+        z[39 + i] = tau[i]
+    z[31] = 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def _control(Z, k, x, quat, v, w, q, qd, cg, tau, r, c, x_d, Bt, law, human, armed):
+    """Physics step ``k``'s control law (module docstring): writes its step vector ``Z[k]``
+    (state ``k``, the torque ``tau`` of the step before, the force slots) and returns the
+    clipped torques, the human force and, for the trace, whether the reach wall acted and
+    ``u``: ``((tau_0 .. tau_6), f0, f1, wall, u0, u1)``.
+
+    ``r = hypot(x0, x1)`` comes from the caller (Python's ``math.hypot``, which the earlier
+    implementation used: libm's differs in the last bit for ~1 % of arguments); ``c``: the
+    command's 12 floats, field after field; ``x_d`` ``(n, 2)``. The same operations in the
+    same order as the earlier Python loop, and the product ``z @ Bt`` through the same BLAS
+    gemv as numpy's: the same numbers, bit for bit (tests).
+    """
+    z = Z[k]
+    _state_vector(z, law, x, quat, v, w, q, qd, cg, tau)
+    x0, x1 = x[0], x[1]
+    u0, u1 = c[0] + c[2] * (x_d[k, 0] - x0), c[1] + c[3] * (x_d[k, 1] - x1)
+    lo, hi = law[_P_WALL], law[_P_WALL + 1]
+    wall = not (lo <= r <= hi)
+    if wall:  # the reach wall: a radial spring-damper outside reach_limits
+        e0, e1 = x0 / r, x1 / r
+        depth = (lo - r) if r < lo else (hi - r)  # signed, inwards
+        push = law[_P_WALL + 2] * depth - law[_P_WALL + 3] * (v[0] * e0 + v[1] * e1)
+        z[0], z[1] = u0 + push * e0, u1 + push * e1
+    else:
+        z[0], z[1] = u0, u1
+    f0 = f1 = 0.0
+    if human:
+        f0 = c[4] + c[8] * (c[6] - x0) - c[10] * v[0]
+        f1 = c[5] + c[9] * (c[7] - x1) - c[11] * v[1]
+        z[2], z[3] = f0, f1
+    t = np.dot(z, Bt)
+    if armed:  # the joint barrier, if a joint is in its band: a spring-damper out of the band,
+        # not projected (near a limit the joint wins over the task)
+        inside = True
+        for i in range(7):
+            if q[i] < law[_P_LOW + i] or q[i] > law[_P_HIGH + i]:
+                inside = False
+        if not inside:
+            stiffness, damping = law[_P_BARRIER], law[_P_BARRIER + 1]
+            for i in range(7):
+                depth = min(q[i] - law[_P_LOW + i], 0.0) + max(q[i] - law[_P_HIGH + i], 0.0)
+                t[i] += -stiffness * depth - damping * (1.0 if depth != 0.0 else 0.0) * qd[i]
+    for i in range(7):  # clipped to the torque limits
+        limit = law[_P_TAU + i]
+        value = t[i]
+        if limit < value:
+            t[i] = limit
+        elif value < -limit:
+            t[i] = -limit
+    return (t[0], t[1], t[2], t[3], t[4], t[5], t[6]), f0, f1, wall, u0, u1
+
+
 def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> float:
     """The boundary of ``good`` between a ``good(inside)`` and a bad ``outside`` point."""
     while abs(outside - inside) > tolerance:
@@ -858,17 +898,6 @@ def _read(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
     return out
 
 
-def _step_vector(target, x, quat, v, w, q, qd, cg, tau) -> np.ndarray:
-    """The step vector ``z`` of a state (force slots zero), the quaternion on ``target``'s side."""
-    ax, ay, az, aw = target
-    b0, b1, b2, b3 = quat
-    if ax * b0 + ay * b1 + az * b2 + aw * b3 < 0.0:
-        b0, b1, b2, b3 = -b0, -b1, -b2, -b3
-    return np.array(
-        (0.0, 0.0, 0.0, 0.0, *x, *v, b0, b1, b2, b3, *w, *q, *qd, 1.0, *cg, *tau), _FLOAT
-    )
-
-
 def _unpack(command: PhysicsCommand, m: int = 2) -> tuple[float, ...]:
     """The command's six ``(1, m)`` fields as 12 plain floats, field after field, checked."""
     c = command
@@ -896,31 +925,33 @@ def _unpack(command: PhysicsCommand, m: int = 2) -> tuple[float, ...]:
     return tuple(rows.ravel().tolist())
 
 
-def _unpack_packed(command: np.ndarray, m: int = 2) -> list[float]:
+def _unpack_packed(command: np.ndarray, m: int = 2) -> tuple[list[float], np.ndarray]:
     """The packed command ``(6, 1, m)`` (the fields of :class:`PhysicsCommand` in order) as 12
-    plain floats, checked as :func:`_unpack` checks the named tuple."""
+    plain floats and as a ``(12,)`` array, checked as :func:`_unpack` checks the named tuple."""
     if type(command) is np.ndarray and command.shape == (6, 1, m) and command.dtype == _FLOAT:
-        values = command.ravel().tolist()
+        flat = command.reshape(6 * m)  # a view of the env's C-ordered buffer
+        values = flat.tolist()
         if isfinite(sum(values)):
-            return values
+            return values, flat
     command = np.asarray(command)
     if command.ndim != 3 or command.shape[0] != len(COMMAND_FIELDS):
         raise ValueError(
             f"command must have shape (6, 1, {m}) (the PhysicsCommand fields of the kuka "
             f"backend's one env), got {command.shape}"
         )
-    return list(_unpack(PhysicsCommand(*command), m))
+    values = list(_unpack(PhysicsCommand(*command), m))
+    return values, np.array(values, _FLOAT)
 
 
-def _unpack_x_d(x_d: np.ndarray, m: int = 2) -> list[float]:
-    """``x_d`` ``(n, 1, m)``, finite, as the flat list ``[x_0, y_0, x_1, y_1, ...]``."""
+def _unpack_x_d(x_d: np.ndarray, m: int = 2) -> np.ndarray:
+    """``x_d`` ``(n, 1, m)``, finite, as a C-ordered float64 ``(n, m)``."""
     x_d = np.asarray(x_d, dtype=float)
     if x_d.ndim != 3 or x_d.shape[1:] != (1, m) or x_d.shape[0] == 0:
         raise ValueError(f"x_d must have shape (n, 1, {m}) with n >= 1, got {x_d.shape}")
-    flat = x_d.ravel().tolist()
-    if not isfinite(sum(flat)):
+    flat = np.ascontiguousarray(x_d.reshape(-1, m))
+    if not isfinite(sum(flat.ravel().tolist())):
         # a ValueError, not NonFiniteError: x_d is the env's reference, never an agent's output
-        raise ValueError(f"x_d must be finite, got {x_d.reshape(-1, m).tolist()}")
+        raise ValueError(f"x_d must be finite, got {flat.tolist()}")
     return flat
 
 

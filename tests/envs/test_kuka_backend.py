@@ -8,6 +8,8 @@ test, and ``pybullet.isConnected`` for the client life cycle.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pybullet
 import pytest
@@ -493,5 +495,110 @@ def test_traces_equal_those_of_the_previous_implementation(scenario):
             got = np.concatenate([getattr(p, field) for p in parts])[[9, 99, last]]
             atol = 1e-7 if field.endswith("force") else 1e-9
             np.testing.assert_allclose(got, expected, rtol=0, atol=atol, err_msg=field)
+    finally:
+        b.close()
+
+
+def test_packed_calls_give_the_named_tuple_traces_bit_for_bit():
+    """``simulate_packed`` (the env's call: the command's fields stacked, the trace's fields
+    along axis 2) against ``simulate`` on twin backends: a human arm's pull into the reach wall,
+    in calls of 1, 7 and 10 steps; bad packed commands name the argument."""
+    cmd = command(robot_force=[60.0, 0.0], stiffness=[300.0, 300.0], point=[0.9, 0.1],
+                  k_h=[400.0, 400.0], d_h=[10.0, 10.0])  # fmt: skip
+    twins = [KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False) for _ in range(2)]
+    try:
+        for b in twins:
+            b.reset([P1], [ZERO])
+        for n in (1, 7, 10) * 20:
+            x_d = hold(P1, n)
+            named = np.stack(twins[0].simulate(cmd, x_d), axis=2)
+            packed = twins[1].simulate_packed(np.stack(cmd), x_d)
+            assert packed.shape == (n, 1, len(TRACE_FIELDS), 2)
+            np.testing.assert_array_equal(packed, named)
+        assert twins[1].position()[0, 0] > 0.73  # the pull reached the wall (r_max 0.74 m)
+        b = twins[1]
+        with pytest.raises(ValueError, match=r"command must have shape \(6, 1, 2\)"):
+            b.simulate_packed(np.zeros((5, 1, 2)), hold(P1, 1))
+        with pytest.raises(ValueError, match=r"command.robot_force must have shape \(1, 2\)"):
+            b.simulate_packed(np.zeros((6, 2, 2)), hold(P1, 1))
+        bad = np.stack(cmd)
+        bad[4, 0, 1] = np.nan
+        with pytest.raises(NonFiniteError, match="human_stiffness"):
+            b.simulate_packed(bad, hold(P1, 1))
+    finally:
+        for b in twins:
+            b.close()
+
+
+def _python_control(b, x, quat, v, w, q, qd, cg, tau, c, xd, human, armed):
+    """The earlier implementation's per-step law, as it was written in Python and numpy (the
+    reference of ``_control``): the step vector, ``u``, the wall, the human force, the product,
+    the joint barrier, the clip."""
+    opt, (ax, ay, az, aw) = b.options, b.options.orientation
+    b0, b1, b2, b3 = quat
+    if ax * b0 + ay * b1 + az * b2 + aw * b3 < 0.0:
+        b0, b1, b2, b3 = -b0, -b1, -b2, -b3
+    z = np.array((0.0, 0.0, 0.0, 0.0, *x, *v, b0, b1, b2, b3, *w, *q, *qd, 1.0, *cg, *tau))
+    rf0, rf1, K0, K1, hf0, hf1, hp0, hp1, Kh0, Kh1, Dh0, Dh1 = c
+    x0, x1 = x[0], x[1]
+    u0, u1 = rf0 + K0 * (xd[0] - x0), rf1 + K1 * (xd[1] - x1)
+    r = math.hypot(x0, x1)
+    wall = not b._r_lo <= r <= b._r_hi
+    z[0], z[1] = u0, u1
+    if wall:
+        e0, e1 = x0 / r, x1 / r
+        depth = (b._r_lo - r) if r < b._r_lo else (b._r_hi - r)
+        push = opt.wall_stiffness * depth - opt.wall_damping * (v[0] * e0 + v[1] * e1)
+        z[0], z[1] = u0 + push * e0, u1 + push * e1
+    f0 = f1 = 0.0
+    if human:
+        f0 = hf0 + Kh0 * (hp0 - x0) - Dh0 * v[0]
+        f1 = hf1 + Kh1 * (hp1 - x1) - Dh1 * v[1]
+        z[2], z[3] = f0, f1
+    torque = z.dot(b._Bt)
+    lo, hi = b._soft
+    if armed and (np.any(np.array(q) < lo) or np.any(np.array(q) > hi)):
+        depth = np.minimum(np.array(q) - lo, 0.0) + np.maximum(np.array(q) - hi, 0.0)
+        torque += (-opt.joint_limit_stiffness * depth
+                   - opt.joint_limit_damping * (depth != 0.0) * np.array(qd))  # fmt: skip
+    limits = np.array(opt.torque_limits)
+    return tuple(np.minimum(np.maximum(torque, -limits), limits).tolist()), f0, f1, wall, z
+
+
+def test_compiled_control_step_is_the_earlier_python_law_bit_for_bit():
+    """``_control`` (one compiled call a physics step) against the earlier Python and numpy
+    law at random states: in and out of the reach annulus, joints inside and in the barrier's
+    band, torques inside and beyond the limits, with and without a human arm: the same
+    numbers exactly, the step vector included."""
+    from hri_games.envs.backends.kuka import _control
+
+    b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False, joint_limit_margin=0.3)
+    try:
+        rng = np.random.default_rng(7)
+        generic = rng.normal(0.0, 30.0, b._Bt.shape)  # a generic map: every slot acts
+        seen, barrier = set(), 0
+        for i in range(400):
+            b._Bt[:] = generic * 10.0 ** rng.uniform(-4.0, 0.0)  # torques in and beyond limits
+            x = (*rng.uniform(-0.8, 0.8, 2), 0.55)
+            quat = tuple(rng.normal(size=4) / 2.0)
+            v, w = tuple(rng.normal(0, 0.5, 3)), tuple(rng.normal(0, 0.5, 3))
+            q = tuple(rng.uniform(b.joint_lower, b.joint_upper))
+            qd, cg, tau = (tuple(rng.normal(0, s, 7)) for s in (1.0, 20.0, 30.0))
+            c = tuple(rng.normal(0, 50, 12) * rng.integers(0, 2, 12))
+            xd, human, armed = rng.uniform(0.2, 0.8, 2), bool(i % 2), bool(i % 3)
+            ref_tau, ref_f0, ref_f1, ref_wall, ref_z = _python_control(
+                b, x, quat, v, w, q, qd, cg, tau, c, xd, human, armed
+            )
+            Z = np.full((2, 46), np.nan)
+            got = _control(Z, 1, x, quat, v, w, q, qd, cg, tau, math.hypot(x[0], x[1]),
+                           np.array(c), np.array([[0.0, 0.0], xd]), b._Bt, b._law, human,
+                           armed)  # fmt: skip
+            assert got[:4] == (ref_tau, ref_f0, ref_f1, ref_wall)
+            np.testing.assert_array_equal(Z[1], ref_z)
+            assert np.isnan(Z[0]).all()  # only row k is written
+            seen.add((ref_wall, max(map(abs, ref_tau)) >= min(b.options.torque_limits)))
+            outside = np.any(np.array(q) < b._soft[0]) or np.any(np.array(q) > b._soft[1])
+            barrier += armed and outside
+        assert len(seen) == 4 and barrier > 20  # every case met
     finally:
         b.close()
