@@ -54,14 +54,15 @@ chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's ``tau``) from
 tuples into the call's ``(n + 1, 46)`` buffer; every term of the law is linear in it once the
 quaternion's sign is chosen, so one ``(46,) @ (46, 7)`` product gives ``tau`` (the refresh folds
 the damping, the hold gains and the rotation error into the map), then the guards and the clip.
-It replaced ~25 Python statements and three numpy calls a step with the same operations in the
+It replaced ~25 Python statements and seven numpy calls a step with the same operations in the
 same order (and the same BLAS product), so the traces are the same bit for bit (tests); measured
-~2 us a step less. Per call, the stacked vectors times one ``(92, 10)`` readout map give the
-whole trace, the sensed force included (``_read``). A refresh is one compiled (numba)
-call on the simulator's tuples for the task maps and the torque and sensing maps (the numpy
-path of :func:`task_maps` where an inertia cap acts): ~3.5 us of its ~13 us, the rest the two
-PyBullet calls; compiled once per install (~6 s, then cached). The traces equal those of the
-earlier pure-numpy implementation to rounding (1.5e-11 N, 3e-14 m; tests).
+in one process, 22.4 -> 20.8 us a physics step in calls of 10. Per call, the stacked vectors
+times one ``(92, 10)`` readout map give the whole trace, the sensed force included (``_read``).
+A refresh is one compiled (numba) call on the simulator's tuples for the task maps and the
+torque and sensing maps (the numpy path of :func:`task_maps` where an inertia cap acts): ~3.5 us
+of its ~13 us, the rest the two PyBullet calls. Compiled once per install (~6 s, then cached).
+The traces equal those of the earlier pure-numpy implementation to rounding (1.5e-11 N, 3e-14 m;
+tests).
 
 Batched contract (:class:`~hri_games.envs.backends.base.Backend`) with ``N = num_envs = 1``: one
 arm per PyBullet client; commands and states ``(1, 2)``, ``x_d`` and the trace ``(n, 1, 2)``.
