@@ -34,11 +34,13 @@ from __future__ import annotations
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from numba import njit
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.simulation import AGENTS, COST_TERM_KEYS, Simulation, StepResult
 from hri_games.envs.spaces import action_space, observation_space, state_slices
+from hri_games.envs.stages import result_columns
 from hri_games.envs.views import split_seed
 from hri_games.errors import NonFiniteError
 
@@ -116,8 +118,14 @@ class CoAssemblyVectorEnv(VectorEnv):
         self._partner_action_shape = action_space(self.partner, mode[self.partner]).shape
         self._obs_size = self.single_observation_space.shape[0]
         self._partner_obs_size = observation_space(self.partner, config.m).shape[0]
-        self._slices = state_slices(config.m)
         self._sim = Simulation(config, self.num_envs)
+        self._info_rows = _info_rows(config.m)
+        self._info_size = self._info_rows[COST_TERM_KEYS[-1]].stop
+        j, columns = self._column, result_columns(config.m)
+        self._value_columns = (columns["reward"].start + j, columns["cost"].start + j,
+                               columns["terms"].start + 4 * j, columns["u_mean"].start,
+                               columns["f_mean"].start, columns["safety"].start)  # fmt: skip
+        self._no_values = np.zeros((0, columns["truncated"].stop))  # a reset's: none read
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._episode_start = np.ones(self.num_envs, dtype=bool)
         self._partner_state = None
@@ -136,7 +144,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         self._episode_start[:] = True
         self._partner_state = None
         self._started = True
-        return self._observations(), self._infos(None, self._needs_reset)
+        return self._outputs(None, np.zeros(self.num_envs, dtype=bool))
 
     def _seeds(self, seed):
         N = self.num_envs
@@ -188,7 +196,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         rewards = np.where(resetting, 0.0, result.reward[:, self._column])
         terminations = result.terminated & ~resetting
         truncations = result.truncated & ~resetting
-        observations, infos = self._observations(), self._infos(result, resetting)
+        observations, infos = self._outputs(result, ~resetting)
         ended = terminations | truncations
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             self._episode_start = ended
@@ -218,10 +226,10 @@ class CoAssemblyVectorEnv(VectorEnv):
         except BaseException:
             self._started = False  # that sub-env holds no valid episode
             raise
-        infos = self._infos(result, ended)  # the reset sub-envs: nothing integrated yet
+        observations, infos = self._outputs(result, ~ended)  # the reset: nothing integrated yet
         infos.update(final_obs=final_obs, _final_obs=ended.copy(), final_info=final_info,
                      _final_info=ended.copy())  # fmt: skip
-        return self._observations(), infos
+        return observations, infos
 
     def close_extras(self, **kwargs) -> None:
         # Gymnasium < 1.3 calls close() from __del__ even when __init__ raised before _sim.
@@ -241,35 +249,68 @@ class CoAssemblyVectorEnv(VectorEnv):
             )
         return a
 
-    def _observations(self) -> np.ndarray:
-        return np.ascontiguousarray(self._sim.state[:, : self._obs_size], np.float32)
+    def _outputs(self, result: StepResult | None, kept: np.ndarray) -> tuple[np.ndarray, dict]:
+        """The observations and the single view's info keys as batched arrays, with Gymnasium's
+        ``_key`` masks; the step quantities are zero for the sub-envs not ``kept`` (those that
+        were (re)set; ``result`` None: all). One compiled pass (:func:`_write_outputs`) fills
+        one fresh field-major block, whose rows the info arrays view."""
+        N, rows = self.num_envs, self._info_rows
+        values = self._no_values if result is None else result.flat.reshape(N, -1)
+        observations = np.empty((N, self._obs_size), np.float32)
+        fields = np.empty((self._info_size, N))
+        safety = np.empty(N, np.int64)
+        _write_outputs(self._sim.state, values, kept, self._value_columns, self.config.m,
+                       observations, fields, safety)  # fmt: skip
+        infos = {name: fields[rows[name]].T for name in _INFO_FIELDS}
+        infos.update(t=fields[rows["t"].start], engaged=fields[rows["engaged"].start])
+        infos.update(u=fields[rows["u"]].T, f=fields[rows["f"]].T, cost=fields[rows["cost"].start],
+                     safety=safety,
+                     termination_penalty=fields[rows["termination_penalty"].start])  # fmt: skip
+        infos.update((key, fields[rows[key].start]) for key in COST_TERM_KEYS)
+        masks = np.ones((len(infos), N), dtype=bool)  # one block, a row per key
+        for key, mask in zip(list(infos), masks, strict=True):
+            infos["_" + key] = mask
+        return observations, infos
 
-    def _infos(self, result: StepResult | None, resetting: np.ndarray) -> dict:
-        """The single view's info keys as batched arrays, with Gymnasium's ``_key`` masks; the
-        step quantities are zero for the sub-envs that were (re)set (``result`` None: all)."""
-        sl, N, m = self._slices, self.num_envs, self.config.m
-        fields = self._sim.state.T.copy()  # one copy, field-major, then views
-        infos = {name: fields[sl[name]].T for name in _INFO_FIELDS}
-        infos.update(t=fields[sl["t"].start], engaged=fields[sl["engaged"].start])
-        if result is None:
-            zeros = np.zeros(N)
-            step = dict(u=np.zeros((N, m)), f=np.zeros((N, m)), cost=zeros,
-                        safety=np.zeros(N, np.int64), termination_penalty=zeros.copy())  # fmt: skip
-            step.update((key, np.zeros(N)) for key in COST_TERM_KEYS)
+
+def _info_rows(m: int) -> dict[str, slice]:
+    """The rows of :meth:`CoAssemblyVectorEnv._outputs`'s field-major block: the global state's
+    fields (:func:`~hri_games.envs.spaces.state_slices`), then ``u``, ``f`` ``(m,)``, ``cost``,
+    ``termination_penalty`` and the :data:`COST_TERM_KEYS`."""
+    rows = state_slices(m)
+    start = rows["time_remaining"].stop
+    for name, width in (("u", m), ("f", m), ("cost", 1), ("termination_penalty", 1),
+                        *((key, 1) for key in COST_TERM_KEYS)):  # fmt: skip
+        rows[name] = slice(start, start + width)
+        start += width
+    return rows
+
+
+@njit(cache=True)
+def _write_outputs(state, values, kept, columns, m, observations, fields, safety):
+    """One pass over the sub-envs: ``observations`` (the first columns of ``state``, as
+    float32), ``fields`` (:func:`_info_rows`: ``state`` transposed, then the step quantities of
+    the learner) and ``safety``, from the state rows and the step's values ``(N, K)``
+    (:func:`~hri_games.envs.stages.result_columns`). ``columns``: the start columns of the
+    learner's reward, cost, terms, then of ``u_mean``, ``f_mean`` ``(m,)``, ``safety``. A
+    sub-env not ``kept`` gets zero step quantities (as ``np.where(kept, value, 0)``)."""
+    N, S = state.shape
+    reward, cost, terms, u, f, code = columns
+    for i in range(N):
+        for c in range(observations.shape[1]):
+            observations[i, c] = state[i, c]
+        for c in range(S):
+            fields[c, i] = state[i, c]
+        if kept[i]:
+            for a in range(m):
+                fields[S + a, i] = values[i, u + a]
+                fields[S + m + a, i] = values[i, f + a]
+            fields[S + 2 * m, i] = values[i, cost]
+            fields[S + 2 * m + 1, i] = -values[i, reward] - values[i, cost]
+            for t in range(4):
+                fields[S + 2 * m + 2 + t, i] = values[i, terms + t]
+            safety[i] = np.int64(values[i, code])
         else:
-            kept = ~resetting
-            j = self._column
-            cost = np.where(kept, result.cost[:, j], 0.0)
-            step = dict(
-                u=np.where(kept[:, None], result.u_mean, 0.0),
-                f=np.where(kept[:, None], result.f_mean, 0.0),
-                cost=cost,
-                safety=np.where(kept, result.safety, 0),
-                termination_penalty=np.where(kept, -result.reward[:, j] - cost, 0.0),
-            )
-            terms = np.where(kept[:, None], result.terms[:, j], 0.0)
-            step.update(zip(COST_TERM_KEYS, terms.T.copy(), strict=True))
-        infos.update(step)
-        for key in list(infos):
-            infos["_" + key] = np.ones(N, dtype=bool)
-        return infos
+            for r in range(S, fields.shape[0]):
+                fields[r, i] = 0.0
+            safety[i] = 0
