@@ -9,7 +9,10 @@ case). This module only decides *when* to evaluate them. A control step's window
   scenario) and cached per scenario, so a reset of an unchanged scenario costs nothing; a window
   is then the grid itself with each env's start row;
 - or *live*: evaluated per control step (randomised scenarios in a large vector env, where
-  per-env grids would not fit in memory).
+  per-env grids would not fit in memory). The compiled point step evaluates a live window itself,
+  block by block of :data:`~hri_games.trajectory.WINDOW_BLOCK` envs, into tables of one block
+  (:meth:`References.step_window`): the samples are written and read while in the cache, and no
+  ``N``-sized table is.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hri_games.scenarios import Scenario, ScenarioBatch
+from hri_games.trajectory import WINDOW_BLOCK
 
 __all__ = ["Grid", "References", "Window"]
 
@@ -107,6 +111,7 @@ class References:
         self._buffers: tuple[np.ndarray, ...] | None = None
         self._zeros = np.zeros(num_envs, np.int64)  # a grid's column (its one) for every env
         self._columns = np.arange(num_envs)  # a live window's column per env
+        self._block: Window | None = None  # step_window's live window of one block
 
     def start(self, i: int, scenario: Scenario, steps: int, grid: bool, cache: bool) -> None:
         """Env ``i`` starts an episode of ``steps`` physics steps of ``scenario``.
@@ -155,6 +160,29 @@ class References:
         limit = grid.length - 1 - n
         return Window(grid.x_d, grid.x_h, grid.x_d_dot, grid.x_h_dot, grid.engaged, k, limit,
                       column)  # fmt: skip
+
+    def step_window(self, k: np.ndarray) -> tuple[Window, bool]:
+        """The window of the compiled point step (:func:`~hri_games.envs.stages.point_step`)
+        for every env at physics indices ``k``, and whether it is live: the grid window
+        (False), as :meth:`window`, or (True) tables of one block of ``B = min(WINDOW_BLOCK,
+        N)`` columns, env ``i`` at column ``i % B`` (``start = 0``), which the step fills from
+        :attr:`path_tables` before each block of envs."""
+        grid = self._grids[0]
+        if grid is not None and (self.N == 1 or grid.users == self.N):  # window()'s test
+            return self.window(k), False
+        n, B = self.substeps, min(WINDOW_BLOCK, self.N)
+        if self._block is None or self._block.x_d.shape[0] != n + 1:
+            tables = tuple(np.empty(shape) for shape in ((n + 1, B, self.m),) * 4 + ((n + 1, B),))
+            self._block = Window(*tables, self._zeros, 0, self._columns % B)
+        return self._block, True
+
+    @property
+    def path_tables(self) -> tuple:
+        """``(reference, intent, start, release)``: the paths' knot tables
+        (:attr:`~hri_games.trajectory.PathBatch.tables`) and the intervention times, row ``i``
+        env ``i``'s, as the compiled window evaluation takes them."""
+        paths = self.paths
+        return paths.reference.tables, paths.intent.tables, paths.start, paths.release
 
     def _live(self, k: np.ndarray, n: int, rows) -> Window:
         """The window ``k .. k + n`` evaluated from the paths."""

@@ -285,16 +285,19 @@ class Simulation:
         if actions.shape != (N, width):
             raise ValueError(f"actions must have shape {(N, width)}, got {actions.shape}")
         noise = self.noise.sample(self.rngs, active) if self.noise.enabled else self._no_noise
-        win = self.references.window(self.episodes["k"])
         state = np.empty((N, self.state_size))
         flat = np.empty(N * self._result_width)  # float64, read as records by the stages
         results = flat.view(self._result_dtype)
         c, episodes, drift = self.constants, self.episodes, self.noise.drift
-        tables = win.tables
-        if self._compiled:
-            stages.point_step(actions, c, episodes, self.backend.envs, tables, win.start,
-                              win.limit, win.column, noise, drift, state, results)  # fmt: skip
+        references = self.references
+        if self._compiled:  # a live window is evaluated inside the step, block by block
+            win, live = references.step_window(episodes["k"])
+            stages.point_step(actions, c, episodes, self.backend.envs, win.tables, win.start,
+                              win.limit, win.column, live, references.path_tables, noise, drift,
+                              state, results)  # fmt: skip
         else:
+            win = references.window(episodes["k"])
+            tables = win.tables
             command = self._commands
             stages.commands(actions, c, episodes, command)
             trace = self.backend.simulate(PhysicsCommand(*command), win.desired(self.substeps))

@@ -38,6 +38,7 @@ import numpy as np
 from numba import njit
 
 from hri_games.envs.backends.point import advance_env, discretise_env
+from hri_games.trajectory import block_scratch, evaluate_window_block
 
 __all__ = [
     "AGENTS",
@@ -305,25 +306,52 @@ def joint_action(robot, human, out):
 # x_h_dot, engaged)`` and per-env ``start``, ``limit``, ``column`` (its docstring says how they
 # are read).
 @njit(cache=True, error_model="numpy")
-def point_step(actions, constants, episodes, physics, window, start, limit, column, noise, drift,
-               state, results):  # fmt: skip
+def point_step(actions, constants, episodes, physics, window, start, limit, column, live, paths,
+               noise, drift, state, results):  # fmt: skip
     """One control step of ``N`` envs on the point backend with a diagonal model, the four
     stages per env. ``actions`` ``(N, width)``; ``physics``: the backend's records
     (:func:`~hri_games.envs.backends.point.physics_dtype`); ``noise``, ``drift`` ``(N, m)``;
-    writes ``state`` ``(N, size)`` and ``results`` ``(N,)``."""
+    writes ``state`` ``(N, size)`` and ``results`` ``(N,)``.
+
+    ``live`` (:meth:`~hri_games.envs.references.References.step_window`): the window's tables
+    hold one block of ``B`` envs, evaluated here from ``paths`` (``(reference, intent, start,
+    release)``, :attr:`~hri_games.envs.references.References.path_tables`) before each block
+    of ``B`` envs steps; else they hold every env's samples (a grid) and ``paths`` is unread.
+    """
     c, N, m = constants[0], episodes.shape[0], noise.shape[1]
     x_d, x_h, n = window[0], window[1], c.substeps
     command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
     sums = np.empty((5, m, m))
-    for i in range(N):
-        episode, row, col = episodes[i], min(start[i], limit), column[i]
-        command_env(actions, i, c, episode, command)
-        discretise_env(physics[i], command, c.physics_dt)
-        advance_env(physics[i], command, x_d, row, col, trace)
-        integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
-        _end_step(episode, trace, results[i])
-        _last_samples(c, episode, command, trace, last)
-        state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
+    B = x_d.shape[1] if live else N  # envs per block: one block on a grid
+    W = B if live else 0  # the evaluation's scratch rows
+    rows, k, scratch = np.empty(W, np.int64), np.empty(W, np.int64), block_scratch(W, m)
+    for j0 in range(0, N, B):
+        j1 = min(j0 + B, N)
+        if live:
+            _evaluate_block(paths, episodes, j0, j1, n, c.physics_dt, window, rows, k, scratch)
+        for i in range(j0, j1):
+            episode, row, col = episodes[i], min(start[i], limit), column[i]
+            command_env(actions, i, c, episode, command)
+            discretise_env(physics[i], command, c.physics_dt)
+            advance_env(physics[i], command, x_d, row, col, trace)
+            integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
+            _end_step(episode, trace, results[i])
+            _last_samples(c, episode, command, trace, last)
+            state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
+
+
+@njit(cache=True, error_model="numpy")
+def _evaluate_block(paths, episodes, j0, j1, n, dt, window, rows, k, scratch):
+    """The live window of envs ``j0 .. j1`` at their physics indices into the one-block
+    ``window`` (env ``j0 + b`` at column ``b``), as the window of every env
+    (:meth:`~hri_games.scenarios.ScenarioBatch.window`) computes it."""
+    reference, intent, start, release = paths
+    x_d, x_h, x_d_dot, x_h_dot, engaged = window
+    for b in range(j1 - j0):
+        rows[b], k[b] = j0 + b, episodes[j0 + b].k
+    out = (x_d, x_h, x_d_dot[n], x_h_dot[n], engaged[n])
+    evaluate_window_block(reference, intent, start, release, rows, k, n, dt, out, 0, j1 - j0,
+                          scratch)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")

@@ -24,7 +24,14 @@ from numba import njit
 
 from hri_games._validation import as_matrix, as_vector
 
-__all__ = ["MinimumJerkTrajectory", "PathBatch", "minimum_jerk"]
+__all__ = [
+    "WINDOW_BLOCK",
+    "MinimumJerkTrajectory",
+    "PathBatch",
+    "block_scratch",
+    "evaluate_window_block",
+    "minimum_jerk",
+]
 
 
 def minimum_jerk(tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -143,7 +150,7 @@ def _block_constants(times, points, last, row, t_first, t_last, b, t0, duration,
 
 
 @njit(cache=True, error_model="numpy")
-def _block_scratch(B, m):
+def block_scratch(B, m):
     """:func:`_block`'s scratch for ``B`` rows: ``(B,)`` rows ``t0, duration, s`` of each
     path, ``t_on, t_off, engaged``, int64 ``k``; ``(m, B)`` ``p0, delta`` of each path. Separate
     arrays, not views of one: the compiler then knows that they do not overlap and
@@ -159,7 +166,7 @@ def _block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch)
     no knot of either path (one segment per path throughout; the others are redone one by
     one): per instant the profiles of all rows in one loop (it vectorises), then the axes.
     Every output element is written once, in order. Returns which rows cross a knot (a mask
-    over ``j0 .. j1``). ``scratch``: :func:`_block_scratch`, ``B >= j1 - j0``."""
+    over ``j0 .. j1``). ``scratch``: :func:`block_scratch`, ``B >= j1 - j0``."""
     pos, pos_over, vel, vel_over, on = out
     times, points, last = base
     times_o, points_o, last_o = override
@@ -234,6 +241,21 @@ def _row(base, override, start, release, row, k, n, dt, out, j):
     on[j] = 1.0 if engaged else 0.0
 
 
+# Rows per block of a window evaluation: the block's scratch stays in the L1 cache.
+WINDOW_BLOCK = 64
+
+
+@njit(cache=True, error_model="numpy")
+def evaluate_window_block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch):
+    """:func:`_evaluate_window` for its rows ``j0 .. j1`` (at most :data:`WINDOW_BLOCK`):
+    :func:`_block`, then :func:`_row` for the rows whose window crosses a knot. ``scratch``:
+    :func:`block_scratch` of ``WINDOW_BLOCK`` rows. The compiled point step calls it block by
+    block into tables of one block (:mod:`hri_games.envs.stages`)."""
+    crossing = _block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch)
+    for b in np.flatnonzero(crossing):
+        _row(base, override, start, release, rows[j0 + b], k[j0 + b], n, dt, out, j0 + b)
+
+
 @njit(cache=True, error_model="numpy")
 def _evaluate_window(base, override, start, release, rows, k, n, dt, out):
     """Two path batches on the physics grid ``t = (k + i) dt``, ``i = 0 .. n``, for knot rows
@@ -246,18 +268,16 @@ def _evaluate_window(base, override, start, release, rows, k, n, dt, out):
     The times ``(k + i) dt`` are those of numpy's ``(k + arange(n + 1)) * dt`` (the same int64
     sum, converted, times ``dt``) and increase with ``i``, so a path's segment only changes
     where a time reaches the knot after it; a 10-ms window rarely does. By blocks of rows
-    (:func:`_block`), then again one by one the rows whose window crosses a knot
-    (:func:`_row`). The arithmetic is :func:`_evaluate`'s, operation for operation: the
-    values are its, bit for bit.
+    (:func:`evaluate_window_block`: :func:`_block`, then again one by one the rows whose window
+    crosses a knot, :func:`_row`). The arithmetic is :func:`_evaluate`'s, operation for
+    operation: the values are its, bit for bit, whatever the blocks.
     """
     R, m = rows.shape[0], base[1].shape[2]
-    B = 64  # rows per block: the scratch stays in the L1 cache
-    scratch = _block_scratch(B, m)
+    B = WINDOW_BLOCK
+    scratch = block_scratch(B, m)
     for j0 in range(0, R, B):
-        j1 = min(j0 + B, R)
-        crossing = _block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch)
-        for b in np.flatnonzero(crossing):
-            _row(base, override, start, release, rows[j0 + b], k[j0 + b], n, dt, out, j0 + b)
+        evaluate_window_block(base, override, start, release, rows, k, n, dt, out, j0,
+                              min(j0 + B, R), scratch)  # fmt: skip
 
 
 class PathBatch:
