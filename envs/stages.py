@@ -171,26 +171,28 @@ def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
             for b in range(m):
                 sums[t, a, b] = 0.0
     outside = forced = False
-    for a in range(m):
-        out.u_mean[a] = out.f_mean[a] = 0.0
+    force_limit = episode.force_limit
+    for a in range(m):  # the diagonal sums in locals (the compiler would reload array entries)
         low, high = episode.low[a], episode.high[a]
+        s0 = s1 = s2 = s3 = s4 = u_sum = f_sum = 0.0
+        xa, va = episode.x[a], episode.v[a]  # the sample physics step j starts at
         for j in range(n):
-            xa = episode.x[a] if j == 0 else trace[0, j - 1, a]  # the sample the step starts at
-            va = episode.v[a] if j == 0 else trace[1, j - 1, a]
             u, f = trace[2, j, a], trace[3, j, a]
             eh, er = xa - x_h[row + j, column, a], xa - x_d[row + j, column, a]
-            sums[0, a, a] += eh * eh
-            sums[1, a, a] += va * va
-            sums[2, a, a] += u * u
-            sums[3, a, a] += f * f
-            sums[4, a, a] += er * er
-            out.u_mean[a] += u
-            out.f_mean[a] += f
-            x_end = trace[0, j, a]  # the limits hold at every sample
-            outside |= (x_end < low) | (x_end > high)
-            forced |= abs(f) > episode.force_limit
-        out.u_mean[a] /= n
-        out.f_mean[a] /= n
+            s0 += eh * eh
+            s1 += va * va
+            s2 += u * u
+            s3 += f * f
+            s4 += er * er
+            u_sum += u
+            f_sum += f
+            xa, va = trace[0, j, a], trace[1, j, a]  # the limits hold at every sample
+            outside |= (xa < low) | (xa > high)
+            forced |= abs(f) > force_limit
+        sums[0, a, a], sums[1, a, a], sums[2, a, a] = s0, s1, s2
+        sums[3, a, a], sums[4, a, a] = s3, s4
+        out.u_mean[a] = u_sum / n
+        out.f_mean[a] = f_sum / n
     if c.full:
         for j in range(n):
             for a in range(m):

@@ -159,20 +159,24 @@ def advance_env(env, command, x_d, row, column, trace):
     """``n`` physics steps of one env of a diagonal model: every axis its own 2x2 system.
     ``command`` ``(6, m)`` (the :class:`PhysicsCommand` fields); step ``j`` samples
     ``x_d[row + j, column]``; ``env.x``, ``env.v`` advance in place; ``trace`` ``(4, n, m)``
-    records each step's end position and velocity and its starting forces ``u``, ``f``."""
+    records each step's end position and velocity and its starting forces ``u``, ``f``. (The
+    state and coefficients are locals over the steps: the compiler cannot tell that the trace's
+    stores leave the record alone, and would reload them every step.)"""
     x, v, P, Q, B = env.x, env.v, env.P, env.Q, env.B
     for a in range(x.shape[0]):
         robot_force, K, human_force = command[0, a], command[1, a], command[2, a]
         point, K_h, D_h = command[3, a], command[4, a], command[5, a]
         f0 = human_force + K_h * point  # f = f0 - K_h x - D_h x'
+        p0, q0, b0, p1, q1, b1 = P[0, a], Q[0, a], B[0, a], P[1, a], Q[1, a], B[1, a]
+        xe, ve = x[a], v[a]
         for j in range(trace.shape[1]):
-            xe, ve, target = x[a], v[a], x_d[row + j, column, a]
+            target = x_d[row + j, column, a]
             trace[2, j, a] = (target - xe) * K + robot_force
             trace[3, j, a] = f0 - (K_h * xe + D_h * ve)
             r = K * target + (robot_force + f0)
-            x[a] = P[0, a] * xe + Q[0, a] * ve + B[0, a] * r
-            v[a] = P[1, a] * xe + Q[1, a] * ve + B[1, a] * r
-            trace[0, j, a], trace[1, j, a] = x[a], v[a]
+            xe, ve = p0 * xe + q0 * ve + b0 * r, p1 * xe + q1 * ve + b1 * r
+            trace[0, j, a], trace[1, j, a] = xe, ve
+        x[a], v[a] = xe, ve
 
 
 @njit(cache=True, error_model="numpy")
