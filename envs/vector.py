@@ -31,6 +31,8 @@ per sub-env: with a stochastic partner, the sub-envs equal single views only in 
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -125,7 +127,12 @@ class CoAssemblyVectorEnv(VectorEnv):
         self._value_columns = (columns["reward"].start + j, columns["cost"].start + j,
                                columns["terms"].start + 4 * j, columns["u_mean"].start,
                                columns["f_mean"].start, columns["safety"].start)  # fmt: skip
-        self._no_values = np.zeros((0, columns["truncated"].stop))  # a reset's: none read
+        # a reset's values: read, then replaced by zeros (reads of every row keep the kernel's
+        # loops branch-free)
+        self._no_values = np.zeros((self.num_envs, columns["truncated"].stop))
+        N = self.num_envs
+        self._blocks = _Blocks(((N, self._obs_size), np.float32),
+                               ((self._info_size, N), np.float64), ((N,), np.int64))  # fmt: skip
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._episode_start = np.ones(self.num_envs, dtype=bool)
         self._partner_state = None
@@ -256,9 +263,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         one fresh field-major block, whose rows the info arrays view."""
         N, rows = self.num_envs, self._info_rows
         values = self._no_values if result is None else result.flat.reshape(N, -1)
-        observations = np.empty((N, self._obs_size), np.float32)
-        fields = np.empty((self._info_size, N))
-        safety = np.empty(N, np.int64)
+        observations, fields, safety = self._blocks.take()
         _write_outputs(self._sim.state, values, kept, self._value_columns, self.config.m,
                        observations, fields, safety)  # fmt: skip
         infos = {name: fields[rows[name]].T for name in _INFO_FIELDS}
@@ -271,6 +276,32 @@ class CoAssemblyVectorEnv(VectorEnv):
         for key, mask in zip(list(infos), masks, strict=True):
             infos["_" + key] = mask
         return observations, infos
+
+
+class _Blocks:
+    """The arrays that a step returns, as new ones, without new memory each step: a set of
+    arrays is reused once nothing outside holds any of them (nor a view of them: a view holds
+    its base), else a new set is made. (Fresh arrays of this size come from the system page by
+    page: measured 300 page faults a step at 4096 sub-envs, about a fifth of the step.)"""
+
+    _SETS = 3  # sets kept: a caller that keeps one step's arrays does not make every step new
+
+    def __init__(self, *layouts) -> None:
+        self._layouts = layouts
+        self._sets: list[tuple[tuple[np.ndarray, ...], list[int]]] = []
+
+    def take(self) -> tuple[np.ndarray, ...]:
+        for arrays, alone in self._sets:
+            if _references(arrays) == alone:
+                return arrays
+        arrays = tuple(np.empty(shape, dtype) for shape, dtype in self._layouts)
+        # the counts of a set that nothing outside holds, taken as take() will take them
+        self._sets = [(arrays, _references(arrays)), *self._sets[: self._SETS - 1]]
+        return arrays
+
+
+def _references(arrays: tuple[np.ndarray, ...]) -> list[int]:
+    return [sys.getrefcount(a) for a in arrays]
 
 
 def _info_rows(m: int) -> dict[str, slice]:
@@ -293,24 +324,38 @@ def _write_outputs(state, values, kept, columns, m, observations, fields, safety
     the learner) and ``safety``, from the state rows and the step's values ``(N, K)``
     (:func:`~hri_games.envs.stages.result_columns`). ``columns``: the start columns of the
     learner's reward, cost, terms, then of ``u_mean``, ``f_mean`` ``(m,)``, ``safety``. A
-    sub-env not ``kept`` gets zero step quantities (as ``np.where(kept, value, 0)``)."""
+    sub-env not ``kept`` gets zero step quantities (as ``np.where(kept, value, 0)``).
+
+    By blocks of 64 sub-envs, field after field: the rows of ``fields`` are ``N`` floats apart
+    (a power of two for the usual ``N``, all in one cache set), so writing a sub-env's fields
+    one after the other would evict its own lines."""
     N, S = state.shape
     reward, cost, terms, u, f, code = columns
-    for i in range(N):
-        for c in range(observations.shape[1]):
-            observations[i, c] = state[i, c]
+    for i0 in range(0, N, 64):
+        i1 = min(i0 + 64, N)
+        for i in range(i0, i1):
+            for c in range(observations.shape[1]):
+                observations[i, c] = state[i, c]
         for c in range(S):
-            fields[c, i] = state[i, c]
-        if kept[i]:
-            for a in range(m):
-                fields[S + a, i] = values[i, u + a]
-                fields[S + m + a, i] = values[i, f + a]
-            fields[S + 2 * m, i] = values[i, cost]
-            fields[S + 2 * m + 1, i] = -values[i, reward] - values[i, cost]
-            for t in range(4):
-                fields[S + 2 * m + 2 + t, i] = values[i, terms + t]
-            safety[i] = np.int64(values[i, code])
-        else:
-            for r in range(S, fields.shape[0]):
-                fields[r, i] = 0.0
-            safety[i] = 0
+            for i in range(i0, i1):
+                fields[c, i] = state[i, c]
+        for a in range(m):
+            for i in range(i0, i1):
+                fields[S + a, i] = _kept(kept[i], values[i, u + a])
+            for i in range(i0, i1):
+                fields[S + m + a, i] = _kept(kept[i], values[i, f + a])
+        for i in range(i0, i1):
+            fields[S + 2 * m, i] = _kept(kept[i], values[i, cost])
+        for i in range(i0, i1):
+            fields[S + 2 * m + 1, i] = _kept(kept[i], -values[i, reward] - values[i, cost])
+        for t in range(4):
+            for i in range(i0, i1):
+                fields[S + 2 * m + 2 + t, i] = _kept(kept[i], values[i, terms + t])
+        for i in range(i0, i1):
+            safety[i] = np.int64(_kept(kept[i], values[i, code]))
+
+
+@njit(cache=True, inline="always")
+def _kept(kept, value):
+    """``np.where(kept, value, 0.0)`` for one value."""
+    return value if kept else 0.0

@@ -249,3 +249,50 @@ def test_a_bad_autoreset_mode_names_the_argument_and_the_valid_values(bad):
     with pytest.raises(ValueError, match=r"autoreset_mode must be one of .*'NextStep'.*'SameStep'"):
         gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=2, vectorization_mode="vector_entry_point",
                      autoreset_mode=bad)  # fmt: skip
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_returned_arrays_are_not_written_by_later_steps(mode):
+    """The step's arrays reuse the memory of earlier steps' only when nothing holds them: kept
+    observations and infos (and views of them) stay as they were returned."""
+    kw = dict(scenario=SHORT, randomize=True)
+    vec = gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=3, vectorization_mode="vector_entry_point",
+                       autoreset_mode=mode, **kw)  # fmt: skip
+    rng = np.random.default_rng(5)
+    kept = [vec.reset(seed=1)]
+    for t in range(120):
+        obs, _, _, _, infos = vec.step(rng.uniform(-1, 1, vec.action_space.shape))
+        if t % 3 == 0:
+            kept.append((obs, infos))
+        elif t % 3 == 1:
+            kept.append((obs[1:], infos["x"].T))  # views only
+    copies = [(np.copy(a), _copies(b)) for a, b in kept]
+    for _ in range(30):
+        vec.step(rng.uniform(-1, 1, vec.action_space.shape))
+    for (a, b), (a0, b0) in zip(kept, copies, strict=True):
+        np.testing.assert_array_equal(a, a0)
+        assert_same(_copies(b), b0)
+    vec.close()
+
+
+def _copies(value):
+    """Deep copies of arrays, object arrays (``final_obs``) and dicts of them."""
+    if isinstance(value, dict):
+        return {key: _copies(v) for key, v in value.items()}
+    if value.dtype == object:
+        return [None if v is None else np.copy(v) for v in value]
+    return np.copy(value)
+
+
+def assert_same(ours, theirs):
+    if isinstance(theirs, dict):
+        assert ours.keys() == theirs.keys()
+        for key in theirs:
+            assert_same(ours[key], theirs[key])
+    elif isinstance(theirs, list):
+        for a, b in zip(ours, theirs, strict=True):
+            assert (a is None) == (b is None)
+            if b is not None:
+                np.testing.assert_array_equal(a, b)
+    else:
+        np.testing.assert_array_equal(ours, theirs)
