@@ -172,8 +172,9 @@ class References:
             return self.window(k), False
         n, B = self.substeps, min(WINDOW_BLOCK, self.N)
         if self._block is None or self._block.x_d.shape[0] != n + 1:
-            tables = tuple(np.empty(shape) for shape in ((n + 1, B, self.m),) * 4 + ((n + 1, B),))
-            self._block = Window(*tables, self._zeros, 0, self._columns % B)
+            x_d, x_h, v_d, v_h = (np.empty((n + 1, B, self.m)) for _ in range(4))
+            engaged = np.empty((n + 1, B))
+            self._block = Window(x_d, x_h, v_d, v_h, engaged, self._zeros, 0, self._columns % B)
         return self._block, True
 
     @property
