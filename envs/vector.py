@@ -27,6 +27,11 @@ same seed; ``reset(seed=[s_0, ..., s_N-1])`` seeds sub-env ``i`` like a view res
 ``seed=s_i``; a ``SeedSequence`` spawns one child per sub-env. ``seed=None`` continues every
 sub-env's generator. The batched partner gets one integer seed per seeded reset (its noise is not
 per sub-env: with a stochastic partner, the sub-envs equal single views only in distribution).
+
+The observations and infos of a step are written in one compiled pass; the info arrays are views
+of one field-major block. They are the caller's: a later step writes into the memory of an
+earlier step's arrays only once nothing holds any of them (tested), which spares the page faults
+of fresh memory every step.
 """
 
 from __future__ import annotations
