@@ -38,6 +38,7 @@ import numpy as np
 from numba import njit
 
 from hri_games.envs.backends.point import advance_env, discretise_env
+from hri_games.trajectory import block_scratch, evaluate_window_block
 
 __all__ = [
     "AGENTS",
@@ -170,26 +171,28 @@ def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
             for b in range(m):
                 sums[t, a, b] = 0.0
     outside = forced = False
-    for a in range(m):
-        out.u_mean[a] = out.f_mean[a] = 0.0
+    force_limit = episode.force_limit
+    for a in range(m):  # the diagonal sums in locals (the compiler would reload array entries)
         low, high = episode.low[a], episode.high[a]
+        s0 = s1 = s2 = s3 = s4 = u_sum = f_sum = 0.0
+        xa, va = episode.x[a], episode.v[a]  # the sample physics step j starts at
         for j in range(n):
-            xa = episode.x[a] if j == 0 else trace[0, j - 1, a]  # the sample the step starts at
-            va = episode.v[a] if j == 0 else trace[1, j - 1, a]
             u, f = trace[2, j, a], trace[3, j, a]
             eh, er = xa - x_h[row + j, column, a], xa - x_d[row + j, column, a]
-            sums[0, a, a] += eh * eh
-            sums[1, a, a] += va * va
-            sums[2, a, a] += u * u
-            sums[3, a, a] += f * f
-            sums[4, a, a] += er * er
-            out.u_mean[a] += u
-            out.f_mean[a] += f
-            x_end = trace[0, j, a]  # the limits hold at every sample
-            outside |= (x_end < low) | (x_end > high)
-            forced |= abs(f) > episode.force_limit
-        out.u_mean[a] /= n
-        out.f_mean[a] /= n
+            s0 += eh * eh
+            s1 += va * va
+            s2 += u * u
+            s3 += f * f
+            s4 += er * er
+            u_sum += u
+            f_sum += f
+            xa, va = trace[0, j, a], trace[1, j, a]  # the limits hold at every sample
+            outside |= (xa < low) | (xa > high)
+            forced |= abs(f) > force_limit
+        sums[0, a, a], sums[1, a, a], sums[2, a, a] = s0, s1, s2
+        sums[3, a, a], sums[4, a, a] = s3, s4
+        out.u_mean[a] = u_sum / n
+        out.f_mean[a] = f_sum / n
     if c.full:
         for j in range(n):
             for a in range(m):
@@ -305,25 +308,52 @@ def joint_action(robot, human, out):
 # x_h_dot, engaged)`` and per-env ``start``, ``limit``, ``column`` (its docstring says how they
 # are read).
 @njit(cache=True, error_model="numpy")
-def point_step(actions, constants, episodes, physics, window, start, limit, column, noise, drift,
-               state, results):  # fmt: skip
+def point_step(actions, constants, episodes, physics, window, start, limit, column, live, paths,
+               noise, drift, state, results):  # fmt: skip
     """One control step of ``N`` envs on the point backend with a diagonal model, the four
     stages per env. ``actions`` ``(N, width)``; ``physics``: the backend's records
     (:func:`~hri_games.envs.backends.point.physics_dtype`); ``noise``, ``drift`` ``(N, m)``;
-    writes ``state`` ``(N, size)`` and ``results`` ``(N,)``."""
+    writes ``state`` ``(N, size)`` and ``results`` ``(N,)``.
+
+    ``live`` (:meth:`~hri_games.envs.references.References.step_window`): the window's tables
+    hold one block of ``B`` envs, evaluated here from ``paths`` (``(reference, intent, start,
+    release)``, :attr:`~hri_games.envs.references.References.path_tables`) before each block
+    of ``B`` envs steps; else they hold every env's samples (a grid) and ``paths`` is unread.
+    """
     c, N, m = constants[0], episodes.shape[0], noise.shape[1]
     x_d, x_h, n = window[0], window[1], c.substeps
     command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
     sums = np.empty((5, m, m))
-    for i in range(N):
-        episode, row, col = episodes[i], min(start[i], limit), column[i]
-        command_env(actions, i, c, episode, command)
-        discretise_env(physics[i], command, c.physics_dt)
-        advance_env(physics[i], command, x_d, row, col, trace)
-        integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
-        _end_step(episode, trace, results[i])
-        _last_samples(c, episode, command, trace, last)
-        state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
+    B = x_d.shape[1] if live else N  # envs per block: one block on a grid
+    W = B if live else 0  # the evaluation's scratch rows
+    rows, k, scratch = np.empty(W, np.int64), np.empty(W, np.int64), block_scratch(W, m)
+    for j0 in range(0, N, B):
+        j1 = min(j0 + B, N)
+        if live:
+            _evaluate_block(paths, episodes, j0, j1, n, c.physics_dt, window, rows, k, scratch)
+        for i in range(j0, j1):
+            episode, row, col = episodes[i], min(start[i], limit), column[i]
+            command_env(actions, i, c, episode, command)
+            discretise_env(physics[i], command, c.physics_dt)
+            advance_env(physics[i], command, x_d, row, col, trace)
+            integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
+            _end_step(episode, trace, results[i])
+            _last_samples(c, episode, command, trace, last)
+            state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
+
+
+@njit(cache=True, error_model="numpy")
+def _evaluate_block(paths, episodes, j0, j1, n, dt, window, rows, k, scratch):
+    """The live window of envs ``j0 .. j1`` at their physics indices into the one-block
+    ``window`` (env ``j0 + b`` at column ``b``), as the window of every env
+    (:meth:`~hri_games.scenarios.ScenarioBatch.window`) computes it."""
+    reference, intent, start, release = paths
+    x_d, x_h, x_d_dot, x_h_dot, engaged = window
+    for b in range(j1 - j0):
+        rows[b], k[b] = j0 + b, episodes[j0 + b].k
+    out = (x_d, x_h, x_d_dot[n], x_h_dot[n], engaged[n])
+    evaluate_window_block(reference, intent, start, release, rows, k, n, dt, out, 0, j1 - j0,
+                          scratch)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
