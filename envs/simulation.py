@@ -288,9 +288,10 @@ class Simulation:
         references = self.references
         if self._compiled:  # a live window is evaluated inside the step, block by block
             win, live = references.step_window(episodes["k"])
+            paths = references.path_tables if live else None
             stages.point_step(actions, c, episodes, self.backend.envs, win.tables, win.start,
-                              win.limit, win.column, live, references.path_tables, noise, drift,
-                              state, results)  # fmt: skip
+                              win.limit, win.column, paths, noise, drift, state,
+                              results)  # fmt: skip
         else:
             win = references.window(episodes["k"])
             tables = win.tables

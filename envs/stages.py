@@ -308,28 +308,32 @@ def joint_action(robot, human, out):
 # x_h_dot, engaged)`` and per-env ``start``, ``limit``, ``column`` (its docstring says how they
 # are read).
 @njit(cache=True, error_model="numpy")
-def point_step(actions, constants, episodes, physics, window, start, limit, column, live, paths,
-               noise, drift, state, results):  # fmt: skip
+def point_step(actions, constants, episodes, physics, window, start, limit, column, paths, noise,
+               drift, state, results):  # fmt: skip
     """One control step of ``N`` envs on the point backend with a diagonal model, the four
     stages per env. ``actions`` ``(N, width)``; ``physics``: the backend's records
     (:func:`~hri_games.envs.backends.point.physics_dtype`); ``noise``, ``drift`` ``(N, m)``;
     writes ``state`` ``(N, size)`` and ``results`` ``(N,)``.
 
-    ``live`` (:meth:`~hri_games.envs.references.References.step_window`): the window's tables
-    hold one block of ``B`` envs, evaluated here from ``paths`` (``(reference, intent, start,
-    release)``, :attr:`~hri_games.envs.references.References.path_tables`) before each block
-    of ``B`` envs steps; else they hold every env's samples (a grid) and ``paths`` is unread.
+    ``paths`` None: the window's tables hold every env's samples (a grid). Else a live window
+    (:meth:`~hri_games.envs.references.References.step_window`): the tables hold one block of
+    ``B`` envs, evaluated here from ``paths`` (``(reference, intent, start, release)``,
+    :attr:`~hri_games.envs.references.References.path_tables`) before each block steps. (None
+    rather than a flag: numba compiles the grid case without the paths, whose eight arrays
+    cost the one-env step a microsecond of argument checks.)
     """
     c, N, m = constants[0], episodes.shape[0], noise.shape[1]
     x_d, x_h, n = window[0], window[1], c.substeps
     command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
     sums = np.empty((5, m, m))
-    B = x_d.shape[1] if live else N  # envs per block: one block on a grid
-    W = B if live else 0  # the evaluation's scratch rows
-    rows, k, scratch = np.empty(W, np.int64), np.empty(W, np.int64), block_scratch(W, m)
+    if paths is None:  # a grid: one block, no evaluation
+        B = N
+    else:  # envs per block, and the evaluation's scratch (16 arrays: not made for a grid)
+        B = x_d.shape[1]
+        rows, k, scratch = np.empty(B, np.int64), np.empty(B, np.int64), block_scratch(B, m)
     for j0 in range(0, N, B):
         j1 = min(j0 + B, N)
-        if live:
+        if paths is not None:
             _evaluate_block(paths, episodes, j0, j1, n, c.physics_dt, window, rows, k, scratch)
         for i in range(j0, j1):
             episode, row, col = episodes[i], min(start[i], limit), column[i]
