@@ -323,27 +323,40 @@ def point_step(actions, constants, episodes, physics, window, start, limit, colu
     cost the one-env step a microsecond of argument checks.)
     """
     c, N, m = constants[0], episodes.shape[0], noise.shape[1]
-    x_d, x_h, n = window[0], window[1], c.substeps
-    command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
-    sums = np.empty((5, m, m))
     if paths is None:  # a grid: one block, no evaluation
-        B = N
-    else:  # envs per block, and the evaluation's scratch (16 arrays: not made for a grid)
-        B = x_d.shape[1]
-        rows, k, scratch = np.empty(B, np.int64), np.empty(B, np.int64), block_scratch(B, m)
+        _step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift,
+                    state, results, 0, N)  # fmt: skip
+        return
+    # The scratch lives in this branch only: a variable that one branch leaves undefined cost
+    # numba's loops a quarter of the vector env's step.
+    B = window[0].shape[1]  # envs per block
+    rows, k, scratch = np.empty(B, np.int64), np.empty(B, np.int64), block_scratch(B, m)
     for j0 in range(0, N, B):
         j1 = min(j0 + B, N)
-        if paths is not None:
-            _evaluate_block(paths, episodes, j0, j1, n, c.physics_dt, window, rows, k, scratch)
-        for i in range(j0, j1):
-            episode, row, col = episodes[i], min(start[i], limit), column[i]
-            command_env(actions, i, c, episode, command)
-            discretise_env(physics[i], command, c.physics_dt)
-            advance_env(physics[i], command, x_d, row, col, trace)
-            integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
-            _end_step(episode, trace, results[i])
-            _last_samples(c, episode, command, trace, last)
-            state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
+        _evaluate_block(paths, episodes, j0, j1, c.substeps, c.physics_dt, window, rows, k,
+                        scratch)  # fmt: skip
+        _step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift,
+                    state, results, j0, j1)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift, state,
+                results, j0, j1):  # fmt: skip
+    """The four stages for envs ``j0 .. j1`` (``c``: the constants' record), as
+    :func:`point_step` describes them."""
+    m, n = noise.shape[1], c.substeps
+    x_d, x_h = window[0], window[1]
+    command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
+    sums = np.empty((5, m, m))
+    for i in range(j0, j1):
+        episode, row, col = episodes[i], min(start[i], limit), column[i]
+        command_env(actions, i, c, episode, command)
+        discretise_env(physics[i], command, c.physics_dt)
+        advance_env(physics[i], command, x_d, row, col, trace)
+        integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
+        _end_step(episode, trace, results[i])
+        _last_samples(c, episode, command, trace, last)
+        state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
 
 
 @njit(cache=True, error_model="numpy")
