@@ -112,6 +112,7 @@ class References:
         self._zeros = np.zeros(num_envs, np.int64)  # a grid's column (its one) for every env
         self._columns = np.arange(num_envs)  # a live window's column per env
         self._block: Window | None = None  # step_window's live window of one block
+        self._grid_window: Window | None = None  # step_window's grid window, until a start()
 
     def start(self, i: int, scenario: Scenario, steps: int, grid: bool, cache: bool) -> None:
         """Env ``i`` starts an episode of ``steps`` physics steps of ``scenario``.
@@ -120,6 +121,7 @@ class References:
         later episodes of the same scenario object (fixed scenarios, not random variants).
         """
         self.paths.set(i, scenario)
+        self._grid_window = None
         old = self._grids[i]
         if old is not None:
             old.users -= 1
@@ -169,7 +171,11 @@ class References:
         :attr:`path_tables` before each block of envs."""
         grid = self._grids[0]
         if grid is not None and (self.N == 1 or grid.users == self.N):  # window()'s test
-            return self.window(k), False
+            # The same window every step of the same grids: the caller's ``k`` is a view that
+            # the steps advance (building the window cost the one-env step 0.6 us).
+            if self._grid_window is None or self._grid_window.start is not k:
+                self._grid_window = self.window(k)
+            return self._grid_window, False
         n, B = self.substeps, min(WINDOW_BLOCK, self.N)
         if self._block is None or self._block.x_d.shape[0] != n + 1:
             x_d, x_h, v_d, v_h = (np.empty((n + 1, B, self.m)) for _ in range(4))

@@ -182,6 +182,7 @@ class Simulation:
         self.robot_dim, self.human_dim = self.m, len(scale) - self.m
         self.constants = _constants(c, scale, offset, self.noise.enabled)
         self.episodes = np.zeros(num_envs, stages.episode_dtype(self.m))
+        self._k = self.episodes["k"]  # one view for the steps' windows (References.step_window)
         self.episodes["horizon"] = 1
         backend = self.backend
         self._compiled = compiled_step and isinstance(backend, PointBackend) and backend.diagonal
@@ -287,7 +288,7 @@ class Simulation:
         c, episodes, drift = self.constants, self.episodes, self.noise.drift
         references = self.references
         if self._compiled:  # a live window is evaluated inside the step, block by block
-            win, live = references.step_window(episodes["k"])
+            win, live = references.step_window(self._k)
             paths = references.path_tables if live else None
             stages.point_step(actions, c, episodes, self.backend.envs, win.tables, win.start,
                               win.limit, win.column, paths, noise, drift, state,

@@ -150,3 +150,23 @@ def test_compiled_step_equals_the_backend_trace_path_bit_for_bit(kwargs):
     for i in range(3):  # and the episodes that follow a reset
         rows = [sim.reset_env(i, seed=99) for sim in sims]
         np.testing.assert_array_equal(*rows)
+
+
+@pytest.mark.parametrize("num_envs", [1, 3])
+def test_compiled_step_reads_the_new_grid_after_a_reset_changes_the_scenario(num_envs):
+    """The compiled step keeps its grid window between steps; a reset to another scenario (all
+    envs, then one of them: no longer on one grid) must not leave it reading the old one. The
+    trace path builds its window afresh every step: the reference."""
+    config = config_from_kwargs({"control_dt": 0.01})  # 3.5 s a phase: case 2's human moves at 2 s
+    sims = [Simulation(config, num_envs, compiled_step=flag) for flag in (True, False)]
+    rng = np.random.default_rng(5)
+    width = sims[0].robot_dim + sims[0].human_dim
+    plan = [list(range(num_envs))] * 2 + [[0]]  # every env to case 1, back to case 2, env 0 alone
+    for envs, scenario in zip(plan, ("case1", "case2", "case1"), strict=True):
+        for sim in sims:
+            for i in envs:
+                sim.reset_env(i, seed=i, options={"scenario": scenario})
+        for _ in range(350):
+            actions = rng.uniform(-1.0, 1.0, (num_envs, width))
+            results = [sim.step(actions) for sim in sims]
+            np.testing.assert_array_equal(results[0].state, results[1].state, err_msg=scenario)
