@@ -182,7 +182,7 @@ class Simulation:
         self.robot_dim, self.human_dim = self.m, len(scale) - self.m
         self.constants = _constants(c, scale, offset, self.noise.enabled)
         self.episodes = np.zeros(num_envs, stages.episode_dtype(self.m))
-        self._k = self.episodes["k"]  # one view for the steps' windows (References.step_window)
+        self._k = self.episodes["k"]  # the one view of k the steps' windows read
         self.episodes["horizon"] = 1
         backend = self.backend
         self._compiled = compiled_step and isinstance(backend, PointBackend) and backend.diagonal
@@ -294,7 +294,7 @@ class Simulation:
                               win.limit, win.column, paths, noise, drift, state,
                               results)  # fmt: skip
         else:
-            win = references.window(episodes["k"])
+            win = references.window(self._k)
             tables = win.tables
             command = self._commands
             stages.commands(actions, c, episodes, command)
