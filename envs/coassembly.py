@@ -7,6 +7,7 @@ dicts and infos, manages ``agents``, and renders.
 
 from __future__ import annotations
 
+import operator
 import time
 from typing import TYPE_CHECKING, ClassVar
 
@@ -15,7 +16,7 @@ from pettingzoo import ParallelEnv
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.simulation import AGENTS, TERMS, Simulation
+from hri_games.envs.simulation import AGENTS, COST_TERM_KEYS, TERMS, Simulation
 from hri_games.envs.spaces import (
     action_space,
     check_action_shape,
@@ -33,6 +34,8 @@ __all__ = ["CoAssemblyEnv"]
 
 RENDER_SIZE = (480, 480)  # (width, height) of rgb_array frames
 _HUMAN_FPS = 30.0  # refresh cap of the human-mode window (wall clock)
+# The per-agent infos of a reset: no cost yet, no penalty charged.
+_NOTHING_INTEGRATED = dict.fromkeys(("cost", *COST_TERM_KEYS, "termination_penalty"), 0.0)
 
 
 class CoAssemblyEnv(ParallelEnv):
@@ -65,17 +68,19 @@ class CoAssemblyEnv(ParallelEnv):
         }
         self.state_space = state_space(config.m)
         self._slices = sl = state_slices(config.m)
-        # The infos' state fields (_infos); the result's columns, per agent (cost, reward, terms)
+        # The infos' state fields (_infos), and the result row's numbers each step reads, in the
+        # order of _step_numbers' tuple: one C call takes them all from the row's list.
         self._info_slices = tuple(sl[name] for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h",
                                   "f_measured", "robot_stiffness", "human_stiffness"))  # fmt: skip
         self._t, self._engaged = sl["t"].start, sl["engaged"].start
-        self._result_columns = columns = result_columns(config.m)
+        columns = result_columns(config.m)
+        self._u_mean, self._f_mean = columns["u_mean"], columns["f_mean"]
         terms = columns["terms"].start
-        self._agent_columns = [
-            (columns["cost"].start + j, columns["reward"].start + j,
-             slice(terms + j * len(TERMS), terms + (j + 1) * len(TERMS)))
-            for j in range(len(AGENTS))
-        ]  # fmt: skip
+        picked = [columns[name].start for name in ("terminated", "truncated", "safety")]
+        for j in range(len(AGENTS)):  # per agent: reward, cost, the terms in TERMS order
+            picked += [columns["reward"].start + j, columns["cost"].start + j]
+            picked += range(terms + j * len(TERMS), terms + (j + 1) * len(TERMS))
+        self._step_numbers = operator.itemgetter(*picked)
         self._obs_size = {a: self._observation_spaces[a].shape[0] for a in AGENTS}
         robot_dim = self._action_spaces["robot"].shape[0]
         self._action_shapes = {a: space.shape for a, space in self._action_spaces.items()}
@@ -123,7 +128,7 @@ class CoAssemblyEnv(ParallelEnv):
         row = self._sim.reset_env(0, seed, options)
         self._view = None
         self.agents = list(AGENTS)
-        observations, infos = self._observations(row), self._infos(row)
+        observations, infos = self._observations(row), self._infos(row)  # row: a copy
         if self.render_mode == "human":
             self.render()
         return observations, infos
@@ -135,21 +140,21 @@ class CoAssemblyEnv(ParallelEnv):
                 "step() called without a running episode (it ended, or reset() was never "
                 "called): call reset() first"
             )
-        result = self._sim.step(self._check_actions(actions))
-        row, flat = result.state[0], result.flat
-        numbers = flat.tolist()  # every number of the step (stages.result_dtype's layout)
-        columns = self._result_columns
-        terminated = numbers[columns["terminated"].start] != 0.0
-        truncated = numbers[columns["truncated"].start] != 0.0
-        rewards = dict(zip(AGENTS, numbers[columns["reward"]], strict=True))
+        state, flat, _ = self._sim.advance(self._check_actions(actions))
+        row = state[0]
+        numbers = self._step_numbers(flat.tolist())
+        terminated, truncated = numbers[0] != 0.0, numbers[1] != 0.0
+        rewards = {"robot": numbers[3], "human": numbers[9]}
         terminations = {"robot": terminated, "human": terminated}
         truncations = {"robot": truncated, "human": truncated}
-        observations, infos = self._observations(row), self._infos(row, flat, numbers)
+        # The infos' arrays: views of a copy of the row (a caller who writes them leaves state()
+        # alone) and of the step's result (u, f: nothing writes it again).
+        infos = self._infos(row.copy(), flat[self._u_mean], flat[self._f_mean], numbers)
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":
             self.render()
-        return observations, rewards, terminations, truncations, infos
+        return self._observations(row), rewards, terminations, truncations, infos
 
     def _check_actions(self, actions) -> np.ndarray:
         """The joint ``(1, robot_dim + human_dim)`` float64 action (a buffer reused every step:
@@ -179,36 +184,30 @@ class CoAssemblyEnv(ParallelEnv):
         return check_action_shape(agent, actions[agent], self._action_shapes[agent])
 
     def _observations(self, row: np.ndarray) -> dict[str, np.ndarray]:
-        return {a: row[:size].astype(np.float32) for a, size in self._obs_size.items()}
+        """Each agent's observation, its own float32 copy of the first entries of ``row``."""
+        human = row[: self._obs_size["human"]].astype(np.float32)
+        return {"robot": human[: self._obs_size["robot"]].copy(), "human": human}
 
-    def _infos(self, row: np.ndarray, flat=None, numbers=None) -> dict[str, dict]:
-        """The spec page's infos from the state ``row`` and the step's numbers (``flat``: the
-        step's result row as float64, ``numbers`` the same as a list; None after a reset:
-        nothing integrated yet): numbers and numeric arrays only (copies, shared between the two
+    def _infos(self, row: np.ndarray, u=None, f=None, numbers=None) -> dict[str, dict]:
+        """The spec page's infos from the state ``row`` (the caller's copy: they hold views), the
+        step's mean forces ``u``, ``f`` and its numbers (the ``_step_numbers`` tuple); None after
+        a reset: nothing integrated yet. Numbers and numeric arrays only (shared between the two
         agents' dicts); the cost terms are flat keys ``cost_<term>``."""
-        row = row.copy()
         x, x_dot, x_d, x_d_dot, x_h, f_measured, robot_k, human_k = self._info_slices
-        if numbers is None:
-            zeros = np.zeros(self.config.m)
-            u, f, safety = zeros, zeros.copy(), 0
-            per_agent = [(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)] * 2
-        else:  # u, f: views of the step's own result, never written again
-            columns = self._result_columns
-            u, f = flat[columns["u_mean"]], flat[columns["f_mean"]]
-            safety = int(numbers[columns["safety"].start])
-            per_agent = []
-            for cost, reward, terms in self._agent_columns:  # cost, the terms, the penalty
-                per_agent.append((numbers[cost], *numbers[terms], -numbers[reward] - numbers[cost]))
+        reset = numbers is None
+        if reset:
+            u, f, numbers = np.zeros(self.config.m), np.zeros(self.config.m), (0.0,) * 15
         common = {
             "x": row[x], "x_dot": row[x_dot], "x_d": row[x_d], "x_d_dot": row[x_d_dot],
             "x_h": row[x_h], "t": float(row[self._t]), "engaged": float(row[self._engaged]),
             "u": u, "f": f, "f_measured": row[f_measured], "robot_stiffness": row[robot_k],
-            "human_stiffness": row[human_k], "safety": safety,
+            "human_stiffness": row[human_k], "safety": int(numbers[2]),
         }  # fmt: skip
-        infos = {}  # the cost terms in TERMS order, as the keys COST_TERM_KEYS
-        for agent, (cost, tracking, velocity, robot_effort, human_effort, penalty) in zip(
-            AGENTS, per_agent, strict=True
-        ):
+        if reset:
+            return {agent: {**common, **_NOTHING_INTEGRATED} for agent in AGENTS}
+        infos = {}  # per agent (reward, cost, the terms) at 3 + 6 j: the penalty is what the
+        for j, agent in ((3, "robot"), (9, "human")):  # reward charges beyond the cost
+            reward, cost, tracking, velocity, robot_effort, human_effort = numbers[j : j + 6]
             infos[agent] = {
                 **common,
                 "cost": cost,
@@ -216,7 +215,7 @@ class CoAssemblyEnv(ParallelEnv):
                 "cost_velocity": velocity,
                 "cost_robot_effort": robot_effort,
                 "cost_human_effort": human_effort,
-                "termination_penalty": penalty,
+                "termination_penalty": -reward - cost,
             }
         return infos
 

@@ -276,31 +276,35 @@ class Simulation:
 
         Rows not ``active`` (vector env: about to be reset) are simulated but draw no noise.
         """
-        N = self.N
         width = self.robot_dim + self.human_dim
         actions = np.ascontiguousarray(actions, dtype=np.float64)
-        if actions.shape != (N, width):
-            raise ValueError(f"actions must have shape {(N, width)}, got {actions.shape}")
+        if actions.shape != (self.N, width):
+            raise ValueError(f"actions must have shape {(self.N, width)}, got {actions.shape}")
+        return self.advance(actions, active)
+
+    def advance(self, actions: np.ndarray, active=None) -> StepResult:
+        """:meth:`step` for actions the caller has checked: C-contiguous float64 of the shape
+        ``step`` asks (the env shells' path: the one-env ParallelEnv checks its action dict
+        into such a row, and a second check cost its step a few per cent)."""
+        N = self.N
         noise = self.noise.sample(self.rngs, active) if self.noise.enabled else self._no_noise
         state = np.empty((N, self.state_size))
         flat = np.empty(N * self._result_width)  # float64, read as records by the stages
         results = np.frombuffer(flat, self._result_dtype)  # (a third of .view()'s cost)
-        c, episodes, drift = self.constants, self.episodes, self.noise.drift
-        references = self.references
         if self._compiled:  # a live window is evaluated inside the step, block by block
-            win, live = references.step_window(self._k)
-            paths = references.path_tables if live else None
-            stages.point_step(actions, c, episodes, self.backend.envs, win.tables, win.start,
-                              win.limit, win.column, paths, noise, drift, state,
-                              results)  # fmt: skip
+            win, live = self.references.step_window(self._k)
+            paths = self.references.path_tables if live else None
+            stages.point_step(actions, self.constants, self.episodes, self.backend.envs,
+                              win[:5], win.start, win.limit, win.column, paths, noise,
+                              self.noise.drift, state, results)  # fmt: skip
         else:
-            win = references.window(self._k)
-            tables = win.tables
+            win = self.references.window(self._k)
             command = self._commands
-            stages.commands(actions, c, episodes, command)
+            stages.commands(actions, self.constants, self.episodes, command)
             trace = self.backend.simulate_packed(command, win.desired(self.substeps))
-            stages.finish(c, episodes, command, trace, tables, win.start, win.limit, win.column,
-                          noise, drift, state, results)  # fmt: skip
+            stages.finish(self.constants, self.episodes, command, trace, win.tables, win.start,
+                          win.limit, win.column, noise, self.noise.drift, state,
+                          results)  # fmt: skip
         self._state = self._result_state = state
         return StepResult((state, flat, results))
 
