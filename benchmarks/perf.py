@@ -127,6 +127,47 @@ def minimal_parallel_env() -> Any:
     return Minimal()
 
 
+def api_floor_parallel_env() -> Any:
+    """The minimal env of :func:`minimal_parallel_env` returning what CoAssembly's step
+    returns (its spec page): float32 copies of both observations, one copy of a state row whose
+    slices are the infos' arrays, the infos' numbers and flags, two info dicts with CoAssembly's
+    keys and value types, built from preallocated numbers with no simulation and no checks.
+    What the documented outputs alone cost a ParallelEnv in Python, next to what the point env
+    adds (its physics, its checks, its compiled call)."""
+    from hri_games.envs import coassembly_v1
+    from hri_games.envs.simulation import COST_TERM_KEYS
+
+    probe = coassembly_v1.parallel_env()
+    observations, infos = probe.reset(seed=0)
+    probe.close()
+    minimal = minimal_parallel_env()
+    template = infos["robot"]
+    own = ("cost", *COST_TERM_KEYS, "termination_penalty")  # per agent; the rest is shared
+    arrays = [k for k, v in template.items() if isinstance(v, np.ndarray)]
+    shared = [k for k in template if k not in arrays and k not in own]
+    slices = [(k, slice(2 * j, 2 * j + 2)) for j, k in enumerate(arrays)]
+    row = np.arange(2.0 * len(arrays))
+    numbers = np.arange(float(len(shared) + 2 * len(own)))
+    sizes = {a: o.shape[0] for a, o in observations.items()}
+    first, second = len(shared), len(shared) + len(own)  # the agents' numbers in ``numbers``
+
+    class Floor(type(minimal)):  # type: ignore[misc]
+        def step(self, actions):
+            state, values = row.copy(), numbers.tolist()
+            human = state[: sizes["human"]].astype(np.float32)
+            observations = {"robot": human[: sizes["robot"]].copy(), "human": human}
+            common = {key: state[where] for key, where in slices}
+            common.update(zip(shared, values[:first], strict=True))
+            robot, human = values[first:second], values[second:]
+            infos = {
+                "robot": {**common, **dict(zip(own, robot, strict=True))},
+                "human": {**common, **dict(zip(own, human, strict=True))},
+            }
+            return observations, self._rewards, self._false, self._false, infos
+
+    return Floor()
+
+
 def _parallel_step_time(env, actions_list, quick: bool) -> float:
     env.reset(seed=0)
     state = {"i": 0}
@@ -159,6 +200,15 @@ def _paper_actions(env, varying: bool):
 def _minimal(quick: bool) -> float:
     """A minimal 2-agent ParallelEnv step (the reference of the point env)."""
     env = minimal_parallel_env()
+    actions = [{a: env.action_space(a).sample() for a in env.possible_agents}]
+    return _parallel_step_time(env, actions, quick)
+
+
+@case("api_floor_parallel_env_step", "us/step", reference="minimal_parallel_env_step")
+def _api_floor(quick: bool) -> float:
+    """The minimal env returning CoAssembly's outputs (observations, infos' arrays and keys)
+    with no simulation or checks: what the documented API alone costs (no target)."""
+    env = api_floor_parallel_env()
     actions = [{a: env.action_space(a).sample() for a in env.possible_agents}]
     return _parallel_step_time(env, actions, quick)
 

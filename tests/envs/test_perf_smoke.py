@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from hri_games.benchmarks import perf
@@ -37,3 +38,25 @@ def test_case_registry_validates_references_and_targets():
     finally:
         perf.CASES.pop("smoke_reference")
         perf.CASES.pop("smoke_ratio")
+
+
+def test_api_floor_env_returns_what_the_point_env_returns():
+    """The floor reference is only a floor if it builds the same outputs: the same agents,
+    observation shapes and dtypes, info keys, and which info values are arrays."""
+    from hri_games.envs import coassembly_v1
+
+    floor, env = perf.api_floor_parallel_env(), coassembly_v1.parallel_env()
+    floor.reset()
+    env.reset(seed=0)
+    ours = floor.step(None)
+    theirs = env.step({a: env.action_space(a).sample() for a in env.possible_agents})
+    for mine, real in zip(ours, theirs, strict=True):
+        assert mine.keys() == real.keys() == {"robot", "human"}
+    for agent in ("robot", "human"):
+        assert ours[0][agent].shape == theirs[0][agent].shape
+        assert ours[0][agent].dtype == theirs[0][agent].dtype
+        mine, real = ours[4][agent], theirs[4][agent]
+        assert mine.keys() == real.keys()
+        for key in real:
+            assert isinstance(mine[key], np.ndarray) == isinstance(real[key], np.ndarray), key
+    assert not np.shares_memory(ours[0]["robot"], ours[0]["human"])
