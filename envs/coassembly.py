@@ -77,7 +77,9 @@ class CoAssemblyEnv(ParallelEnv):
         self._u_mean, self._f_mean = columns["u_mean"], columns["f_mean"]
         terms = columns["terms"].start
         picked = [columns[name].start for name in ("terminated", "truncated", "safety")]
-        for j in range(len(AGENTS)):  # per agent: reward, cost, the terms in TERMS order
+        self._agent_at = []  # where each agent's reward, cost and terms (TERMS order) start
+        for j in range(len(AGENTS)):
+            self._agent_at.append(len(picked))
             picked += [columns["reward"].start + j, columns["cost"].start + j]
             picked += range(terms + j * len(TERMS), terms + (j + 1) * len(TERMS))
         self._step_numbers = operator.itemgetter(*picked)
@@ -144,7 +146,8 @@ class CoAssemblyEnv(ParallelEnv):
         row = state[0]
         numbers = self._step_numbers(flat.tolist())
         terminated, truncated = numbers[0] != 0.0, numbers[1] != 0.0
-        rewards = {"robot": numbers[3], "human": numbers[9]}
+        robot_at, human_at = self._agent_at
+        rewards = {"robot": numbers[robot_at], "human": numbers[human_at]}
         terminations = {"robot": terminated, "human": terminated}
         truncations = {"robot": truncated, "human": truncated}
         # The infos' arrays: views of a copy of the row (a caller who writes them leaves state()
@@ -196,18 +199,19 @@ class CoAssemblyEnv(ParallelEnv):
         x, x_dot, x_d, x_d_dot, x_h, f_measured, robot_k, human_k = self._info_slices
         reset = numbers is None
         if reset:
-            u, f, numbers = np.zeros(self.config.m), np.zeros(self.config.m), (0.0,) * 15
+            u, f = np.zeros(self.config.m), np.zeros(self.config.m)
+        safety = 0 if reset else int(numbers[2])  # after the terminated and truncated flags
         common = {
             "x": row[x], "x_dot": row[x_dot], "x_d": row[x_d], "x_d_dot": row[x_d_dot],
             "x_h": row[x_h], "t": float(row[self._t]), "engaged": float(row[self._engaged]),
             "u": u, "f": f, "f_measured": row[f_measured], "robot_stiffness": row[robot_k],
-            "human_stiffness": row[human_k], "safety": int(numbers[2]),
+            "human_stiffness": row[human_k], "safety": safety,
         }  # fmt: skip
         if reset:
             return {agent: {**common, **_NOTHING_INTEGRATED} for agent in AGENTS}
-        infos = {}  # per agent (reward, cost, the terms) at 3 + 6 j: the penalty is what the
-        for j, agent in ((3, "robot"), (9, "human")):  # reward charges beyond the cost
-            reward, cost, tracking, velocity, robot_effort, human_effort = numbers[j : j + 6]
+        infos = {}  # the penalty: what the reward charges beyond the cost
+        for agent, at in zip(AGENTS, self._agent_at, strict=True):
+            reward, cost, tracking, velocity, robot_effort, human_effort = numbers[at : at + 6]
             infos[agent] = {
                 **common,
                 "cost": cost,
