@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import operator
 
+import numba
 import numpy as np
 
 from hri_games._validation import check_number
@@ -192,7 +193,17 @@ class Simulation:
         self._commands = np.zeros((6, num_envs, self.m))  # PhysicsCommand's fields, reused
         self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
+        # point_step's entry point for the argument types of the window it was taken for
+        self._point_key: object = None
+        self._point_step = stages.point_step
         self._result_width = self._result_dtype.itemsize // 8
+
+    def __getstate__(self) -> dict:
+        """Pickled without the entry point (a compiled function, not picklable): the copy
+        takes its own at its first step."""
+        state = self.__dict__.copy()
+        state["_point_key"], state["_point_step"] = None, stages.point_step
+        return state
 
     @property
     def state(self) -> np.ndarray:
@@ -294,9 +305,15 @@ class Simulation:
         if self._compiled:  # a live window is evaluated inside the step, block by block
             win, live = self.references.step_window(self._k)
             paths = self.references.path_tables if live else None
-            stages.point_step(actions, self.constants, self.episodes, self.backend.envs,
-                              win[:5], win.start, win.limit, win.column, paths, noise,
-                              self.noise.drift, state, results)  # fmt: skip
+            args = (actions, self.constants, self.episodes, self.backend.envs, win[:5],
+                    win.start, win.limit, win.column, paths, noise, self.noise.drift, state,
+                    results)  # fmt: skip
+            if live:  # many envs: the types' resolution is nothing next to the step
+                stages.point_step(*args)
+            else:
+                if win is not self._point_key:  # new grid tables: their types anew
+                    self._point_key, self._point_step = win, entry_point(stages.point_step, args)
+                self._point_step(*args)
         else:
             win = self.references.window(self._k)
             command = self._commands
@@ -307,6 +324,23 @@ class Simulation:
                           results)  # fmt: skip
         self._state = self._result_state = state
         return StepResult((state, flat, results))
+
+
+def entry_point(function, args: tuple):
+    """The compiled entry point of the numba ``function`` for the types of ``args`` (compiled,
+    or loaded from numba's cache, if need be).
+
+    A numba function resolves the types of its arguments on every call: about 0.05 us for an
+    array, three times that for a record array and 0.5 us for a tuple of five arrays; the
+    compiled point step (13 arguments) costs 2.3 us through the dispatcher and 1.35 us through
+    its entry point (measured under load). The entry point, what the dispatcher calls once it
+    has the types (``Dispatcher.compile``), unboxes its arguments as those types say,
+    unchecked: it is called only with arguments of those types. :meth:`Simulation.advance`
+    takes one per grid window (its tables, ``start`` and ``column``); the other arguments are
+    the simulation's own arrays, fresh ones made the same way every step, and actions its
+    caller has checked. A live window (many envs) calls the dispatcher.
+    """
+    return function.compile(tuple(numba.typeof(a) for a in args))
 
 
 def _constants(c: CoAssemblyConfig, scale, offset, noisy: bool) -> np.ndarray:

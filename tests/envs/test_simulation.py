@@ -1,5 +1,7 @@
 """The simulation's step result and reference caching (envs/simulation.py, envs/references.py)."""
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -170,3 +172,19 @@ def test_compiled_step_reads_the_new_grid_after_a_reset_changes_the_scenario(num
             actions = rng.uniform(-1.0, 1.0, (num_envs, width))
             results = [sim.step(actions) for sim in sims]
             np.testing.assert_array_equal(results[0].state, results[1].state, err_msg=scenario)
+
+
+def test_a_pickled_simulation_steps_as_the_original():
+    """The one-env step calls its compiled entry point, which does not pickle: a copy (what
+    SubprocVecEnv and SuperSuit ship to their workers) takes its own and steps the same."""
+    sim = Simulation(config_from_kwargs({"control_dt": 0.01}), num_envs=1)
+    sim.reset_env(0, seed=4)
+    rng = np.random.default_rng(8)
+    width = sim.robot_dim + sim.human_dim
+    sim.step(rng.uniform(-1, 1, (1, width)))  # the entry point is taken at the first step
+    clone = pickle.loads(pickle.dumps(sim))
+    for _ in range(50):
+        actions = rng.uniform(-1, 1, (1, width))
+        a, b = sim.step(actions), clone.step(actions)
+        np.testing.assert_array_equal(a.state, b.state)
+        np.testing.assert_array_equal(a.flat, b.flat)
