@@ -193,16 +193,18 @@ class Simulation:
         self._commands = np.zeros((6, num_envs, self.m))  # PhysicsCommand's fields, reused
         self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
-        # point_step's entry point for the argument types of the window it was taken for
+        # point_step's entry point for the argument types of the grid window it was taken for,
+        # and the arguments that window fixes (advance)
         self._point_key: object = None
         self._point_step = stages.point_step
+        self._point_window: tuple = ()
         self._result_width = self._result_dtype.itemsize // 8
 
     def __getstate__(self) -> dict:
         """Pickled without the entry point (a compiled function, not picklable): the copy
         takes its own at its first step."""
         state = self.__dict__.copy()
-        state["_point_key"], state["_point_step"] = None, stages.point_step
+        state["_point_key"], state["_point_step"], state["_point_window"] = None, None, ()
         return state
 
     @property
@@ -304,16 +306,20 @@ class Simulation:
         results = np.frombuffer(flat, self._result_dtype)  # (a third of .view()'s cost)
         if self._compiled:  # a live window is evaluated inside the step, block by block
             win, live = self.references.step_window(self._k)
-            paths = self.references.path_tables if live else None
-            args = (actions, self.constants, self.episodes, self.backend.envs, win[:5],
-                    win.start, win.limit, win.column, paths, noise, self.noise.drift, state,
-                    results)  # fmt: skip
-            if live:  # many envs: the types' resolution is nothing next to the step
-                stages.point_step(*args)
-            else:
-                if win is not self._point_key:  # new grid tables: their types anew
-                    self._point_key, self._point_step = win, entry_point(stages.point_step, args)
-                self._point_step(*args)
+            if live:  # many envs: the dispatcher's type resolution is nothing next to the step
+                stages.point_step(actions, self.constants, self.episodes, self.backend.envs,
+                                  win.tables, win.start, win.limit, win.column,
+                                  self.references.path_tables, noise, self.noise.drift, state,
+                                  results)  # fmt: skip
+            else:  # a grid: the same arguments but the action, the noise and the outputs
+                if win is not self._point_key:  # until a reset changes the grid
+                    window = (self.constants, self.episodes, self.backend.envs, win.tables,
+                              win.start, win.limit, win.column, None)  # fmt: skip
+                    args = (actions, *window, noise, self.noise.drift, state, results)
+                    self._point_step = entry_point(stages.point_step, args)
+                    self._point_key, self._point_window = win, window
+                self._point_step(actions, *self._point_window, noise, self.noise.drift, state,
+                                 results)  # fmt: skip
         else:
             win = self.references.window(self._k)
             command = self._commands
