@@ -85,7 +85,8 @@ class CoAssemblyEnv(ParallelEnv):
         self._step_numbers = operator.itemgetter(*picked)
         self._obs_size = {a: self._observation_spaces[a].shape[0] for a in AGENTS}
         robot_dim = self._action_spaces["robot"].shape[0]
-        self._action_shapes = {a: space.shape for a, space in self._action_spaces.items()}
+        self._robot_shape = self._action_spaces["robot"].shape
+        self._human_shape = self._action_spaces["human"].shape
         self._joint = np.zeros((1, robot_dim + self._action_spaces["human"].shape[0]))
         self._view: TopView | None = None
         self._window: HumanWindow | None = None
@@ -173,7 +174,8 @@ class CoAssemblyEnv(ParallelEnv):
                 raise ValueError(f"unknown agent(s) {', '.join(unknown)}; agents: {list(AGENTS)}")
             missing = [a for a in AGENTS if a not in actions]
             raise ValueError(f"missing action for agent(s) {missing}: every agent acts each step")
-        robot, human = self._check_shape("robot", actions), self._check_shape("human", actions)
+        robot = check_action_shape("robot", actions["robot"], self._robot_shape)
+        human = check_action_shape("human", actions["human"], self._human_shape)
         joint = self._joint
         if not joint_action(robot, human, joint):  # copied into the joint row, then checked
             for agent, a in (("robot", robot), ("human", human)):
@@ -182,9 +184,6 @@ class CoAssemblyEnv(ParallelEnv):
                         f"action of agent {agent!r} must be finite (no NaN or inf), got {a}"
                     )
         return joint
-
-    def _check_shape(self, agent: str, actions: dict) -> np.ndarray:
-        return check_action_shape(agent, actions[agent], self._action_shapes[agent])
 
     def _observations(self, row: np.ndarray) -> dict[str, np.ndarray]:
         """Each agent's observation, its own float32 copy of the first entries of ``row``."""
