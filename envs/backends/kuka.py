@@ -120,6 +120,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass, fields
 from math import hypot, isfinite
+from struct import Struct
 
 import numpy as np
 from numba import njit
@@ -146,6 +147,13 @@ _Z_U, _Z_F, _Z_X, _Z_V = slice(0, 2), slice(2, 4), slice(4, 7), slice(7, 10)  # 
 _Z_QUAT, _Z_W, _Z_Q, _Z_QD = slice(10, 14), slice(14, 17), slice(17, 24), slice(24, 31)
 _Z_ONE, _Z_GC, _Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the step before
 _Z_SIZE = 46
+# The simulator's state (x, x', quat, omega, q, q', 1, g + c, tau: slots 4-45) packed into a
+# row of Z from the tuples it returns, raw bytes in one C call (native float64)
+_STATE_ROW = Struct("=42d")
+_STATE_OFFSET, _ROW_BYTES = 4 * 8, _Z_SIZE * 8
+_COMMAND_SHAPE, _COMMAND_STRIDES = (6, 1, 2), (16, 16, 8)  # the env's (6, 1, 2), C order
+_X_D_ROW, _X_D_STRIDES = (1, 2), (16, 16, 8)  # x_d (n, 1, 2), C order
+_WALL, _HUMAN = 1, 2  # bits of _control's code
 _BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
 _OUT_SENSED = slice(8, 10)  # the sensed force's columns of the readout (_read)
 _T0, _T1, _T2, _T3, _T4 = ((slice(None), slice(None), i) for i in range(5))  # trace fields
@@ -258,8 +266,8 @@ class KukaBackend(Backend):
             self._loop_constants = (  # simulate()'s locals, unpacked from one tuple
                 self._body, self._joints, self.sim.client_id, pb.setJointMotorControlArray,
                 pb.stepSimulation, pb.applyExternalForce, self._torque_mode, self._world_frame,
-                pb.getJointStates, pb.getLinkState, pb.calculateInverseDynamics, self._zeros,
-                self._Bt, self._law,
+                pb.getJointStates, pb.getLinkState, pb.calculateInverseDynamics,
+                tuple(self._zeros), self._Bt, self._law, _STATE_ROW.pack_into,
             )  # fmt: skip
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
@@ -305,6 +313,7 @@ class KukaBackend(Backend):
         self._height, self._orientation = opt.plane_height, opt.orientation
         self._hold_kd = 2.0 * opt.hold_damping_ratio * opt.hold_frequency
         self._Bt = np.zeros((_Z_SIZE, 7))  # torque map (rows: the _Z_* slots of z)
+        self._Z = np.zeros((2, _Z_SIZE))  # simulate()'s step vectors, reused between calls
         self._Bt[_Z_GC] = np.eye(7)
         # the trace from [z_k, z_{k+1}] (see _read): the state after the step,
         # the forces at its start, copied by unit entries; the sensing columns per refresh
@@ -447,53 +456,75 @@ class KukaBackend(Backend):
         the step vector ``z`` and its one product with the torque map; the trace and the
         sensing are read from the stacked step vectors once per call.
         """
-        values = _unpack(command)
-        o = self._run(values, np.array(values, _FLOAT), _unpack_x_d(x_d))
+        packed = np.array(_unpack(command), _FLOAT).reshape(6, 1, self.m)
+        o = self._run(packed, _unpack_x_d(x_d))
         return StepTrace(o[_T0], o[_T1], o[_T2], o[_T3], o[_T4])  # (n, 1, 2) views
 
     def simulate_packed(self, command: np.ndarray, x_d: np.ndarray) -> np.ndarray:
         """:meth:`simulate` on packed arrays (base.py): ``command`` ``(6, 1, 2)``, the trace
-        ``(n, 1, 5, 2)``; no named tuple or field views either way (~2 us of a 1 kHz step)."""
-        values, array = _unpack_packed(command)
-        return self._run(values, array, _unpack_x_d(x_d))
+        ``(n, 1, 5, 2)``; no named tuple or field views either way (~2 us of a 1 kHz step).
 
-    def _run(self, values, command: np.ndarray, x_d: np.ndarray) -> np.ndarray:
-        """The loop of :meth:`simulate` on the command's 12 floats (``values``, and as the
-        ``(12,)`` array ``command``) and ``x_d`` ``(n, 2)``; returns the trace ``(n, 1, 5, 2)``."""
+        The env's own C-ordered float64 arrays go to the loop as they are (their finiteness is
+        checked by the first compiled step, before anything moves); anything else is checked
+        and converted first, with the errors of :meth:`simulate`."""
+        if not (type(command) is np.ndarray and command.strides == _COMMAND_STRIDES
+                and command.shape == _COMMAND_SHAPE and command.dtype == _FLOAT):  # fmt: skip
+            command = _unpack_packed(command)
+        if not (type(x_d) is np.ndarray and x_d.strides == _X_D_STRIDES and len(x_d)
+                and x_d.shape[1:] == _X_D_ROW and x_d.dtype == _FLOAT):  # fmt: skip
+            x_d = _unpack_x_d(x_d)
+        return self._run(command, x_d)
+
+    def _run(self, command: np.ndarray, x_d: np.ndarray) -> np.ndarray:
+        """The loop of :meth:`simulate` on the command ``(6, 1, 2)`` and ``x_d`` ``(n, 1, 2)``,
+        both C-ordered float64; returns the trace ``(n, 1, 5, 2)``.
+
+        Per physics step ``k``: one compiled call (:func:`_control`, array and scalar arguments
+        only: numba's dispatch of the eight state tuples cost ~2 us a step) on the step vector
+        ``Z[k]``, which the simulator's tuples were packed into as raw bytes (``struct``, one C
+        call) after the step before."""
         if not self.sim.connected:
             raise RuntimeError(
                 "simulate() on a closed kuka backend (env.close() was called): make a new env"
             )
         n = len(x_d)
-        human = any(values[4:6]) or any(values[8:])  # a force or an arm (a point alone: no)
         (body, joints, cid, motors, step, push, mode, frame, joint_states, link_state,
-         inverse_dynamics, zeros, Bt, law) = self._loop_constants  # fmt: skip
+         inverse_dynamics, zeros, Bt, law, pack) = self._loop_constants  # fmt: skip
         x, quat, v, w = self._x, self._quat, self._v, self._w
         q, qd, cg, tau = self._q, self._qd, self._cg, self._tau
         countdown, armed = self._countdown, self._limits_armed
-        Z = np.empty((n + 1, _Z_SIZE))  # the step vectors, state 0 (the last call's last) to n
+        Z = self._Z  # the step vectors, state 0 (the last call's last) to n, reused
+        if len(Z) != n + 1:  # zeros: row n's force slots stay 0 (no step of this call writes them)
+            Z = self._Z = np.zeros((n + 1, _Z_SIZE))
+        pack(Z, _STATE_OFFSET, *x, *v, *quat, *w, *q, *qd, 1.0, *cg, *tau)
         segments = [(0, self._readout)]  # the readout maps in force from each step on
         walls = []  # (step, u_xy) where the reach wall made F differ from u
         try:
             for k in range(n):
-                # the control law of step k (and z_k written): one compiled call
-                applied, f0, f1, wall, u0, u1 = _control(
-                    Z, k, x, quat, v, w, q, qd, cg, tau, hypot(x[0], x[1]), command, x_d, Bt,
-                    law, human, armed,
-                )  # fmt: skip
-                if wall:  # rare
-                    walls.append((k, u0, u1))
-                motors(body, joints, mode, forces=applied, physicsClientId=cid)
-                if human:
+                # the control law of step k (z_k completed): one compiled call
+                applied, f0, f1, code, u0, u1 = _control(
+                    Z, k, hypot(x[0], x[1]), command, x_d, Bt, law, armed
+                )
+                if code:  # a human force (the common case), the reach wall (rare), bad input
+                    if code < 0:  # the first step found a non-finite input: nothing has moved
+                        _raise_non_finite(command, x_d)
+                    if code & _WALL:
+                        walls.append((k, u0, u1))
+                if code & _HUMAN:
                     push(body, EE_LINK, (f0, f1, 0.0), x, frame, cid)
+                # positional arguments (no keyword dict); the target and gain lists are unused
+                # in torque mode
+                motors(body, joints, mode, zeros, zeros, applied, zeros, zeros, cid)
                 step(cid)
                 j0, j1, j2, j3, j4, j5, j6 = joint_states(body, joints, cid)
                 q = (j0[0], j1[0], j2[0], j3[0], j4[0], j5[0], j6[0])
                 qd = (j0[1], j1[1], j2[1], j3[1], j4[1], j5[1], j6[1])
                 link = link_state(body, EE_LINK, 1, 1, cid)
                 x, quat, v, w = link[0], link[1], link[6], link[7]
-                cg = inverse_dynamics(body, q, qd, zeros, physicsClientId=cid)  # 5th: flags
+                cg = inverse_dynamics(body, q, qd, zeros, 0, cid)  # g + c; flags 0
                 tau = applied  # in the next step vector (state k + 1 complete)
+                pack(Z, _STATE_OFFSET + (k + 1) * _ROW_BYTES, *x, *v, *quat, *w, *q, *qd, 1.0,
+                     *cg, *tau)  # fmt: skip
                 countdown -= 1
                 if countdown <= 0:
                     self._q = q
@@ -504,7 +535,9 @@ class KukaBackend(Backend):
         finally:  # the state of the last step taken, even if PyBullet raised mid-way
             self._x, self._quat, self._v, self._w, self._tau = x, quat, v, w, tau
             self._q, self._qd, self._cg, self._countdown = q, qd, cg, countdown
-        _state_vector(Z[n], law, x, quat, v, w, q, qd, cg, tau)  # the force slots: zero
+        # Z[n]: the quaternion as reported and the force slots zero; the readout's rows of both
+        # are zero (it reads x, x', q', g + c and tau of z_{k+1}), so its numbers are those of
+        # the vector with the quaternion's sign chosen
         out = _read(Z, segments)
         for k, u0, u1 in walls:  # rare
             out[k, 4], out[k, 5] = u0, u1
@@ -795,70 +828,73 @@ _P_QUAT, _P_WALL, _P_BARRIER, _P_TAU, _P_LOW, _P_HIGH = 0, 4, 8, 10, 17, 24
 
 
 @njit(cache=True, error_model="numpy")
-def _state_vector(z, law, x, quat, v, w, q, qd, cg, tau) -> None:
-    """Write the step vector of a state into ``z`` (46), the force slots zero; the quaternion
-    on the target's side (``q`` and ``-q`` are one orientation: the error the short way round,
-    quaternion_error's sign)."""
-    b0, b1, b2, b3 = quat
-    if law[0] * b0 + law[1] * b1 + law[2] * b2 + law[3] * b3 < 0.0:
-        b0, b1, b2, b3 = -b0, -b1, -b2, -b3
-    z[0] = z[1] = z[2] = z[3] = 0.0
-    for i in range(3):
-        z[4 + i] = x[i]
-        z[7 + i] = v[i]
-        z[14 + i] = w[i]
-    z[10], z[11], z[12], z[13] = b0, b1, b2, b3
-    for i in range(7):
-        z[17 + i] = q[i]
-        z[24 + i] = qd[i]
-        z[32 + i] = cg[i]
-        z[39 + i] = tau[i]
-    z[31] = 1.0
+def _finite(c, x_d) -> bool:
+    """True if every entry of the command and of ``x_d`` is finite."""
+    total = 0.0  # inf - inf or nan * 0 is nan: one test at the end
+    for value in c.ravel():
+        total += value * 0.0
+    for value in x_d.ravel():
+        total += value * 0.0
+    return total == 0.0
 
 
 @njit(cache=True, error_model="numpy")
-def _control(Z, k, x, quat, v, w, q, qd, cg, tau, r, c, x_d, Bt, law, human, armed):
-    """Physics step ``k``'s control law (module docstring): writes its step vector ``Z[k]``
-    (state ``k``, the torque ``tau`` of the step before, the force slots) and returns the
-    clipped torques, the human force and, for the trace, whether the reach wall acted and
-    ``u``: ``((tau_0 .. tau_6), f0, f1, wall, u0, u1)``.
+def _control(Z, k, r, c, x_d, Bt, law, armed):
+    """Physics step ``k``'s control law (module docstring): completes its step vector ``Z[k]``
+    and returns the clipped torques, the human force, a code and, for the trace, ``u``:
+    ``((tau_0 .. tau_6), f0, f1, code, u0, u1)``; ``code``: ``_WALL`` if the reach wall acted,
+    ``+ _HUMAN`` with a human force or arm, ``-1`` (at ``k = 0``, nothing written) if the
+    command or ``x_d`` is not finite.
 
+    ``Z[k]`` holds state ``k`` in slots 4-45 as the simulator reported it (the caller packs
+    it); here the quaternion goes to the target's side (``q`` and ``-q`` are one orientation:
+    the error the short way round, quaternion_error's sign) and the force slots are written.
     ``r = hypot(x0, x1)`` comes from the caller (Python's ``math.hypot``, which the earlier
     implementation used: libm's differs in the last bit for ~1 % of arguments); ``c``: the
-    command's 12 floats, field after field; ``x_d`` ``(n, 2)``. The same operations in the
-    same order as the earlier Python loop, and the product ``z @ Bt`` through the same BLAS
-    gemv as numpy's: the same numbers, bit for bit (tests).
+    command ``(6, 1, 2)`` (PhysicsCommand's fields); ``x_d`` ``(n, 1, 2)``. The same operations
+    in the same order as the earlier Python loop, and the product ``z @ Bt`` through the same
+    BLAS gemv as numpy's: the same numbers, bit for bit (tests).
     """
+    if k == 0 and not _finite(c, x_d):
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, 0.0, -1, 0.0, 0.0
     z = Z[k]
-    _state_vector(z, law, x, quat, v, w, q, qd, cg, tau)
-    x0, x1 = x[0], x[1]
-    u0, u1 = c[0] + c[2] * (x_d[k, 0] - x0), c[1] + c[3] * (x_d[k, 1] - x1)
+    b0, b1, b2, b3 = z[10], z[11], z[12], z[13]
+    if law[0] * b0 + law[1] * b1 + law[2] * b2 + law[3] * b3 < 0.0:
+        z[10], z[11], z[12], z[13] = -b0, -b1, -b2, -b3
+    z[2] = z[3] = 0.0
+    x0, x1, v0, v1 = z[4], z[5], z[7], z[8]
+    u0 = c[0, 0, 0] + c[1, 0, 0] * (x_d[k, 0, 0] - x0)
+    u1 = c[0, 0, 1] + c[1, 0, 1] * (x_d[k, 0, 1] - x1)
     lo, hi = law[_P_WALL], law[_P_WALL + 1]
     wall = not (lo <= r <= hi)
     if wall:  # the reach wall: a radial spring-damper outside reach_limits
         e0, e1 = x0 / r, x1 / r
         depth = (lo - r) if r < lo else (hi - r)  # signed, inwards
-        push = law[_P_WALL + 2] * depth - law[_P_WALL + 3] * (v[0] * e0 + v[1] * e1)
+        push = law[_P_WALL + 2] * depth - law[_P_WALL + 3] * (v0 * e0 + v1 * e1)
         z[0], z[1] = u0 + push * e0, u1 + push * e1
     else:
         z[0], z[1] = u0, u1
+    # a human force or arm (a point alone: no), as any() of the command's floats
+    human = (c[2, 0, 0] != 0.0 or c[2, 0, 1] != 0.0 or c[4, 0, 0] != 0.0 or c[4, 0, 1] != 0.0
+             or c[5, 0, 0] != 0.0 or c[5, 0, 1] != 0.0)  # fmt: skip
     f0 = f1 = 0.0
     if human:
-        f0 = c[4] + c[8] * (c[6] - x0) - c[10] * v[0]
-        f1 = c[5] + c[9] * (c[7] - x1) - c[11] * v[1]
+        f0 = c[2, 0, 0] + c[4, 0, 0] * (c[3, 0, 0] - x0) - c[5, 0, 0] * v0
+        f1 = c[2, 0, 1] + c[4, 0, 1] * (c[3, 0, 1] - x1) - c[5, 0, 1] * v1
         z[2], z[3] = f0, f1
     t = np.dot(z, Bt)
     if armed:  # the joint barrier, if a joint is in its band: a spring-damper out of the band,
         # not projected (near a limit the joint wins over the task)
         inside = True
         for i in range(7):
-            if q[i] < law[_P_LOW + i] or q[i] > law[_P_HIGH + i]:
+            if z[17 + i] < law[_P_LOW + i] or z[17 + i] > law[_P_HIGH + i]:
                 inside = False
         if not inside:
             stiffness, damping = law[_P_BARRIER], law[_P_BARRIER + 1]
             for i in range(7):
-                depth = min(q[i] - law[_P_LOW + i], 0.0) + max(q[i] - law[_P_HIGH + i], 0.0)
-                t[i] += -stiffness * depth - damping * (1.0 if depth != 0.0 else 0.0) * qd[i]
+                qi = z[17 + i]
+                depth = min(qi - law[_P_LOW + i], 0.0) + max(qi - law[_P_HIGH + i], 0.0)
+                t[i] += -stiffness * depth - damping * (1.0 if depth != 0.0 else 0.0) * z[24 + i]
     for i in range(7):  # clipped to the torque limits
         limit = law[_P_TAU + i]
         value = t[i]
@@ -866,7 +902,8 @@ def _control(Z, k, x, quat, v, w, q, qd, cg, tau, r, c, x_d, Bt, law, human, arm
             t[i] = limit
         elif value < -limit:
             t[i] = -limit
-    return (t[0], t[1], t[2], t[3], t[4], t[5], t[6]), f0, f1, wall, u0, u1
+    code = (1 if wall else 0) + (2 if human else 0)
+    return (t[0], t[1], t[2], t[3], t[4], t[5], t[6]), f0, f1, code, u0, u1
 
 
 def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> float:
@@ -926,34 +963,34 @@ def _unpack(command: PhysicsCommand, m: int = 2) -> tuple[float, ...]:
     return tuple(rows.ravel().tolist())
 
 
-def _unpack_packed(command: np.ndarray, m: int = 2) -> tuple[list[float], np.ndarray]:
-    """The packed command ``(6, 1, m)`` (the fields of :class:`PhysicsCommand` in order) as 12
-    plain floats and as a ``(12,)`` array, checked as :func:`_unpack` checks the named tuple."""
-    if type(command) is np.ndarray and command.shape == (6, 1, m) and command.dtype == _FLOAT:
-        flat = command.reshape(6 * m)  # a view of the env's C-ordered buffer
-        values = flat.tolist()
-        if isfinite(sum(values)):
-            return values, flat
+def _unpack_packed(command: np.ndarray, m: int = 2) -> np.ndarray:
+    """The packed command ``(6, 1, m)`` (the fields of :class:`PhysicsCommand` in order) as a
+    C-ordered float64 array, checked as :func:`_unpack` checks the named tuple."""
     command = np.asarray(command)
     if command.ndim != 3 or command.shape[0] != len(COMMAND_FIELDS):
         raise ValueError(
             f"command must have shape (6, 1, {m}) (the PhysicsCommand fields of the kuka "
             f"backend's one env), got {command.shape}"
         )
-    values = list(_unpack(PhysicsCommand(*command), m))
-    return values, np.array(values, _FLOAT)
+    return np.array(_unpack(PhysicsCommand(*command), m), _FLOAT).reshape(6, 1, m)
 
 
 def _unpack_x_d(x_d: np.ndarray, m: int = 2) -> np.ndarray:
-    """``x_d`` ``(n, 1, m)``, finite, as a C-ordered float64 ``(n, m)``."""
+    """``x_d`` ``(n, 1, m)``, finite, as a C-ordered float64 ``(n, 1, m)``."""
     x_d = np.asarray(x_d, dtype=float)
     if x_d.ndim != 3 or x_d.shape[1:] != (1, m) or x_d.shape[0] == 0:
         raise ValueError(f"x_d must have shape (n, 1, {m}) with n >= 1, got {x_d.shape}")
-    flat = np.ascontiguousarray(x_d.reshape(-1, m))
-    if not isfinite(sum(flat.ravel().tolist())):
+    if not np.isfinite(x_d).all():
         # a ValueError, not NonFiniteError: x_d is the env's reference, never an agent's output
-        raise ValueError(f"x_d must be finite, got {flat.tolist()}")
-    return flat
+        raise ValueError(f"x_d must be finite, got {x_d.reshape(-1, m).tolist()}")
+    return np.ascontiguousarray(x_d)
+
+
+def _raise_non_finite(command: np.ndarray, x_d: np.ndarray) -> None:
+    """The error of the first non-finite input (the command's, then ``x_d``'s)."""
+    _unpack_packed(command)
+    _unpack_x_d(x_d)
+    raise AssertionError("unreachable: _control found a non-finite input")  # pragma: no cover
 
 
 def _row(value, name: str, m: int = 2) -> np.ndarray:

@@ -523,8 +523,21 @@ def test_packed_calls_give_the_named_tuple_traces_bit_for_bit():
             b.simulate_packed(np.zeros((6, 2, 2)), hold(P1, 1))
         bad = np.stack(cmd)
         bad[4, 0, 1] = np.nan
+        before = b.position(), b.joint_positions()
         with pytest.raises(NonFiniteError, match="human_stiffness"):
             b.simulate_packed(bad, hold(P1, 1))
+        x_d = hold(P1, 3)
+        x_d[2, 0, 1] = np.inf  # a non-finite sample of a later step: raised before the first
+        with pytest.raises(ValueError, match="x_d must be finite"):
+            b.simulate_packed(np.stack(cmd), x_d)
+        after = b.position(), b.joint_positions()
+        np.testing.assert_array_equal(after[0], before[0])  # nothing moved
+        np.testing.assert_array_equal(after[1], before[1])
+        # and the next call is the twin's (the failed calls left no trace in the state)
+        np.testing.assert_array_equal(
+            b.simulate_packed(np.stack(cmd), hold(P1, 4)),
+            np.stack(twins[0].simulate(cmd, hold(P1, 4)), axis=2),
+        )
     finally:
         for b in twins:
             b.close()
@@ -584,16 +597,22 @@ def test_compiled_control_step_is_the_earlier_python_law_bit_for_bit():
             v, w = tuple(rng.normal(0, 0.5, 3)), tuple(rng.normal(0, 0.5, 3))
             q = tuple(rng.uniform(b.joint_lower, b.joint_upper))
             qd, cg, tau = (tuple(rng.normal(0, s, 7)) for s in (1.0, 20.0, 30.0))
-            c = tuple(rng.normal(0, 50, 12) * rng.integers(0, 2, 12))
+            c = rng.normal(0, 50, 12) * rng.integers(0, 2, 12)
             xd, human, armed = rng.uniform(0.2, 0.8, 2), bool(i % 2), bool(i % 3)
+            # the human slots (force, arm stiffness and damping) zero without a human, and one
+            # or more of them nonzero with one (the arm's point alone is no human)
+            c[[4, 5, 8, 9, 10, 11]] *= human
+            c[(4, 5, 8, 9, 10, 11)[i % 6]] += human * rng.uniform(1.0, 50.0)
+            c = tuple(c.tolist())
             ref_tau, ref_f0, ref_f1, ref_wall, ref_z = _python_control(
                 b, x, quat, v, w, q, qd, cg, tau, c, xd, human, armed
             )
             Z = np.full((2, 46), np.nan)
-            got = _control(Z, 1, x, quat, v, w, q, qd, cg, tau, math.hypot(x[0], x[1]),
-                           np.array(c), np.array([[0.0, 0.0], xd]), b._Bt, b._law, human,
-                           armed)  # fmt: skip
-            assert got[:4] == (ref_tau, ref_f0, ref_f1, ref_wall)
+            Z[1, 4:] = (*x, *v, *quat, *w, *q, *qd, 1.0, *cg, *tau)  # as the loop packs it
+            got = _control(Z, 1, math.hypot(x[0], x[1]), np.reshape(c, (6, 1, 2)),
+                           np.array([[[0.0, 0.0]], [xd]]), b._Bt, b._law, armed)  # fmt: skip
+            code = int(ref_wall) + 2 * int(human)
+            assert got[:4] == (ref_tau, ref_f0, ref_f1, code)
             np.testing.assert_array_equal(Z[1], ref_z)
             assert np.isnan(Z[0]).all()  # only row k is written
             seen.add((ref_wall, max(map(abs, ref_tau)) >= min(b.options.torque_limits)))
