@@ -190,6 +190,7 @@ class Simulation:
         self._state = np.zeros((num_envs, self.state_size))  # the current rows (resets included)
         self._result_state: np.ndarray | None = None  # the rows the last StepResult holds
         self._commands = np.zeros((6, num_envs, self.m))  # PhysicsCommand's fields, reused
+        self._tables: tuple = (None, ())  # (window, its tables): the last step's
         self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
         self._result_width = self._result_dtype.itemsize // 8
@@ -294,13 +295,22 @@ class Simulation:
                               win.limit, win.column, paths, noise, drift, state,
                               results)  # fmt: skip
         else:
-            win = references.window(self._k)
-            tables = win.tables
+            n = self.substeps
+            win, live = references.step_window(self._k)  # a grid's window: kept between steps
+            if live:  # (step_window's live tables are the compiled step's: not filled here)
+                win = references.window(self._k)
+            if N == 1 and not live:  # win.desired(n) of one env on a grid, inline (~1 us)
+                first = min(int(self._k[0]), win.limit)
+                x_d = win.x_d[first : first + n]
+            else:
+                x_d = win.desired(n)
             command = self._commands
             stages.commands(actions, c, episodes, command)
-            trace = self.backend.simulate_packed(command, win.desired(self.substeps))
-            stages.finish(c, episodes, command, trace, tables, win.start, win.limit, win.column,
-                          noise, drift, state, results)  # fmt: skip
+            trace = self.backend.simulate_packed(command, x_d)
+            if win is not self._tables[0]:  # the window's tables tuple, built once per window
+                self._tables = (win, win.tables)
+            stages.finish(c, episodes, command, trace, self._tables[1], win.start, win.limit,
+                          win.column, noise, drift, state, results)  # fmt: skip
         self._state = self._result_state = state
         return StepResult((state, flat, results))
 

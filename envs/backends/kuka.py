@@ -381,6 +381,7 @@ class KukaBackend(Backend):
         self._cg = self._inverse_dynamics(body, self._q, self._qd, self._zeros)  # g + c
         self._x, self._quat, self._v, self._w = link[0], link[1], link[6], link[7]
         self._tau = (0.0,) * 7  # the torque of the step before, in the next step vector
+        self._carry = False  # simulate()'s Z[n] is not this state: the next call packs it
         self._countdown -= 1
         if self._countdown <= 0:
             self._refresh()
@@ -494,16 +495,21 @@ class KukaBackend(Backend):
         q, qd, cg, tau = self._q, self._qd, self._cg, self._tau
         countdown, armed = self._countdown, self._limits_armed
         Z = self._Z  # the step vectors, state 0 (the last call's last) to n, reused
-        if len(Z) != n + 1:  # zeros: row n's force slots stay 0 (no step of this call writes them)
-            Z = self._Z = np.zeros((n + 1, _Z_SIZE))
-        pack(Z, _STATE_OFFSET, *x, *v, *quat, *w, *q, *qd, 1.0, *cg, *tau)
+        # state 0 is the last call's state n, still in Z[n] (the first step copies it) unless
+        # a reset or a failed call came in between, or n changed
+        carry = self._carry and len(Z) == n + 1
+        if not carry:
+            if len(Z) != n + 1:  # zeros: row n's force slots stay 0 (no step writes them)
+                Z = self._Z = np.zeros((n + 1, _Z_SIZE))
+            pack(Z, _STATE_OFFSET, *x, *v, *quat, *w, *q, *qd, 1.0, *cg, *tau)
+        self._carry = False  # until the loop completes
         segments = [(0, self._readout)]  # the readout maps in force from each step on
         walls = []  # (step, u_xy) where the reach wall made F differ from u
         try:
             for k in range(n):
                 # the control law of step k (z_k completed): one compiled call
                 applied, f0, f1, code, u0, u1 = _control(
-                    Z, k, hypot(x[0], x[1]), command, x_d, Bt, law, armed
+                    Z, k, hypot(x[0], x[1]), command, x_d, Bt, law, armed, carry
                 )
                 if code:  # a human force (the common case), the reach wall (rare), bad input
                     if code < 0:  # the first step found a non-finite input: nothing has moved
@@ -532,6 +538,7 @@ class KukaBackend(Backend):
                     countdown, armed = self._countdown, self._limits_armed
                     if k + 1 < n:
                         segments.append((k + 1, self._readout))
+            self._carry = True
         finally:  # the state of the last step taken, even if PyBullet raised mid-way
             self._x, self._quat, self._v, self._w, self._tau = x, quat, v, w, tau
             self._q, self._qd, self._cg, self._countdown = q, qd, cg, countdown
@@ -839,7 +846,7 @@ def _finite(c, x_d) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
-def _control(Z, k, r, c, x_d, Bt, law, armed):
+def _control(Z, k, r, c, x_d, Bt, law, armed, carry):
     """Physics step ``k``'s control law (module docstring): completes its step vector ``Z[k]``
     and returns the clipped torques, the human force, a code and, for the trace, ``u``:
     ``((tau_0 .. tau_6), f0, f1, code, u0, u1)``; ``code``: ``_WALL`` if the reach wall acted,
@@ -847,16 +854,23 @@ def _control(Z, k, r, c, x_d, Bt, law, armed):
     command or ``x_d`` is not finite.
 
     ``Z[k]`` holds state ``k`` in slots 4-45 as the simulator reported it (the caller packs
-    it); here the quaternion goes to the target's side (``q`` and ``-q`` are one orientation:
-    the error the short way round, quaternion_error's sign) and the force slots are written.
+    it; ``carry``: at ``k = 0`` it is copied from the last row, the last call's state ``n``,
+    a copy of the same bytes instead of a second pack, ~0.6 us); here the quaternion goes
+    to the target's side (``q`` and ``-q`` are one orientation: the error the short way round,
+    quaternion_error's sign) and the force slots are written.
     ``r = hypot(x0, x1)`` comes from the caller (Python's ``math.hypot``, which the earlier
     implementation used: libm's differs in the last bit for ~1 % of arguments); ``c``: the
     command ``(6, 1, 2)`` (PhysicsCommand's fields); ``x_d`` ``(n, 1, 2)``. The same operations
     in the same order as the earlier Python loop, and the product ``z @ Bt`` through the same
     BLAS gemv as numpy's: the same numbers, bit for bit (tests).
     """
-    if k == 0 and not _finite(c, x_d):
-        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, 0.0, -1, 0.0, 0.0
+    if k == 0:
+        if not _finite(c, x_d):
+            return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, 0.0, -1, 0.0, 0.0
+        if carry:  # state 0 is the last row's (the last call's state n, as packed)
+            last = Z.shape[0] - 1
+            for i in range(4, _Z_SIZE):
+                Z[0, i] = Z[last, i]
     z = Z[k]
     b0, b1, b2, b3 = z[10], z[11], z[12], z[13]
     if law[0] * b0 + law[1] * b1 + law[2] * b2 + law[3] * b3 < 0.0:

@@ -610,7 +610,7 @@ def test_compiled_control_step_is_the_earlier_python_law_bit_for_bit():
             Z = np.full((2, 46), np.nan)
             Z[1, 4:] = (*x, *v, *quat, *w, *q, *qd, 1.0, *cg, *tau)  # as the loop packs it
             got = _control(Z, 1, math.hypot(x[0], x[1]), np.reshape(c, (6, 1, 2)),
-                           np.array([[[0.0, 0.0]], [xd]]), b._Bt, b._law, armed)  # fmt: skip
+                           np.array([[[0.0, 0.0]], [xd]]), b._Bt, b._law, armed, False)  # fmt: skip
             code = int(ref_wall) + 2 * int(human)
             assert got[:4] == (ref_tau, ref_f0, ref_f1, code)
             np.testing.assert_array_equal(Z[1], ref_z)
@@ -621,3 +621,28 @@ def test_compiled_control_step_is_the_earlier_python_law_bit_for_bit():
         assert len(seen) == 4 and barrier > 20  # every case met
     finally:
         b.close()
+
+
+def test_a_call_continues_from_the_last_calls_state_bit_for_bit():
+    """Calls of the same length take state 0 from the last call's step vectors (a copy);
+    against twin calls that pack it afresh from the simulator's tuples (as after a reset):
+    the same traces exactly, through a human arm's pull into the reach wall."""
+    cmd = command(robot_force=[60.0, 0.0], stiffness=[300.0, 300.0], point=[0.9, 0.1],
+                  k_h=[400.0, 400.0], d_h=[10.0, 10.0])  # fmt: skip
+    twins = [KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False) for _ in range(2)]
+    try:
+        for b in twins:
+            b.reset([P1], [ZERO])
+        reach = 0.0
+        for n in (1,) * 150 + (10,) * 30:
+            traces = []
+            for b, fresh in zip(twins, (False, True), strict=True):
+                if fresh:
+                    b._carry = False  # what a reset leaves: state 0 packed from the tuples
+                traces.append(b.simulate_packed(np.stack(cmd), hold(P1, n)))
+            np.testing.assert_array_equal(traces[0], traces[1])
+            reach = max(reach, traces[0][:, 0, 0, 0].max())
+        assert reach > 0.73  # the pull reached the wall (r_max 0.74 m)
+    finally:
+        for b in twins:
+            b.close()
