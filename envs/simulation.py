@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import math
 import operator
+from typing import Any, NamedTuple
 
+import numba
 import numpy as np
 
 from hri_games._validation import check_number
@@ -190,7 +192,7 @@ class Simulation:
         self._state = np.zeros((num_envs, self.state_size))  # the current rows (resets included)
         self._result_state: np.ndarray | None = None  # the rows the last StepResult holds
         self._commands = np.zeros((6, num_envs, self.m))  # PhysicsCommand's fields, reused
-        self._tables: tuple = (None, ())  # (window, its tables): the last step's
+        self._fixed: _FixedCalls | None = None  # the kuka branch's entry points
         self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
         self._result_width = self._result_dtype.itemsize // 8
@@ -304,15 +306,73 @@ class Simulation:
                 x_d = win.x_d[first : first + n]
             else:
                 x_d = win.desired(n)
-            command = self._commands
-            stages.commands(actions, c, episodes, command)
-            trace = self.backend.simulate_packed(command, x_d)
-            if win is not self._tables[0]:  # the window's tables tuple, built once per window
-                self._tables = (win, win.tables)
-            stages.finish(c, episodes, command, trace, self._tables[1], win.start, win.limit,
-                          win.column, noise, drift, state, results)  # fmt: skip
+            command, fixed = self._commands, self._fixed
+            if live or fixed is None or fixed.window is not win:  # the types resolved per call
+                # (a live window is new every step; a grid's lasts until a reset)
+                stages.commands(actions, c, episodes, command)
+                trace = self.backend.simulate_packed(command, x_d)
+                tables = win.tables
+                stages.finish(c, episodes, command, trace, tables, win.start, win.limit,
+                              win.column, noise, drift, state, results)  # fmt: skip
+                if not live:
+                    self._fixed = _FixedCalls.of(win, tables, actions, c, episodes, command,
+                                                 trace, noise, drift, state, results)  # fmt: skip
+            else:  # the entry points of the same argument types (_FixedCalls)
+                fixed.commands(actions, c, episodes, command)
+                trace = self.backend.simulate_packed(command, x_d)
+                finish = fixed.finish if fixed.takes(trace) else stages.finish
+                finish(c, episodes, command, trace, fixed.tables, win.start, win.limit,
+                       win.column, noise, drift, state, results)  # fmt: skip
         self._state = self._result_state = state
         return StepResult((state, flat, results))
+
+
+class _FixedCalls(NamedTuple):
+    """The compiled entry points of :func:`~hri_games.envs.stages.commands` and
+    :func:`~hri_games.envs.stages.finish` for the argument types of one window's steps.
+
+    Calling a numba function resolves its arguments' types first, every call (~0.1 us an
+    argument, more for a record array or a tuple: 1.2 of commands' 1.6 us, 2.4 of finish's
+    5 us, measured under load); an entry point (``Dispatcher.compile(types)``, what the
+    dispatcher itself calls) skips that and unboxes the arguments as the types say, so it is
+    called only with arguments of those types: the same constants, episodes, command and drift
+    (the simulation's own), the same window (its tables, ``start``, ``column``: ``window`` is
+    the key), fresh ``state`` and ``results`` made the same way every step, float64 C-ordered
+    actions and noise of fixed shapes (checked by :meth:`Simulation.step`); the backend's
+    trace is checked every step (:meth:`takes`), else the dispatcher is called.
+    """
+
+    window: object
+    tables: tuple
+    commands: Any
+    finish: Any
+    trace_shape: tuple
+    trace_strides: tuple
+
+    @classmethod
+    def of(cls, window, tables, actions, c, episodes, command, trace, noise, drift, state,
+           results) -> _FixedCalls:  # fmt: skip
+        """The entry points for these arguments (the dispatchers for a backend whose trace is
+        not a C-ordered float64 array: :meth:`takes` is then always False)."""
+        if not (type(trace) is np.ndarray and trace.dtype == np.float64
+                and trace.flags.c_contiguous):  # fmt: skip
+            return cls(window, tables, stages.commands, stages.finish, (), ())
+        finish_args = (c, episodes, command, trace, tables, window.start, window.limit,
+                       window.column, noise, drift, state, results)  # fmt: skip
+        return cls(window, tables, _entry_point(stages.commands, (actions, c, episodes, command)),
+                   _entry_point(stages.finish, finish_args), trace.shape,
+                   trace.strides)  # fmt: skip
+
+    def takes(self, trace) -> bool:
+        """True if ``trace`` has the type the finish entry point was compiled for."""
+        return (type(trace) is np.ndarray and trace.strides == self.trace_strides
+                and trace.shape == self.trace_shape and trace.dtype == np.float64)  # fmt: skip
+
+
+def _entry_point(function, args: tuple):
+    """``function``'s compiled entry point for the numba types of ``args`` (compiled or loaded
+    from the cache if needed)."""
+    return function.compile(tuple(numba.typeof(a) for a in args))
 
 
 def _constants(c: CoAssemblyConfig, scale, offset, noisy: bool) -> np.ndarray:
