@@ -122,6 +122,7 @@ from dataclasses import dataclass, fields
 from math import hypot, isfinite
 from struct import Struct
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -342,6 +343,7 @@ class KukaBackend(Backend):
         self._home_state = sim.save_state()
         self._cache: OrderedDict[tuple[float, float], int] = OrderedDict()
         self._countdown = 0
+        self._refresh_call = self._control_call = None  # entry points (_entry_point)
 
     def _reachable_annulus(self) -> tuple[float, float]:
         """Radii ``(r_min, r_max)`` of the plane's comfortably reachable annulus, tool down.
@@ -399,7 +401,10 @@ class KukaBackend(Backend):
         # a new array each time: a running simulate() keeps the old one for its earlier steps
         readout = self._readout_template.copy()
         S = readout[:, _OUT_SENSED]
-        code = _refresh_from_tuples(mass, lin, ang, q, S, *self._refresh_constants)
+        args = (mass, lin, ang, q, S, *self._refresh_constants)
+        if self._refresh_call is None:  # its types are fixed: the simulator's tuples, own arrays
+            self._refresh_call = _entry_point(_refresh_from_tuples, args)
+        code = self._refresh_call(*args)
         if not code & 1:  # declined: an inertia cap acts
             self._assemble(np.array(mass, dtype=_FLOAT), np.array(lin + ang, dtype=_FLOAT), S)
         self._readout = readout
@@ -505,10 +510,14 @@ class KukaBackend(Backend):
         self._carry = False  # until the loop completes
         segments = [(0, self._readout)]  # the readout maps in force from each step on
         walls = []  # (step, u_xy) where the reach wall made F differ from u
+        control = self._control_call
+        if control is None:  # the types of its arguments are fixed (float64 C-ordered arrays)
+            types = (Z, 0, 0.5, command, x_d, Bt, law, armed, carry)
+            control = self._control_call = _entry_point(_control, types)
         try:
             for k in range(n):
                 # the control law of step k (z_k completed): one compiled call
-                applied, f0, f1, code, u0, u1 = _control(
+                applied, f0, f1, code, u0, u1 = control(
                     Z, k, hypot(x[0], x[1]), command, x_d, Bt, law, armed, carry
                 )
                 if code:  # a human force (the common case), the reach wall (rare), bad input
@@ -918,6 +927,14 @@ def _control(Z, k, r, c, x_d, Bt, law, armed, carry):
             t[i] = -limit
     code = (1 if wall else 0) + (2 if human else 0)
     return (t[0], t[1], t[2], t[3], t[4], t[5], t[6]), f0, f1, code, u0, u1
+
+
+def _entry_point(function, args: tuple):
+    """``function``'s compiled entry point for the numba types of ``args``: calling it skips
+    the dispatcher's type resolution of every call (~0.2 us of :func:`_control`'s, more for the
+    refresh's nested tuples), so it takes only arguments of those types (the data model of an
+    array does not depend on its writeable or aligned flags: those may differ)."""
+    return function.compile(tuple(numba.typeof(a) for a in args))
 
 
 def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> float:
