@@ -197,6 +197,10 @@ class Simulation:
         self._result_dtype = stages.result_dtype(self.m)
         self._result_width = self._result_dtype.itemsize // 8
 
+    def __getstate__(self) -> dict:
+        # the compiled entry points do not pickle: a copy finds them again at its next window
+        return {**self.__dict__, "_fixed": None}
+
     @property
     def state(self) -> np.ndarray:
         """``(N, size)`` current global state rows: the last step's, or the first of an episode

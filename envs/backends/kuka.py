@@ -150,7 +150,7 @@ _Z_ONE, _Z_GC, _Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the
 _Z_SIZE = 46
 # The simulator's state (x, x', quat, omega, q, q', 1, g + c, tau: slots 4-45) packed into a
 # row of Z from the tuples it returns, raw bytes in one C call (native float64)
-_STATE_ROW = Struct("=42d")
+_PACK_STATE = Struct("=42d").pack_into
 _STATE_OFFSET, _ROW_BYTES = 4 * 8, _Z_SIZE * 8
 _COMMAND_SHAPE, _COMMAND_STRIDES = (6, 1, 2), (16, 16, 8)  # the env's (6, 1, 2), C order
 _X_D_ROW, _X_D_STRIDES = (1, 2), (16, 16, 8)  # x_d (n, 1, 2), C order
@@ -268,12 +268,16 @@ class KukaBackend(Backend):
                 self._body, self._joints, self.sim.client_id, pb.setJointMotorControlArray,
                 pb.stepSimulation, pb.applyExternalForce, self._torque_mode, self._world_frame,
                 pb.getJointStates, pb.getLinkState, pb.calculateInverseDynamics,
-                tuple(self._zeros), self._Bt, self._law, _STATE_ROW.pack_into,
+                tuple(self._zeros), self._Bt, self._law,
             )  # fmt: skip
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
             self.sim.close()
             raise
+
+    def __getstate__(self) -> dict:
+        # the compiled entry points do not pickle: a copy finds them again at its first call
+        return {**self.__dict__, "_control_call": None, "_refresh_call": None}
 
     # -- construction ----------------------------------------------------------------------
     def _build(self) -> None:
@@ -495,7 +499,8 @@ class KukaBackend(Backend):
             )
         n = len(x_d)
         (body, joints, cid, motors, step, push, mode, frame, joint_states, link_state,
-         inverse_dynamics, zeros, Bt, law, pack) = self._loop_constants  # fmt: skip
+         inverse_dynamics, zeros, Bt, law) = self._loop_constants  # fmt: skip
+        pack = _PACK_STATE
         x, quat, v, w = self._x, self._quat, self._v, self._w
         q, qd, cg, tau = self._q, self._qd, self._cg, self._tau
         countdown, armed = self._countdown, self._limits_armed
