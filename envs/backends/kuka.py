@@ -33,7 +33,9 @@ PyBullet calls per physics step: ``setJointMotorControlArray`` (torques), ``appl
 with ``computeLinkVelocity=1, computeForwardKinematics=1`` (the point's true pose and velocity,
 from the simulator's forward kinematics: never integrated from ``J q'``) and
 ``calculateInverseDynamics`` (``g + c``); ``calculateJacobian`` and ``calculateMassMatrix`` only
-at a refresh. The loop calls the ``pybullet`` functions with the client id (no
+at a refresh (the per-step calls with positional arguments: no keyword dict, ~0.5 us of
+the motors' call).
+The loop calls the ``pybullet`` functions with the client id (no
 ``BulletClient`` partial: ~0.3 us a step). Both ``getLinkState`` flags are needed: without
 forward kinematics, after ``stepSimulation`` the call returns the link pose of the previous
 forward kinematics (measured: exactly the last step's, 0.4 mm off at 0.4 m/s, the linear
@@ -48,12 +50,15 @@ step, the motion is the same to 3e-15 m (the same generalized force); with the r
 (10 steps) it is 0.31 mm off, five times the refresh's own effect. And the joint-torque sensing
 would no longer see the force through the dynamics but as a term of the commanded torque.
 
-Per physics step, one compiled call (:func:`_control`) between the PyBullet calls: it writes the
-step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the quaternion with its sign
-chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's ``tau``) from the simulator's
-tuples into the call's ``(n + 1, 46)`` buffer; every term of the law is linear in it once the
-quaternion's sign is chosen, so one ``(46,) @ (46, 7)`` product gives ``tau`` (the refresh folds
-the damping, the hold gains and the rotation error into the map), then the guards and the clip.
+Per physics step, one compiled call (:func:`_control`) between the PyBullet calls: it completes
+the step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the quaternion with its sign
+chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's ``tau``), whose state slots
+the loop packs from the simulator's tuples into a row of the ``(n + 1, 46)`` buffer as raw
+float64 bytes (``struct``, one C call: numba's dispatch of the eight tuples cost ~2 us a step,
+and it takes arrays and scalars only, through its entry point); every term of the law is
+linear in it once the quaternion's sign is chosen, so one ``(46,) @ (46, 7)`` product gives
+``tau`` (the refresh folds the damping, the hold gains and the rotation error into the map), then
+the guards and the clip.
 It replaced ~25 Python statements and seven numpy calls a step with the same operations in the
 same order (and the same BLAS product), so the traces are the same bit for bit (tests); measured
 in one process, 22.4 -> 20.8 us a physics step in calls of 10. Per call, the stacked vectors
@@ -121,6 +126,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, fields
 from math import hypot, isfinite
 from struct import Struct
+from typing import Any
 
 import numba
 import numpy as np
@@ -150,7 +156,7 @@ _Z_ONE, _Z_GC, _Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the
 _Z_SIZE = 46
 # The simulator's state (x, x', quat, omega, q, q', 1, g + c, tau: slots 4-45) packed into a
 # row of Z from the tuples it returns, raw bytes in one C call (native float64)
-_PACK_STATE = Struct("=42d").pack_into
+_PACK_STATE: Any = Struct("=42d").pack_into  # Any: numpy's stubs do not say arrays are buffers
 _STATE_OFFSET, _ROW_BYTES = 4 * 8, _Z_SIZE * 8
 _COMMAND_SHAPE, _COMMAND_STRIDES = (6, 1, 2), (16, 16, 8)  # the env's (6, 1, 2), C order
 _X_D_ROW, _X_D_STRIDES = (1, 2), (16, 16, 8)  # x_d (n, 1, 2), C order
@@ -347,7 +353,8 @@ class KukaBackend(Backend):
         self._home_state = sim.save_state()
         self._cache: OrderedDict[tuple[float, float], int] = OrderedDict()
         self._countdown = 0
-        self._refresh_call = self._control_call = None  # entry points (_entry_point)
+        self._refresh_call: Any = None  # entry points (_entry_point), found at the first call
+        self._control_call: Any = None
 
     def _reachable_annulus(self) -> tuple[float, float]:
         """Radii ``(r_min, r_max)`` of the plane's comfortably reachable annulus, tool down.
