@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import math
 import operator
+from typing import Any, NamedTuple
 
-import numba
 import numpy as np
 
 from hri_games._validation import check_number
@@ -32,6 +32,7 @@ from hri_games.envs.config import (
     resolve_scenario,
     termination_penalties,
 )
+from hri_games.envs.entry_points import entry_point
 from hri_games.envs.noise import ForceNoise
 from hri_games.envs.references import References
 from hri_games.envs.spaces import state_slices
@@ -191,6 +192,7 @@ class Simulation:
         self._state = np.zeros((num_envs, self.state_size))  # the current rows (resets included)
         self._result_state: np.ndarray | None = None  # the rows the last StepResult holds
         self._commands = np.zeros((6, num_envs, self.m))  # PhysicsCommand's fields, reused
+        self._fixed: _FixedCalls | None = None  # the kuka branch's entry points
         self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
         # point_step's entry point for the argument types of the grid window it was taken for,
@@ -201,11 +203,10 @@ class Simulation:
         self._result_width = self._result_dtype.itemsize // 8
 
     def __getstate__(self) -> dict:
-        """Pickled without the entry point (a compiled function, not picklable): the copy
-        takes its own at its first step."""
-        state = self.__dict__.copy()
-        state["_point_key"], state["_point_step"], state["_point_window"] = None, None, ()
-        return state
+        """Pickled without the compiled entry points (not picklable): a copy takes its own
+        at its first step of a window."""
+        return {**self.__dict__, "_fixed": None, "_point_key": None, "_point_step": None,
+                "_point_window": ()}  # fmt: skip
 
     @property
     def state(self) -> np.ndarray:
@@ -304,49 +305,101 @@ class Simulation:
         state = np.empty((N, self.state_size))
         flat = np.empty(N * self._result_width)  # float64, read as records by the stages
         results = np.frombuffer(flat, self._result_dtype)  # (a third of .view()'s cost)
-        if self._compiled:  # a live window is evaluated inside the step, block by block
-            win, live = self.references.step_window(self._k)
-            if live:  # many envs: the dispatcher's type resolution is nothing next to the step
-                stages.point_step(actions, self.constants, self.episodes, self.backend.envs,
-                                  win.tables, win.start, win.limit, win.column,
-                                  self.references.path_tables, noise, self.noise.drift, state,
-                                  results)  # fmt: skip
-            else:  # a grid: the same arguments but the action, the noise and the outputs
-                if win is not self._point_key:  # until a reset changes the grid
-                    window = (self.constants, self.episodes, self.backend.envs, win.tables,
-                              win.start, win.limit, win.column, None)  # fmt: skip
-                    args = (actions, *window, noise, self.noise.drift, state, results)
-                    self._point_step = entry_point(stages.point_step, args)
-                    self._point_key, self._point_window = win, window
-                self._point_step(actions, *self._point_window, noise, self.noise.drift, state,
-                                 results)  # fmt: skip
+        if self._compiled:
+            self._compiled_step(actions, noise, state, results)
         else:
-            win = self.references.window(self._k)
-            command = self._commands
-            stages.commands(actions, self.constants, self.episodes, command)
-            trace = self.backend.simulate_packed(command, win.desired(self.substeps))
-            stages.finish(self.constants, self.episodes, command, trace, win.tables, win.start,
-                          win.limit, win.column, noise, self.noise.drift, state,
-                          results)  # fmt: skip
+            self._backend_step(actions, noise, state, results)
         self._state = self._result_state = state
         return StepResult((state, flat, results))
 
+    def _compiled_step(self, actions, noise, state, results) -> None:
+        """The point backend's whole step in one compiled call (:func:`~hri_games.envs.stages.
+        point_step`); a live window is evaluated inside it, block by block."""
+        win, live = self.references.step_window(self._k)
+        if live:  # many envs: the dispatcher's type resolution is nothing next to the step
+            stages.point_step(actions, self.constants, self.episodes, self.backend.envs,
+                              win.tables, win.start, win.limit, win.column,
+                              self.references.path_tables, noise, self.noise.drift, state,
+                              results)  # fmt: skip
+        else:  # a grid: the same arguments but the action, the noise and the outputs
+            if win is not self._point_key:  # until a reset changes the grid
+                window = (self.constants, self.episodes, self.backend.envs, win.tables,
+                          win.start, win.limit, win.column, None)  # fmt: skip
+                args = (actions, *window, noise, self.noise.drift, state, results)
+                self._point_step = entry_point(stages.point_step, args)
+                self._point_key, self._point_window = win, window
+            self._point_step(actions, *self._point_window, noise, self.noise.drift, state,
+                             results)  # fmt: skip
 
-def entry_point(function, args: tuple):
-    """The compiled entry point of the numba ``function`` for the types of ``args`` (compiled,
-    or loaded from numba's cache, if need be).
+    def _backend_step(self, actions, noise, state, results) -> None:
+        """Any other backend (kuka): the commands, the backend's ``simulate_packed``, then the
+        costs and state rows (:func:`~hri_games.envs.stages.finish`) from its trace."""
+        n = self.substeps
+        win, live = self.references.step_window(self._k)  # a grid's: kept between steps
+        if live:  # (step_window's live tables are the compiled step's: not filled here)
+            win = self.references.window(self._k)
+        if self.N == 1 and not live:  # win.desired(n) of one env on a grid, inline (~1 us)
+            first = min(int(self._k[0]), win.limit)
+            x_d = win.x_d[first : first + n]
+        else:
+            x_d = win.desired(n)
+        command, fixed = self._commands, self._fixed
+        if live or fixed is None or fixed.window is not win:  # the types resolved per call
+            # (a live window is new every step; a grid's lasts until a reset)
+            stages.commands(actions, self.constants, self.episodes, command)
+            trace = self.backend.simulate_packed(command, x_d)
+            tables = win.tables
+            stages.finish(self.constants, self.episodes, command, trace, tables, win.start,
+                          win.limit, win.column, noise, self.noise.drift, state,
+                          results)  # fmt: skip
+            if not live:
+                self._fixed = _FixedCalls.of(win, tables, actions, self.constants,
+                                             self.episodes, command, trace, noise,
+                                             self.noise.drift, state, results)  # fmt: skip
+        else:  # the entry points of the same argument types (_FixedCalls)
+            fixed.commands(actions, self.constants, self.episodes, command)
+            trace = self.backend.simulate_packed(command, x_d)
+            finish = fixed.finish if fixed.takes(trace) else stages.finish
+            finish(self.constants, self.episodes, command, trace, fixed.tables, win.start,
+                   win.limit, win.column, noise, self.noise.drift, state,
+                   results)  # fmt: skip
 
-    A numba function resolves the types of its arguments on every call: about 0.05 us for an
-    array, three times that for a record array and 0.5 us for a tuple of five arrays; the
-    compiled point step (13 arguments) costs 2.3 us through the dispatcher and 1.35 us through
-    its entry point (measured under load). The entry point, what the dispatcher calls once it
-    has the types (``Dispatcher.compile``), unboxes its arguments as those types say,
-    unchecked: it is called only with arguments of those types. :meth:`Simulation.advance`
-    takes one per grid window (its tables, ``start`` and ``column``); the other arguments are
-    the simulation's own arrays, fresh ones made the same way every step, and actions its
-    caller has checked. A live window (many envs) calls the dispatcher.
+
+class _FixedCalls(NamedTuple):
+    """The compiled entry points (:mod:`hri_games.envs.entry_points`) of
+    :func:`~hri_games.envs.stages.commands` and :func:`~hri_games.envs.stages.finish` for the
+    argument types of one window's steps: the same constants, episodes, command and drift (the
+    simulation's own), the same window (its tables, ``start``, ``column``: ``window`` is the
+    key), fresh ``state`` and ``results`` made the same way every step, float64 C-ordered
+    actions and noise of fixed shapes (checked by :meth:`Simulation.step`); the backend's trace
+    is checked every step (:meth:`takes`), else the dispatcher is called.
     """
-    return function.compile(tuple(numba.typeof(a) for a in args))
+
+    window: object
+    tables: tuple
+    commands: Any
+    finish: Any
+    trace_shape: tuple
+    trace_strides: tuple
+
+    @classmethod
+    def of(cls, window, tables, actions, c, episodes, command, trace, noise, drift, state,
+           results) -> _FixedCalls:  # fmt: skip
+        """The entry points for these arguments (the dispatchers for a backend whose trace is
+        not a C-ordered float64 array: :meth:`takes` is then always False)."""
+        if not (type(trace) is np.ndarray and trace.dtype == np.float64
+                and trace.flags.c_contiguous):  # fmt: skip
+            return cls(window, tables, stages.commands, stages.finish, (), ())
+        finish_args = (c, episodes, command, trace, tables, window.start, window.limit,
+                       window.column, noise, drift, state, results)  # fmt: skip
+        return cls(window, tables, entry_point(stages.commands, (actions, c, episodes, command)),
+                   entry_point(stages.finish, finish_args), trace.shape,
+                   trace.strides)  # fmt: skip
+
+    def takes(self, trace) -> bool:
+        """True if ``trace`` has the type the finish entry point was compiled for."""
+        return (type(trace) is np.ndarray and trace.strides == self.trace_strides
+                and trace.shape == self.trace_shape and trace.dtype == np.float64)  # fmt: skip
 
 
 def _constants(c: CoAssemblyConfig, scale, offset, noisy: bool) -> np.ndarray:
