@@ -50,7 +50,8 @@ step, the motion is the same to 3e-15 m (the same generalized force); with the r
 (10 steps) it is 0.31 mm off, five times the refresh's own effect. And the joint-torque sensing
 would no longer see the force through the dynamics but as a term of the commanded torque.
 
-Per physics step, one compiled call (:func:`_control`) between the PyBullet calls: it completes
+Per physics step, one compiled call (:func:`kuka_law.control
+<hri_games.envs.backends.kuka_law.control>`) between the PyBullet calls: it completes
 the step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the quaternion with its sign
 chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's ``tau``), whose state slots
 the loop packs from the simulator's tuples into a row of the ``(n + 1, 46)`` buffer as raw
@@ -129,11 +130,21 @@ from struct import Struct
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from hri_games._validation import as_numbers, as_vector, check_positive_scalar
+from hri_games.envs.backends import kuka_law
 from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.envs.backends.bullet import BulletSim, task_maps
+from hri_games.envs.backends.kuka_law import (
+    Z_GC,
+    Z_ONE,
+    Z_QD,
+    Z_SIZE,
+    Z_TAU,
+    Z_U,
+    Z_V,
+    Z_X,
+)
 from hri_games.envs.entry_points import entry_point
 from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel
@@ -142,25 +153,13 @@ __all__ = ["EE_LINK", "IIWA14_TORQUE_LIMITS", "KukaBackend", "KukaOptions"]
 
 URDF = "kuka_iiwa/model.urdf"
 EE_LINK = 6  # lbr_iiwa_link_7
-# The step vector ``z`` (46 entries), one row of the call's buffer per physics step: written at
-# the start of step k from what the simulator reported after the step before (state k), with the
-# force slots of step k (``u_xy``, or ``F_xy`` at the reach wall; the human force). Every term
-# of the control law is linear in it (module docstring), so the refresh folds the damping, the
-# hold gains and the orientation error into the torque map ``Bt`` (``tau = z @ Bt``, rows zero
-# where a slot does not act) and a physics step does one product instead of scalar arithmetic.
-# The slots of the trace (position, velocity, forces) and of the sensing residual are read back
-# from the stacked vectors at the end of a call.
-_Z_U, _Z_F, _Z_X, _Z_V = slice(0, 2), slice(2, 4), slice(4, 7), slice(7, 10)  # u_xy, f_xy, x, x'
-_Z_QUAT, _Z_W, _Z_Q, _Z_QD = slice(10, 14), slice(14, 17), slice(17, 24), slice(24, 31)
-_Z_ONE, _Z_GC, _Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the step before
-_Z_SIZE = 46
 # The simulator's state (x, x', quat, omega, q, q', 1, g + c, tau: slots 4-45) packed into a
 # row of Z from the tuples it returns, raw bytes in one C call (native float64)
 _PACK_STATE: Any = Struct("=42d").pack_into  # Any: numpy's stubs do not say arrays are buffers
-_STATE_OFFSET, _ROW_BYTES = 4 * 8, _Z_SIZE * 8
+_STATE_OFFSET, _ROW_BYTES = 4 * 8, Z_SIZE * 8
 _COMMAND_SHAPE, _COMMAND_STRIDES = (6, 1, 2), (16, 16, 8)  # the env's (6, 1, 2), C order
 _X_D_ROW, _X_D_STRIDES = (1, 2), (16, 16, 8)  # x_d (n, 1, 2), C order
-_WALL, _HUMAN = 1, 2  # bits of _control's code
+_WALL, _HUMAN = 1, 2  # bits of kuka_law.control's code
 _BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
 _OUT_SENSED = slice(8, 10)  # the sensed force's columns of the readout (_read)
 _T0, _T1, _T2, _T3, _T4 = ((slice(None), slice(None), i) for i in range(5))  # trace fields
@@ -265,7 +264,7 @@ class KukaBackend(Backend):
             self.reach_limits = opt.reach_limits or self._reachable_annulus()
             self._r_lo, self._r_hi = self.reach_limits
             pb = self.sim.pb  # the module's functions with this client's id passed in
-            self._law = np.array(  # _control's constants (the _P_* slots)
+            self._law = np.array(  # kuka_law.control's constants (its _P_* slots)
                 (*self._orientation, self._r_lo, self._r_hi, opt.wall_stiffness,
                  opt.wall_damping, opt.joint_limit_stiffness, opt.joint_limit_damping,
                  *opt.torque_limits, *self._soft[0], *self._soft[1]), _FLOAT,
@@ -323,17 +322,18 @@ class KukaBackend(Backend):
         self._hold_kp = opt.hold_frequency**2
         self._height, self._orientation = opt.plane_height, opt.orientation
         self._hold_kd = 2.0 * opt.hold_damping_ratio * opt.hold_frequency
-        self._Bt = np.zeros((_Z_SIZE, 7))  # torque map (rows: the _Z_* slots of z)
-        self._Z = np.zeros((2, _Z_SIZE))  # simulate()'s step vectors, reused between calls
-        self._Bt[_Z_GC] = np.eye(7)
+        self._Bt = np.zeros((Z_SIZE, 7))  # torque map (rows: the Z_* slots of z)
+        self._Z = np.zeros((2, Z_SIZE))  # simulate()'s step vectors, reused between calls
+        self._Bt[Z_GC] = np.eye(7)
         # the trace from [z_k, z_{k+1}] (see _read): the state after the step,
         # the forces at its start, copied by unit entries; the sensing columns per refresh
-        x1, v1 = _Z_SIZE + _Z_X.start, _Z_SIZE + _Z_V.start  # x, x' of z_{k+1}
-        self._readout_template = np.zeros((2 * _Z_SIZE, 10))
+        x1, v1 = Z_SIZE + Z_X.start, Z_SIZE + Z_V.start  # x, x' of z_{k+1}
+        self._readout_template = np.zeros((2 * Z_SIZE, 10))
         self._readout_template[(x1, x1 + 1, v1, v1 + 1, 0, 1, 2, 3), range(8)] = 1.0
-        self._state_map = _state_map(self._C, self._hold_kp, self._hold_kd, self._orientation)
+        C, kp, kd = self._C, self._hold_kp, self._hold_kd
+        self._state_map = kuka_law.state_map(C, kp, kd, self._orientation)
         self._refresh_steps = opt.inertia_refresh_steps
-        self._refresh_constants = (  # _refresh_from_tuples' arguments after S
+        self._refresh_constants = (  # refresh_from_tuples' arguments after S
             *self._limit_arrays, self._arm_band, opt.max_task_inertia, self._state_map,
             self._posture_map, self._hold_kp * self._height, self.physics_dt, opt.joint_damping,
             self._Bt,
@@ -402,7 +402,8 @@ class KukaBackend(Backend):
     def _refresh(self) -> None:
         """Jacobian, mass matrix and the maps built on them (multi-rate, module docstring).
 
-        One compiled call (:func:`_refresh_maps`) for the common case; where it declines (a
+        One compiled call (:func:`~hri_games.envs.backends.kuka_law.refresh_maps`) for the
+        common case; where it declines (a
         capped task inertia, near a singularity) the numpy path :meth:`_assemble` does the same.
         """
         body, q = self._body, self._q
@@ -414,7 +415,7 @@ class KukaBackend(Backend):
         S = readout[:, _OUT_SENSED]
         args = (mass, lin, ang, q, S, *self._refresh_constants)
         if self._refresh_call is None:  # its types are fixed: the simulator's tuples, own arrays
-            self._refresh_call = entry_point(_refresh_from_tuples, args)
+            self._refresh_call = entry_point(kuka_law.refresh_from_tuples, args)
         code = self._refresh_call(*args)
         if not code & 1:  # declined: an inertia cap acts
             self._assemble(np.array(mass, dtype=_FLOAT), np.array(lin + ang, dtype=_FLOAT), S)
@@ -431,16 +432,16 @@ class KukaBackend(Backend):
         maps = task_maps(M, J, 2, opt.max_task_inertia)
         P, GT = maps["P"], maps["G"].T
         T = np.concatenate((maps["T_F"].T, maps["T_c"].T))  # [T_F'; T_c'], 6 x 7
-        Bt[_Z_U] = T[:2]
+        Bt[Z_U] = T[:2]
         np.matmul(self._state_map, T, out=Bt[_BT_STATE])
         # the posture rows [-K_q P'; -D_q P'; (P K_q q_rest)'] = W' P', W' constant (15 x 7)
         np.matmul(self._posture_map, P.T, out=Bt[_BT_POSTURE])
-        Bt[_Z_ONE] += (self._hold_kp * self._height) * T[2]  # the height set-point
+        Bt[Z_ONE] += (self._hold_kp * self._height) * T[2]  # the height set-point
         MGT = M @ GT  # M symmetric: (G M)' = M G'
         MGT /= self.physics_dt
-        before, after = S[:_Z_SIZE], S[_Z_SIZE:]
-        before[_Z_QD], before[_Z_GC] = GT * opt.joint_damping - MGT, GT
-        after[_Z_QD], after[_Z_TAU] = MGT, -GT
+        before, after = S[:Z_SIZE], S[Z_SIZE:]
+        before[Z_QD], before[Z_GC] = GT * opt.joint_damping - MGT, GT
+        after[Z_QD], after[Z_TAU] = MGT, -GT
 
     def _jacobian_matrix(self) -> np.ndarray:
         """The 6 x 7 geometric Jacobian ``[J_v; J_omega]`` of the point, at the current state."""
@@ -496,7 +497,8 @@ class KukaBackend(Backend):
         """The loop of :meth:`simulate` on the command ``(6, 1, 2)`` and ``x_d`` ``(n, 1, 2)``,
         both C-ordered float64; returns the trace ``(n, 1, 5, 2)``.
 
-        Per physics step ``k``: one compiled call (:func:`_control`, array and scalar arguments
+        Per physics step ``k``: one compiled call
+        (:func:`~hri_games.envs.backends.kuka_law.control`, array and scalar arguments
         only: numba's dispatch of the eight state tuples cost ~2 us a step) on the step vector
         ``Z[k]``, which the simulator's tuples were packed into as raw bytes (``struct``, one C
         call) after the step before."""
@@ -517,7 +519,7 @@ class KukaBackend(Backend):
         carry = self._carry and len(Z) == n + 1
         if not carry:
             if len(Z) != n + 1:  # zeros: row n's force slots stay 0 (no step writes them)
-                Z = self._Z = np.zeros((n + 1, _Z_SIZE))
+                Z = self._Z = np.zeros((n + 1, Z_SIZE))
             pack(Z, _STATE_OFFSET, *x, *v, *quat, *w, *q, *qd, 1.0, *cg, *tau)
         self._carry = False  # until the loop completes
         segments = [(0, self._readout)]  # the readout maps in force from each step on
@@ -525,7 +527,7 @@ class KukaBackend(Backend):
         control = self._control_call
         if control is None:  # the types of its arguments are fixed (float64 C-ordered arrays)
             types = (Z, 0, 0.5, command, x_d, Bt, law, armed, carry)
-            control = self._control_call = entry_point(_control, types)
+            control = self._control_call = entry_point(kuka_law.control, types)
         try:
             for k in range(n):
                 # the control law of step k (z_k completed): one compiled call
@@ -648,299 +650,6 @@ class KukaBackend(Backend):
         self.sim.close()
 
 
-def _state_map(C, kp: float, kd: float, target) -> np.ndarray:
-    """``H`` (13 x 6) with ``[x, x', quat, omega] @ H @ [T_F'; T_c'] = T_F (-C x'_xy) + T_c a_c``.
-
-    ``a_c = [-kp z - kd z'; kp e - kd omega]`` (the set-point ``kp h`` is a constant row), where
-    the rotation error ``e = E quat`` of :func:`~hri_games.envs.backends.bullet.quaternion_error`
-    is linear in the current quaternion once its sign is chosen on the target's side.
-    """
-    ax, ay, az, aw = target
-    E = 2.0 * np.array(  # e = E [bx, by, bz, bw] (quaternion_error, its sign s = 2)
-        [[-aw, az, -ay, ax], [-az, -aw, ax, ay], [ay, -ax, -aw, az]]
-    )
-    H = np.zeros((13, 6))  # rows: x (3), x' (3), quat (4), omega (3); columns: F_xy, a_c
-    H[2, 2] = -kp  # height
-    H[3:5, 0:2] = -np.asarray(C).T  # planar damping: F = u - C x'_xy
-    H[5, 2] = -kd
-    H[6:10, 3:6] = kp * E.T  # orientation
-    H[10:13, 3:6] = -kd * np.eye(3)
-    return H
-
-
-@njit(cache=True, error_model="numpy")
-def _cholesky(A: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Lower Cholesky factor of a symmetric ``A``; False if ``A`` is not positive definite."""
-    n = A.shape[0]
-    L = np.zeros((n, n))
-    for j in range(n):
-        d = A[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0.0:
-            return L, False
-        d = np.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / d
-    return L, True
-
-
-@njit(cache=True, error_model="numpy")
-def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``X`` with ``L L' X = B`` (``L`` lower triangular)."""
-    n, m = B.shape
-    X = B.copy()
-    for c in range(m):
-        for i in range(n):  # L y = b
-            s = X[i, c]
-            for k in range(i):
-                s -= L[i, k] * X[k, c]
-            X[i, c] = s / L[i, i]
-        for i in range(n - 1, -1, -1):  # L' x = y
-            s = X[i, c]
-            for k in range(i + 1, n):
-                s -= L[k, i] * X[k, c]
-            X[i, c] = s / L[i, i]
-    return X
-
-
-@njit(cache=True, error_model="numpy")
-def _uncapped_inverse(L_inv: np.ndarray, max_inertia: float) -> tuple[np.ndarray, bool]:
-    """``L_inv^-1``, and False where :func:`capped_inverse` would cap it (or not SPD)."""
-    n = L_inv.shape[0]
-    L, ok = _cholesky(L_inv)
-    if not ok:
-        return L, False
-    eye = np.zeros((n, n))
-    for i in range(n):
-        eye[i, i] = 1.0
-    inverse = _cho_solve(L, eye)
-    trace = 0.0
-    for i in range(n):
-        trace += inverse[i, i]
-    return inverse, trace <= max_inertia
-
-
-@njit(cache=True, error_model="numpy")
-def _transpose(A: np.ndarray) -> np.ndarray:
-    """``A'`` in C order."""
-    n, m = A.shape
-    B = np.empty((m, n))
-    for i in range(n):
-        for j in range(m):
-            B[j, i] = A[i, j]
-    return B
-
-
-@njit(cache=True, error_model="numpy")
-def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A @ B`` in loops: at these sizes a BLAS call costs more than the arithmetic."""
-    n, m = A.shape
-    p = B.shape[1]
-    C = np.zeros((n, p))
-    for i in range(n):
-        for k in range(m):
-            a = A[i, k]
-            if a == 0.0:  # the state and posture maps are sparse
-                continue
-            for j in range(p):
-                C[i, j] += a * B[k, j]
-    return C
-
-
-@njit(cache=True, error_model="numpy")
-def _refresh_from_tuples(mass, lin, ang, q, S, lower, upper, band, max_inertia, state_map,
-                         posture_map, height_gain, dt, joint_damping, Bt) -> int:  # fmt: skip
-    """:func:`_refresh_maps` on the simulator's tuples (``calculateMassMatrix``, the two halves
-    of ``calculateJacobian``; no numpy conversion in Python), and the arming of the joint
-    barrier's per-step check: a joint closer than ``band`` to a limit. Returns ``1`` if the
-    maps were written, ``+ 2`` if armed."""
-    n = len(q)
-    M = np.empty((n, n))
-    J = np.empty((6, n))
-    for i in range(n):
-        for j in range(n):
-            M[i, j] = mass[i][j]
-    for i in range(3):
-        for j in range(n):
-            J[i, j] = lin[i][j]
-            J[i + 3, j] = ang[i][j]
-    armed = False
-    for i in range(n):
-        if q[i] - lower[i] < band or upper[i] - q[i] < band:
-            armed = True
-    ok = _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt,
-                       joint_damping, Bt, S)  # fmt: skip
-    return int(ok) + 2 * int(armed)
-
-
-@njit(cache=True, error_model="numpy")
-def _refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, joint_damping, Bt,
-                  S) -> bool:  # fmt: skip
-    """:meth:`KukaBackend._assemble` compiled: :func:`task_maps` (two force-driven rows) and
-    the torque and sensing maps built on them, written into ``Bt`` and ``S``.
-
-    Returns False, writing nothing, where a task inertia would be capped (the caller then
-    takes the numpy path): the same maps to rounding (tests); measured 4 us against 25 us.
-    """
-    # explicit loops, C-order operands: quick to compile (array expressions and sliced
-    # assignments are not), one specialisation of each helper
-    n = M.shape[0]
-    LM, ok = _cholesky(M)
-    if not ok:
-        return False
-    A = _cho_solve(LM, _transpose(J))  # M^-1 J', n x 6
-    L_inv = _mm(J, A)
-    Lam, ok = _uncapped_inverse(L_inv, max_inertia)
-    if not ok:
-        return False
-    L_cc = np.empty((4, 4))
-    for i in range(4):
-        for j in range(4):
-            L_cc[i, j] = L_inv[2 + i, 2 + j]
-    Lam_c, ok = _uncapped_inverse(L_cc, max_inertia)
-    if not ok:
-        return False
-    JbarT = _mm(Lam, _transpose(A))  # 6 x n
-    Jc_T = np.empty((n, 4))
-    for i in range(n):
-        for c in range(4):
-            Jc_T[i, c] = J[2 + c, i]
-    T_c = _mm(Jc_T, Lam_c)  # n x 4
-    T = np.empty((6, n))  # [T_F'; T_c'], T_F = J_f' - T_c (J_c A_f)
-    for i in range(n):
-        for r in range(2):
-            s = 0.0
-            for c in range(4):
-                s += T_c[i, c] * L_inv[2 + c, r]
-            T[r, i] = J[r, i] - s
-        for c in range(4):
-            T[2 + c, i] = T_c[i, c]
-    JJ = _mm(_transpose(J), JbarT)  # P = I - J' Jbar'
-    PT = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            PT[i, j] = (1.0 if i == j else 0.0) - JJ[j, i]
-    ST = _mm(state_map, T)
-    PP = _mm(posture_map, PT)
-    for j in range(n):
-        Bt[0, j] = T[0, j]
-        Bt[1, j] = T[1, j]
-        for i in range(13):
-            Bt[4 + i, j] = ST[i, j]
-        for i in range(15):
-            Bt[17 + i, j] = PP[i, j]
-        Bt[31, j] += height_gain * T[2, j]
-    GT = np.empty((n, 2))
-    for i in range(n):
-        for r in range(2):
-            GT[i, r] = JbarT[r, i]
-    MGT = _mm(M, GT)
-    for i in range(n):  # rows 0-45 of S: the step vector before the step; 46-91: after
-        for r in range(2):
-            mgt, g = MGT[i, r] / dt, GT[i, r]
-            S[24 + i, r] = g * joint_damping - mgt
-            S[32 + i, r] = g
-            S[70 + i, r] = mgt
-            S[85 + i, r] = -g
-    return True
-
-
-# Slots of _control's constant vector ``law``: the target quaternion, the reach wall (radii,
-# stiffness, damping), the joint barrier (stiffness, damping), the torque limits, the soft limits.
-_P_QUAT, _P_WALL, _P_BARRIER, _P_TAU, _P_LOW, _P_HIGH = 0, 4, 8, 10, 17, 24
-
-
-@njit(cache=True, error_model="numpy")
-def _finite(c, x_d) -> bool:
-    """True if every entry of the command and of ``x_d`` is finite."""
-    total = 0.0  # inf - inf or nan * 0 is nan: one test at the end
-    for value in c.ravel():
-        total += value * 0.0
-    for value in x_d.ravel():
-        total += value * 0.0
-    return total == 0.0
-
-
-@njit(cache=True, error_model="numpy")
-def _control(Z, k, r, c, x_d, Bt, law, armed, carry):
-    """Physics step ``k``'s control law (module docstring): completes its step vector ``Z[k]``
-    and returns the clipped torques, the human force, a code and, for the trace, ``u``:
-    ``((tau_0 .. tau_6), f0, f1, code, u0, u1)``; ``code``: ``_WALL`` if the reach wall acted,
-    ``+ _HUMAN`` with a human force or arm, ``-1`` (at ``k = 0``, nothing written) if the
-    command or ``x_d`` is not finite.
-
-    ``Z[k]`` holds state ``k`` in slots 4-45 as the simulator reported it (the caller packs
-    it; ``carry``: at ``k = 0`` it is copied from the last row, the last call's state ``n``,
-    a copy of the same bytes instead of a second pack, ~0.6 us); here the quaternion goes
-    to the target's side (``q`` and ``-q`` are one orientation: the error the short way round,
-    quaternion_error's sign) and the force slots are written.
-    ``r = hypot(x0, x1)`` comes from the caller (Python's ``math.hypot``, which the earlier
-    implementation used: libm's differs in the last bit for ~1 % of arguments); ``c``: the
-    command ``(6, 1, 2)`` (PhysicsCommand's fields); ``x_d`` ``(n, 1, 2)``. The same operations
-    in the same order as the earlier Python loop, and the product ``z @ Bt`` through the same
-    BLAS gemv as numpy's: the same numbers, bit for bit (tests).
-    """
-    if k == 0:
-        if not _finite(c, x_d):
-            return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, 0.0, -1, 0.0, 0.0
-        if carry:  # state 0 is the last row's (the last call's state n, as packed)
-            last = Z.shape[0] - 1
-            for i in range(4, _Z_SIZE):
-                Z[0, i] = Z[last, i]
-    z = Z[k]
-    b0, b1, b2, b3 = z[10], z[11], z[12], z[13]
-    if law[0] * b0 + law[1] * b1 + law[2] * b2 + law[3] * b3 < 0.0:
-        z[10], z[11], z[12], z[13] = -b0, -b1, -b2, -b3
-    z[2] = z[3] = 0.0
-    x0, x1, v0, v1 = z[4], z[5], z[7], z[8]
-    u0 = c[0, 0, 0] + c[1, 0, 0] * (x_d[k, 0, 0] - x0)
-    u1 = c[0, 0, 1] + c[1, 0, 1] * (x_d[k, 0, 1] - x1)
-    lo, hi = law[_P_WALL], law[_P_WALL + 1]
-    wall = not (lo <= r <= hi)
-    if wall:  # the reach wall: a radial spring-damper outside reach_limits
-        e0, e1 = x0 / r, x1 / r
-        depth = (lo - r) if r < lo else (hi - r)  # signed, inwards
-        push = law[_P_WALL + 2] * depth - law[_P_WALL + 3] * (v0 * e0 + v1 * e1)
-        z[0], z[1] = u0 + push * e0, u1 + push * e1
-    else:
-        z[0], z[1] = u0, u1
-    # a human force or arm (a point alone: no), as any() of the command's floats
-    human = (c[2, 0, 0] != 0.0 or c[2, 0, 1] != 0.0 or c[4, 0, 0] != 0.0 or c[4, 0, 1] != 0.0
-             or c[5, 0, 0] != 0.0 or c[5, 0, 1] != 0.0)  # fmt: skip
-    f0 = f1 = 0.0
-    if human:
-        f0 = c[2, 0, 0] + c[4, 0, 0] * (c[3, 0, 0] - x0) - c[5, 0, 0] * v0
-        f1 = c[2, 0, 1] + c[4, 0, 1] * (c[3, 0, 1] - x1) - c[5, 0, 1] * v1
-        z[2], z[3] = f0, f1
-    t = np.dot(z, Bt)
-    if armed:  # the joint barrier, if a joint is in its band: a spring-damper out of the band,
-        # not projected (near a limit the joint wins over the task)
-        inside = True
-        for i in range(7):
-            if z[17 + i] < law[_P_LOW + i] or z[17 + i] > law[_P_HIGH + i]:
-                inside = False
-        if not inside:
-            stiffness, damping = law[_P_BARRIER], law[_P_BARRIER + 1]
-            for i in range(7):
-                qi = z[17 + i]
-                depth = min(qi - law[_P_LOW + i], 0.0) + max(qi - law[_P_HIGH + i], 0.0)
-                t[i] += -stiffness * depth - damping * (1.0 if depth != 0.0 else 0.0) * z[24 + i]
-    for i in range(7):  # clipped to the torque limits
-        limit = law[_P_TAU + i]
-        value = t[i]
-        if limit < value:
-            t[i] = limit
-        elif value < -limit:
-            t[i] = -limit
-    code = (1 if wall else 0) + (2 if human else 0)
-    return (t[0], t[1], t[2], t[3], t[4], t[5], t[6]), f0, f1, code, u0, u1
-
-
 def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> float:
     """The boundary of ``good`` between a ``good(inside)`` and a bad ``outside`` point."""
     while abs(outside - inside) > tolerance:
@@ -960,8 +669,8 @@ def _read(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
     """
     n = Z.shape[0] - 1
     if n == 1:  # a 1 kHz call: the same one row, without the strided view's constructor
-        return Z.reshape(1, 2 * _Z_SIZE).dot(segments[0][1])
-    pairs = np.ndarray((n, 2 * _Z_SIZE), _FLOAT, Z, 0, Z.strides)
+        return Z.reshape(1, 2 * Z_SIZE).dot(segments[0][1])
+    pairs = np.ndarray((n, 2 * Z_SIZE), _FLOAT, Z, 0, Z.strides)
     if len(segments) == 1:
         return pairs.dot(segments[0][1])
     out = np.empty((n, 10))
@@ -1025,7 +734,7 @@ def _raise_non_finite(command: np.ndarray, x_d: np.ndarray) -> None:
     """The error of the first non-finite input (the command's, then ``x_d``'s)."""
     _unpack_packed(command)
     _unpack_x_d(x_d)
-    raise AssertionError("unreachable: _control found a non-finite input")  # pragma: no cover
+    raise AssertionError("unreachable: control found a non-finite input")  # pragma: no cover
 
 
 def _row(value, name: str, m: int = 2) -> np.ndarray:

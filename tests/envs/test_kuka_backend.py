@@ -399,10 +399,10 @@ def test_applied_torques_are_the_control_law_term_by_term():
 
 
 def test_compiled_refresh_gives_the_numpy_maps_and_declines_where_the_cap_acts():
-    """The refresh's compiled maps (``_refresh_maps``) against the numpy path built on
+    """The refresh's compiled maps (``refresh_maps``) against the numpy path built on
     :func:`task_maps` (``_assemble``), at moving states; where a task inertia would be capped
     the compiled call writes nothing and declines, and the numpy path (which caps) is taken."""
-    from hri_games.envs.backends.kuka import _refresh_maps
+    from hri_games.envs.backends.kuka_law import refresh_maps
 
     b = KukaBackend(DT, ImpedanceModel.paper(), added_damping=4.0, joint_damping=0.3)
     try:
@@ -419,11 +419,11 @@ def test_compiled_refresh_gives_the_numpy_maps_and_declines_where_the_cap_acts()
             b._Bt[32:39] = np.eye(7)  # the g + c rows: constant, written once at construction
             b._Bt[2:4] = b._Bt[39:46] = 0.0  # the human force and torque slots do not act
             S = np.zeros((92, 2))
-            assert _refresh_maps(M, J, opt.max_task_inertia, *args, b._Bt, S)
+            assert refresh_maps(M, J, opt.max_task_inertia, *args, b._Bt, S)
             np.testing.assert_allclose(b._Bt, Bt_numpy, rtol=1e-12, atol=1e-9)
             np.testing.assert_allclose(S, S_numpy, rtol=1e-12, atol=1e-9)
             capped = np.full((92, 2), 7.0)
-            assert not _refresh_maps(M, J, 1.0, *args, b._Bt, capped)  # Lam ~3-9 kg > 1 kg
+            assert not refresh_maps(M, J, 1.0, *args, b._Bt, capped)  # Lam ~3-9 kg > 1 kg
             np.testing.assert_array_equal(capped, 7.0)
     finally:
         b.close()
@@ -545,7 +545,7 @@ def test_packed_calls_give_the_named_tuple_traces_bit_for_bit():
 
 def _python_control(b, x, quat, v, w, q, qd, cg, tau, c, xd, human, armed):
     """The earlier implementation's per-step law, as it was written in Python and numpy (the
-    reference of ``_control``): the step vector, ``u``, the wall, the human force, the product,
+    reference of ``control``): the step vector, ``u``, the wall, the human force, the product,
     the joint barrier, the clip."""
     opt, (ax, ay, az, aw) = b.options, b.options.orientation
     b0, b1, b2, b3 = quat
@@ -579,11 +579,11 @@ def _python_control(b, x, quat, v, w, q, qd, cg, tau, c, xd, human, armed):
 
 
 def test_compiled_control_step_is_the_earlier_python_law_bit_for_bit():
-    """``_control`` (one compiled call a physics step) against the earlier Python and numpy
+    """``control`` (one compiled call a physics step) against the earlier Python and numpy
     law at random states: in and out of the reach annulus, joints inside and in the barrier's
     band, torques inside and beyond the limits, with and without a human arm: the same
     numbers exactly, the step vector included."""
-    from hri_games.envs.backends.kuka import _control
+    from hri_games.envs.backends.kuka_law import control
 
     b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False, joint_limit_margin=0.3)
     try:
@@ -609,7 +609,7 @@ def test_compiled_control_step_is_the_earlier_python_law_bit_for_bit():
             )
             Z = np.full((2, 46), np.nan)
             Z[1, 4:] = (*x, *v, *quat, *w, *q, *qd, 1.0, *cg, *tau)  # as the loop packs it
-            got = _control(Z, 1, math.hypot(x[0], x[1]), np.reshape(c, (6, 1, 2)),
+            got = control(Z, 1, math.hypot(x[0], x[1]), np.reshape(c, (6, 1, 2)),
                            np.array([[[0.0, 0.0]], [xd]]), b._Bt, b._law, armed, False)  # fmt: skip
             code = int(ref_wall) + 2 * int(human)
             assert got[:4] == (ref_tau, ref_f0, ref_f1, code)
