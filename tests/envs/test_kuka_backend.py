@@ -499,16 +499,22 @@ def test_traces_equal_those_of_the_previous_implementation(scenario):
         b.close()
 
 
+def _twins_pulled_into_the_wall():
+    """Two backends at P1 and the command of a human arm's pull into the reach wall."""
+    cmd = command(robot_force=[60.0, 0.0], stiffness=[300.0, 300.0], point=[0.9, 0.1],
+                  k_h=[400.0, 400.0], d_h=[10.0, 10.0])  # fmt: skip
+    twins = [KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False) for _ in range(2)]
+    for b in twins:
+        b.reset([P1], [ZERO])
+    return cmd, twins
+
+
 def test_packed_calls_give_the_named_tuple_traces_bit_for_bit():
     """``simulate_packed`` (the env's call: the command's fields stacked, the trace's fields
     along axis 2) against ``simulate`` on twin backends: a human arm's pull into the reach wall,
     in calls of 1, 7 and 10 steps; bad packed commands name the argument."""
-    cmd = command(robot_force=[60.0, 0.0], stiffness=[300.0, 300.0], point=[0.9, 0.1],
-                  k_h=[400.0, 400.0], d_h=[10.0, 10.0])  # fmt: skip
-    twins = [KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False) for _ in range(2)]
+    cmd, twins = _twins_pulled_into_the_wall()
     try:
-        for b in twins:
-            b.reset([P1], [ZERO])
         for n in (1, 7, 10) * 20:
             x_d = hold(P1, n)
             named = np.stack(twins[0].simulate(cmd, x_d), axis=2)
@@ -627,12 +633,8 @@ def test_a_call_continues_from_the_last_calls_state_bit_for_bit():
     """Calls of the same length take state 0 from the last call's step vectors (a copy);
     against twin calls that pack it afresh from the simulator's tuples (as after a reset):
     the same traces exactly, through a human arm's pull into the reach wall."""
-    cmd = command(robot_force=[60.0, 0.0], stiffness=[300.0, 300.0], point=[0.9, 0.1],
-                  k_h=[400.0, 400.0], d_h=[10.0, 10.0])  # fmt: skip
-    twins = [KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False) for _ in range(2)]
+    cmd, twins = _twins_pulled_into_the_wall()
     try:
-        for b in twins:
-            b.reset([P1], [ZERO])
         reach = 0.0
         for n in (1,) * 150 + (10,) * 30:
             traces = []
