@@ -112,7 +112,7 @@ class References:
         self._zeros = np.zeros(num_envs, np.int64)  # a grid's column (its one) for every env
         self._columns = np.arange(num_envs)  # a live window's column per env
         self._block: Window | None = None  # step_window's live window of one block
-        self._grid_window: Window | None = None  # step_window's grid window, until a start()
+        self._grid_window: Window | None = None  # step_window's grid window, until a grid changes
 
     def start(self, i: int, scenario: Scenario, steps: int, grid: bool, cache: bool) -> None:
         """Env ``i`` starts an episode of ``steps`` physics steps of ``scenario``.
@@ -121,7 +121,6 @@ class References:
         later episodes of the same scenario object (fixed scenarios, not random variants).
         """
         self.paths.set(i, scenario)
-        self._grid_window = None
         old = self._grids[i]
         if old is not None:
             old.users -= 1
@@ -139,6 +138,8 @@ class References:
                         self._cache.popitem(last=False)
             new.users += 1
         self._grids[i] = new
+        if new is not old:  # the grid window (step_window's) holds until a grid changes
+            self._grid_window = None
 
     def window(self, k: np.ndarray, rows=None, end_only: bool = False) -> Window:
         """Samples at ``k .. k + substeps`` (physics indices ``k`` ``(N,)``) for all envs, or the
