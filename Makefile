@@ -20,8 +20,12 @@ RLLIB_VENV ?= .venv-rllib
 RLLIB_BIN := $(RLLIB_VENV)/bin
 RLLIB_PIP := $(RLLIB_BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt
 # NUMBA_BOUNDSCHECK=1: the tests run the compiled loops with index checks (an out-of-bounds
-# access raises IndexError instead of reading memory); the arithmetic is the same.
-TEST_ENV := HRI_GAMES_TEST_INSTALLED=1 MPLBACKEND=Agg OPENBLAS_NUM_THREADS=1 NUMBA_BOUNDSCHECK=1
+# access raises IndexError instead of reading memory); the arithmetic is the same. Their
+# compiled code is cached in a folder of its own: numba's cache key does not include the
+# bounds-check flag, so a shared cache would give `make perf` and `make bench` the checked
+# builds afterwards (1.2-1.3x slower, measured) and the tests any unchecked ones from before.
+TEST_ENV := HRI_GAMES_TEST_INSTALLED=1 MPLBACKEND=Agg OPENBLAS_NUM_THREADS=1 NUMBA_BOUNDSCHECK=1 \
+	NUMBA_CACHE_DIR=$(CURDIR)/build/numba-boundscheck
 
 .PHONY: bench test install install-rllib dev lint perf clean
 

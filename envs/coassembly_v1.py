@@ -188,8 +188,8 @@ Version History
   the tested set) and a same-step autoreset mode for the native vector env; then the whole
   point step in one compiled call (results bit for bit those before it) and a leaner kuka
   controller loop (results within 1e-10 relative); then the compiled calls of the one-env step
-  through their entry points and both agents' outputs built in fewer Python steps, and the
-  native vector env stepping its envs on every core (results bit for bit those before).
+  through their entry points and both agents' outputs built in fewer Python steps (results
+  bit for bit those before).
 - v0: initial release (point and kuka backends, coordination and general-sum games).
 """
 
