@@ -28,34 +28,26 @@ same seed; ``reset(seed=[s_0, ..., s_N-1])`` seeds sub-env ``i`` like a view res
 sub-env's generator. The batched partner gets one integer seed per seeded reset (its noise is not
 per sub-env: with a stochastic partner, the sub-envs equal single views only in distribution).
 
-The observations and infos of a step are written in one compiled pass; the info arrays are views
-of one field-major block. They are the caller's: a later step writes into the memory of an
-earlier step's arrays only once nothing holds any of them (tested), which spares the page faults
-of fresh memory every step.
+The observations and infos of a step are written in one compiled pass
+(:mod:`hri_games.envs.vector_outputs`). They are the caller's: a later step writes into the
+memory of an earlier step's arrays only once nothing holds any of them (tested).
 """
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from numba import njit
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.simulation import AGENTS, COST_TERM_KEYS, Simulation, StepResult
-from hri_games.envs.spaces import action_space, observation_space, state_slices
-from hri_games.envs.stages import result_columns
+from hri_games.envs.simulation import AGENTS, Simulation, StepResult
+from hri_games.envs.spaces import action_space, observation_space
+from hri_games.envs.vector_outputs import BatchedOutputs
 from hri_games.envs.views import split_seed
 from hri_games.errors import NonFiniteError
 
 __all__ = ["CoAssemblyVectorEnv"]
-
-_INFO_FIELDS = ("x", "x_dot", "x_d", "x_d_dot", "x_h", "f_measured", "robot_stiffness",
-                "human_stiffness")  # fmt: skip
-
 
 _AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
@@ -126,18 +118,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         self._obs_size = self.single_observation_space.shape[0]
         self._partner_obs_size = observation_space(self.partner, config.m).shape[0]
         self._sim = Simulation(config, self.num_envs)
-        self._info_rows = _info_rows(config.m)
-        self._info_size = self._info_rows[COST_TERM_KEYS[-1]].stop
-        j, columns = self._column, result_columns(config.m)
-        self._value_columns = (columns["reward"].start + j, columns["cost"].start + j,
-                               columns["terms"].start + 4 * j, columns["u_mean"].start,
-                               columns["f_mean"].start, columns["safety"].start)  # fmt: skip
-        # a reset's values: read, then replaced by zeros (reads of every row keep the kernel's
-        # loops branch-free)
-        self._no_values = np.zeros((self.num_envs, columns["truncated"].stop))
-        N = self.num_envs
-        self._blocks = _Blocks(((N, self._obs_size), np.float32),
-                               ((self._info_size, N), np.float64), ((N,), np.int64))  # fmt: skip
+        self._batched = BatchedOutputs(self.num_envs, config.m, self._column, self._obs_size)
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._episode_start = np.ones(self.num_envs, dtype=bool)
         self._partner_state = None
@@ -262,105 +243,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         return a
 
     def _outputs(self, result: StepResult | None, kept: np.ndarray) -> tuple[np.ndarray, dict]:
-        """The observations and the single view's info keys as batched arrays, with Gymnasium's
-        ``_key`` masks; the step quantities are zero for the sub-envs not ``kept`` (those that
-        were (re)set; ``result`` None: all). One compiled pass (:func:`_write_outputs`) fills
-        one fresh field-major block, whose rows the info arrays view."""
-        N, rows = self.num_envs, self._info_rows
-        values = self._no_values if result is None else result.flat.reshape(N, -1)
-        observations, fields, safety = self._blocks.take()
-        _write_outputs(self._sim.state, values, kept, self._value_columns, self.config.m,
-                       observations, fields, safety)  # fmt: skip
-        infos = {name: fields[rows[name]].T for name in _INFO_FIELDS}
-        infos.update(t=fields[rows["t"].start], engaged=fields[rows["engaged"].start])
-        infos.update(u=fields[rows["u"]].T, f=fields[rows["f"]].T, cost=fields[rows["cost"].start],
-                     safety=safety,
-                     termination_penalty=fields[rows["termination_penalty"].start])  # fmt: skip
-        infos.update((key, fields[rows[key].start]) for key in COST_TERM_KEYS)
-        masks = np.ones((len(infos), N), dtype=bool)  # one block, a row per key
-        for key, mask in zip(list(infos), masks, strict=True):
-            infos["_" + key] = mask
-        return observations, infos
-
-
-class _Blocks:
-    """The arrays that a step returns, as new ones, without new memory each step: a set of
-    arrays is reused once nothing outside holds any of them (nor a view of them: a view holds
-    its base), else a new set is made. (Fresh arrays of this size come from the system page by
-    page: measured 300 page faults a step at 4096 sub-envs, about a fifth of the step.)"""
-
-    _SETS = 3  # sets kept: a caller that keeps one step's arrays does not make every step new
-
-    def __init__(self, *layouts) -> None:
-        self._layouts = layouts
-        self._sets: list[tuple[tuple[np.ndarray, ...], list[int]]] = []
-
-    def take(self) -> tuple[np.ndarray, ...]:
-        for arrays, alone in self._sets:
-            if _references(arrays) == alone:
-                return arrays
-        arrays = tuple(np.empty(shape, dtype) for shape, dtype in self._layouts)
-        # the counts of a set that nothing outside holds, taken as take() will take them
-        self._sets = [(arrays, _references(arrays)), *self._sets[: self._SETS - 1]]
-        return arrays
-
-
-def _references(arrays: tuple[np.ndarray, ...]) -> list[int]:
-    return [sys.getrefcount(a) for a in arrays]
-
-
-def _info_rows(m: int) -> dict[str, slice]:
-    """The rows of :meth:`CoAssemblyVectorEnv._outputs`'s field-major block: the global state's
-    fields (:func:`~hri_games.envs.spaces.state_slices`), then ``u``, ``f`` ``(m,)``, ``cost``,
-    ``termination_penalty`` and the :data:`COST_TERM_KEYS`."""
-    rows = state_slices(m)
-    start = rows["time_remaining"].stop
-    for name, width in (("u", m), ("f", m), ("cost", 1), ("termination_penalty", 1),
-                        *((key, 1) for key in COST_TERM_KEYS)):  # fmt: skip
-        rows[name] = slice(start, start + width)
-        start += width
-    return rows
-
-
-@njit(cache=True)
-def _write_outputs(state, values, kept, columns, m, observations, fields, safety):
-    """One pass over the sub-envs: ``observations`` (the first columns of ``state``, as
-    float32), ``fields`` (:func:`_info_rows`: ``state`` transposed, then the step quantities of
-    the learner) and ``safety``, from the state rows and the step's values ``(N, K)``
-    (:func:`~hri_games.envs.stages.result_columns`). ``columns``: the start columns of the
-    learner's reward, cost, terms, then of ``u_mean``, ``f_mean`` ``(m,)``, ``safety``. A
-    sub-env not ``kept`` gets zero step quantities (as ``np.where(kept, value, 0)``).
-
-    By blocks of 64 sub-envs, field after field: the rows of ``fields`` are ``N`` floats apart
-    (a power of two for the usual ``N``, all in one cache set), so writing a sub-env's fields
-    one after the other would evict its own lines."""
-    N, S = state.shape
-    reward, cost, terms, u, f, code = columns
-    for i0 in range(0, N, 64):
-        i1 = min(i0 + 64, N)
-        for i in range(i0, i1):
-            for c in range(observations.shape[1]):
-                observations[i, c] = state[i, c]
-        for c in range(S):
-            for i in range(i0, i1):
-                fields[c, i] = state[i, c]
-        for a in range(m):
-            for i in range(i0, i1):
-                fields[S + a, i] = _kept(kept[i], values[i, u + a])
-            for i in range(i0, i1):
-                fields[S + m + a, i] = _kept(kept[i], values[i, f + a])
-        for i in range(i0, i1):
-            fields[S + 2 * m, i] = _kept(kept[i], values[i, cost])
-        for i in range(i0, i1):
-            fields[S + 2 * m + 1, i] = _kept(kept[i], -values[i, reward] - values[i, cost])
-        for t in range(4):
-            for i in range(i0, i1):
-                fields[S + 2 * m + 2 + t, i] = _kept(kept[i], values[i, terms + t])
-        for i in range(i0, i1):
-            safety[i] = np.int64(_kept(kept[i], values[i, code]))
-
-
-@njit(cache=True, inline="always")
-def _kept(kept, value):
-    """``np.where(kept, value, 0.0)`` for one value."""
-    return value if kept else 0.0
+        """The observations and batched infos (:class:`~hri_games.envs.vector_outputs.
+        BatchedOutputs`); the step quantities are zero for the sub-envs not ``kept`` (those that
+        were (re)set; ``result`` None: all)."""
+        return self._batched(self._sim.state, result, kept)

@@ -1,0 +1,146 @@
+"""The native vector env's observations and batched infos of a step, in one compiled pass.
+
+:class:`BatchedOutputs` writes the learner's observations and every info key of a single view,
+batched (Gymnasium's vector-env infos, each with its ``_key`` mask), from the simulation's state
+rows and a step's result records. The info arrays are views of one field-major block (a row per
+field), written by :func:`_write_outputs` block by block of 64 sub-envs. Their memory is reused
+(:class:`_Blocks`) once nothing outside holds any of a step's arrays, which spares the page
+faults of fresh memory every step.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from numba import njit
+
+from hri_games.envs.simulation import COST_TERM_KEYS, StepResult
+from hri_games.envs.spaces import state_slices
+from hri_games.envs.stages import result_columns
+
+__all__ = ["BatchedOutputs"]
+
+_INFO_FIELDS = ("x", "x_dot", "x_d", "x_d_dot", "x_h", "f_measured", "robot_stiffness",
+                "human_stiffness")  # fmt: skip
+
+
+class BatchedOutputs:
+    """The outputs of ``num_envs`` sub-envs whose learner is agent ``column`` (``AGENTS``
+    order), its observation the first ``obs_size`` entries of a state row."""
+
+    def __init__(self, num_envs: int, m: int, column: int, obs_size: int) -> None:
+        self._N, self._m = num_envs, m
+        self._rows = _info_rows(m)
+        size = self._rows[COST_TERM_KEYS[-1]].stop
+        columns = result_columns(m)
+        self._columns = (columns["reward"].start + column, columns["cost"].start + column,
+                         columns["terms"].start + 4 * column, columns["u_mean"].start,
+                         columns["f_mean"].start, columns["safety"].start)  # fmt: skip
+        # a reset's values: read, then replaced by zeros (reads of every row keep the kernel's
+        # loops branch-free)
+        self._no_values = np.zeros((num_envs, columns["truncated"].stop))
+        self._blocks = _Blocks(((num_envs, obs_size), np.float32), ((size, num_envs), np.float64),
+                               ((num_envs,), np.int64))  # fmt: skip
+
+    def __call__(self, state: np.ndarray, result: StepResult | None, kept: np.ndarray):
+        """``(observations, infos)`` from the state rows and the step's ``result``; the step
+        quantities are zero for the sub-envs not ``kept`` (``result`` None: all)."""
+        N, rows = self._N, self._rows
+        values = self._no_values if result is None else result.flat.reshape(N, -1)
+        observations, fields, safety = self._blocks.take()
+        _write_outputs(state, values, kept, self._columns, self._m, observations, fields,
+                       safety)  # fmt: skip
+        infos = {name: fields[rows[name]].T for name in _INFO_FIELDS}
+        infos.update(t=fields[rows["t"].start], engaged=fields[rows["engaged"].start])
+        infos.update(u=fields[rows["u"]].T, f=fields[rows["f"]].T, cost=fields[rows["cost"].start],
+                     safety=safety,
+                     termination_penalty=fields[rows["termination_penalty"].start])  # fmt: skip
+        infos.update((key, fields[rows[key].start]) for key in COST_TERM_KEYS)
+        masks = np.ones((len(infos), N), dtype=bool)  # one block, a row per key
+        for key, mask in zip(list(infos), masks, strict=True):
+            infos["_" + key] = mask
+        return observations, infos
+
+
+class _Blocks:
+    """The arrays that a step returns, as new ones, without new memory each step: a set of
+    arrays is reused once nothing outside holds any of them (nor a view of them: a view holds
+    its base), else a new set is made. (Fresh arrays of this size come from the system page by
+    page: measured 300 page faults a step at 4096 sub-envs, about a fifth of the step.)"""
+
+    _SETS = 3  # sets kept: a caller that keeps one step's arrays does not make every step new
+
+    def __init__(self, *layouts) -> None:
+        self._layouts = layouts
+        self._sets: list[tuple[tuple[np.ndarray, ...], list[int]]] = []
+
+    def take(self) -> tuple[np.ndarray, ...]:
+        for arrays, alone in self._sets:
+            if _references(arrays) == alone:
+                return arrays
+        arrays = tuple(np.empty(shape, dtype) for shape, dtype in self._layouts)
+        # the counts of a set that nothing outside holds, taken as take() will take them
+        self._sets = [(arrays, _references(arrays)), *self._sets[: self._SETS - 1]]
+        return arrays
+
+
+def _references(arrays: tuple[np.ndarray, ...]) -> list[int]:
+    return [sys.getrefcount(a) for a in arrays]
+
+
+def _info_rows(m: int) -> dict[str, slice]:
+    """The rows of :class:`BatchedOutputs`' field-major block: the global state's
+    fields (:func:`~hri_games.envs.spaces.state_slices`), then ``u``, ``f`` ``(m,)``, ``cost``,
+    ``termination_penalty`` and the :data:`COST_TERM_KEYS`."""
+    rows = state_slices(m)
+    start = rows["time_remaining"].stop
+    for name, width in (("u", m), ("f", m), ("cost", 1), ("termination_penalty", 1),
+                        *((key, 1) for key in COST_TERM_KEYS)):  # fmt: skip
+        rows[name] = slice(start, start + width)
+        start += width
+    return rows
+
+
+@njit(cache=True)
+def _write_outputs(state, values, kept, columns, m, observations, fields, safety):
+    """One pass over the sub-envs: ``observations`` (the first columns of ``state``, as
+    float32), ``fields`` (:func:`_info_rows`: ``state`` transposed, then the step quantities of
+    the learner) and ``safety``, from the state rows and the step's values ``(N, K)``
+    (:func:`~hri_games.envs.stages.result_columns`). ``columns``: the start columns of the
+    learner's reward, cost, terms, then of ``u_mean``, ``f_mean`` ``(m,)``, ``safety``. A
+    sub-env not ``kept`` gets zero step quantities (as ``np.where(kept, value, 0)``).
+
+    By blocks of 64 sub-envs, field after field: the rows of ``fields`` are ``N`` floats apart
+    (a power of two for the usual ``N``, all in one cache set), so writing a sub-env's fields
+    one after the other would evict its own lines."""
+    N, S = state.shape
+    reward, cost, terms, u, f, code = columns
+    for i0 in range(0, N, 64):
+        i1 = min(i0 + 64, N)
+        for i in range(i0, i1):
+            for c in range(observations.shape[1]):
+                observations[i, c] = state[i, c]
+        for c in range(S):
+            for i in range(i0, i1):
+                fields[c, i] = state[i, c]
+        for a in range(m):
+            for i in range(i0, i1):
+                fields[S + a, i] = _kept(kept[i], values[i, u + a])
+            for i in range(i0, i1):
+                fields[S + m + a, i] = _kept(kept[i], values[i, f + a])
+        for i in range(i0, i1):
+            fields[S + 2 * m, i] = _kept(kept[i], values[i, cost])
+        for i in range(i0, i1):
+            fields[S + 2 * m + 1, i] = _kept(kept[i], -values[i, reward] - values[i, cost])
+        for t in range(4):
+            for i in range(i0, i1):
+                fields[S + 2 * m + 2 + t, i] = _kept(kept[i], values[i, terms + t])
+        for i in range(i0, i1):
+            safety[i] = np.int64(_kept(kept[i], values[i, code]))
+
+
+@njit(cache=True, inline="always")
+def _kept(kept, value):
+    """``np.where(kept, value, 0.0)`` for one value."""
+    return value if kept else 0.0
