@@ -195,18 +195,13 @@ class Simulation:
         self._fixed: _FixedCalls | None = None  # the kuka branch's entry points
         self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
-        # point_step's entry point for the argument types of the grid window it was taken for,
-        # and the arguments that window fixes (advance)
-        self._point_key: object = None
-        self._point_step = stages.point_step
-        self._point_window: tuple = ()
+        self._point: _PointCall | None = None  # the compiled step's entry point on a grid
         self._result_width = self._result_dtype.itemsize // 8
 
     def __getstate__(self) -> dict:
         """Pickled without the compiled entry points (not picklable): a copy takes its own
         at its first step of a window."""
-        return {**self.__dict__, "_fixed": None, "_point_key": None, "_point_step": None,
-                "_point_window": ()}  # fmt: skip
+        return {**self.__dict__, "_fixed": None, "_point": None}
 
     @property
     def state(self) -> np.ndarray:
@@ -322,14 +317,13 @@ class Simulation:
                               self.references.path_tables, noise, self.noise.drift, state,
                               results)  # fmt: skip
         else:  # a grid: the same arguments but the action, the noise and the outputs
-            if win is not self._point_key:  # until a reset changes the grid
-                window = (self.constants, self.episodes, self.backend.envs, win.tables,
-                          win.start, win.limit, win.column, None)  # fmt: skip
-                args = (actions, *window, noise, self.noise.drift, state, results)
-                self._point_step = entry_point(stages.point_step, args)
-                self._point_key, self._point_window = win, window
-            self._point_step(actions, *self._point_window, noise, self.noise.drift, state,
-                             results)  # fmt: skip
+            point = self._point
+            if point is None or point.window is not win:  # until a reset changes the grid
+                fixed = (self.constants, self.episodes, self.backend.envs, win.tables,
+                         win.start, win.limit, win.column, None)  # fmt: skip
+                args = (actions, *fixed, noise, self.noise.drift, state, results)
+                point = self._point = _PointCall(win, fixed, entry_point(stages.point_step, args))
+            point.call(actions, *point.fixed, noise, self.noise.drift, state, results)
 
     def _backend_step(self, actions, noise, state, results) -> None:
         """Any other backend (kuka): the commands, the backend's ``simulate_packed``, then the
@@ -365,14 +359,26 @@ class Simulation:
                    results)  # fmt: skip
 
 
+class _PointCall(NamedTuple):
+    """:func:`~hri_games.envs.stages.point_step`'s entry point
+    (:mod:`hri_games.envs.entry_points`) for the argument types of one grid ``window``, and the
+    arguments that window fixes (the simulation's records and the window's tables and indices);
+    the action, the noise, the drift and the fresh outputs come per step."""
+
+    window: object
+    fixed: tuple
+    call: Any
+
+
 class _FixedCalls(NamedTuple):
     """The compiled entry points (:mod:`hri_games.envs.entry_points`) of
     :func:`~hri_games.envs.stages.commands` and :func:`~hri_games.envs.stages.finish` for the
     argument types of one window's steps: the same constants, episodes, command and drift (the
     simulation's own), the same window (its tables, ``start``, ``column``: ``window`` is the
     key), fresh ``state`` and ``results`` made the same way every step, float64 C-ordered
-    actions and noise of fixed shapes (checked by :meth:`Simulation.step`); the backend's trace
-    is checked every step (:meth:`takes`), else the dispatcher is called.
+    actions (checked by :meth:`Simulation.step`, or by the shell before ``advance``) and noise
+    of fixed shapes; the backend's trace is checked every step (:meth:`takes`), else the
+    dispatcher is called.
     """
 
     window: object
