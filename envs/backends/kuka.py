@@ -50,6 +50,14 @@ step, the motion is the same to 3e-15 m (the same generalized force); with the r
 (10 steps) it is 0.31 mm off, five times the refresh's own effect. And the joint-torque sensing
 would no longer see the force through the dynamics but as a term of the commanded torque.
 
+Through PyBullet's C API (option ``c_api``, on where it is found: Linux builds of pybullet, see
+:mod:`~hri_games.envs.backends.bullet_capi`), the physics steps go by runs in one compiled call
+(:func:`kuka_steps.steps <hri_games.envs.backends.kuka_steps.steps>`): the same C functions that
+the Python calls below wrap, with the same arguments in the same order, so the same numbers bit
+for bit (tests); measured in one process, a physics step in calls of 10 from 19.6 to 14.4 us
+(``hri-games perf --only kuka_backend``). The Python loop takes the steps near the reach wall
+(the law's ``r`` is Python's ``math.hypot``) and the refreshes; without the C API, every step.
+
 Per physics step, one compiled call (:func:`kuka_law.control
 <hri_games.envs.backends.kuka_law.control>`) between the PyBullet calls: it completes
 the step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the quaternion with its sign
@@ -111,6 +119,7 @@ inertia_refresh_steps  10          physics steps between refreshes of ``J``, ``M
 ik_tolerance           1e-9        reset accuracy in position (m) and orientation (rad)
 state_cache_size       32          reset states kept (``saveState``), least recently used out
 ground_plane           True        load ``plane.urdf`` (visual only: nothing touches it)
+c_api                  True        step through PyBullet's C API where found (same numbers)
 =====================  ==========  ==============================================================
 
 Plane height 0.55 m: the scenario points P0, P1, P2, P1' (0.45 to 0.60 m from the base axis, 0.38
@@ -132,9 +141,10 @@ from typing import Any
 import numpy as np
 
 from hri_games._validation import as_numbers, as_vector, check_positive_scalar
-from hri_games.envs.backends import kuka_law
+from hri_games.envs.backends import kuka_law, kuka_steps
 from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.envs.backends.bullet import BulletSim, task_maps
+from hri_games.envs.backends.bullet_capi import c_api
 from hri_games.envs.backends.kuka_law import (
     Z_GC,
     Z_ONE,
@@ -201,6 +211,7 @@ class KukaOptions:
     ik_tolerance: float = 1e-9
     state_cache_size: int = 32
     ground_plane: bool = True
+    c_api: bool = True
 
     def __post_init__(self) -> None:
         vec = {
@@ -275,6 +286,8 @@ class KukaBackend(Backend):
                 pb.getJointStates, pb.getLinkState, pb.calculateInverseDynamics,
                 tuple(self._zeros), self._Bt, self._law,
             )  # fmt: skip
+            self._api = self._api_table() if opt.c_api else None
+            self._buffers = kuka_steps.scratch()
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
             self.sim.close()
@@ -282,7 +295,9 @@ class KukaBackend(Backend):
 
     def __getstate__(self) -> dict:
         # the compiled entry points do not pickle: a copy finds them again at its first call
-        return {**self.__dict__, "_control_call": None, "_refresh_call": None}
+        # (and the C API's handle is this process's)
+        return {**self.__dict__, "_control_call": None, "_refresh_call": None, "_steps_call": None,
+                "_api": None}  # fmt: skip
 
     # -- construction ----------------------------------------------------------------------
     def _build(self) -> None:
@@ -355,6 +370,20 @@ class KukaBackend(Backend):
         self._countdown = 0
         self._refresh_call: Any = None  # entry points (entry_point), found at the first call
         self._control_call: Any = None
+        self._steps_call: Any = None
+
+    def _api_table(self) -> np.ndarray | None:
+        """:func:`kuka_steps.steps <hri_games.envs.backends.kuka_steps.steps>`' table of this
+        arm's connection, or None where PyBullet's C API is not found (the loop then calls
+        pybullet's Python functions)."""
+        api = c_api()
+        if api is None:
+            return None
+        client, body = self.sim.client, self._body
+        handle = api.handle(self.sim.client_id, body, len(self._joints))
+        dofs = [client.getJointInfo(body, j)[4] for j in self._joints]  # the u index
+        addresses = [api.address(name) for name in kuka_steps.API_FUNCTIONS]
+        return kuka_steps.api_table(handle, body, EE_LINK, dofs, addresses)
 
     def _reachable_annulus(self) -> tuple[float, float]:
         """Radii ``(r_min, r_max)`` of the plane's comfortably reachable annulus, tool down.
@@ -501,7 +530,10 @@ class KukaBackend(Backend):
         (:func:`~hri_games.envs.backends.kuka_law.control`, array and scalar arguments
         only: numba's dispatch of the eight state tuples cost ~2 us a step) on the step vector
         ``Z[k]``, which the simulator's tuples were packed into as raw bytes (``struct``, one C
-        call) after the step before."""
+        call) after the step before. With PyBullet's C API (:attr:`_api`) the steps go by runs
+        in one compiled call (:func:`~hri_games.envs.backends.kuka_steps.steps`, the same calls
+        in C), and this loop takes the steps that it leaves: those near the reach wall, and the
+        refreshes."""
         if not self.sim.connected:
             raise RuntimeError(
                 "simulate() on a closed kuka backend (env.close() was called): make a new env"
@@ -528,39 +560,56 @@ class KukaBackend(Backend):
         if control is None:  # the types of its arguments are fixed (float64 C-ordered arrays)
             types = (Z, 0, 0.5, command, x_d, Bt, law, armed, carry)
             control = self._control_call = entry_point(kuka_law.control, types)
+        api, runs, why = self._api, self._steps_call, kuka_steps.NEAR_WALL
+        if api is not None and runs is None:
+            run_types = (Z, 0, n, countdown, command, x_d, Bt, law, armed, carry, api,
+                         self._buffers)  # fmt: skip
+            runs = self._steps_call = entry_point(kuka_steps.steps, run_types)
+        k = 0
         try:
-            for k in range(n):
-                # the control law of step k (z_k completed): one compiled call
-                applied, f0, f1, code, u0, u1 = control(
-                    Z, k, hypot(x[0], x[1]), command, x_d, Bt, law, armed, carry
-                )
-                if code:  # a human force (the common case), the reach wall (rare), bad input
-                    if code < 0:  # the first step found a non-finite input: nothing has moved
+            while k < n:
+                if api is not None:  # a run of steps in C, until one that this loop takes
+                    start = k
+                    k, countdown, why = runs(Z, k, n, countdown, command, x_d, Bt, law, armed,
+                                             carry, api, self._buffers)  # fmt: skip
+                    if k > start:  # the state of step k, as the simulator's tuples would be
+                        x, v, quat, w, q, qd, cg, tau = _state_tuples(Z[k])
+                    if why == kuka_steps.NON_FINITE:  # at the first step: nothing has moved
                         _raise_non_finite(command, x_d)
-                    if code & _WALL:
-                        walls.append((k, u0, u1))
-                if code & _HUMAN:
-                    push(body, EE_LINK, (f0, f1, 0.0), x, frame, cid)
-                # positional arguments (no keyword dict); the target and gain lists are unused
-                # in torque mode
-                motors(body, joints, mode, zeros, zeros, applied, zeros, zeros, cid)
-                step(cid)
-                j0, j1, j2, j3, j4, j5, j6 = joint_states(body, joints, cid)
-                q = (j0[0], j1[0], j2[0], j3[0], j4[0], j5[0], j6[0])
-                qd = (j0[1], j1[1], j2[1], j3[1], j4[1], j5[1], j6[1])
-                link = link_state(body, EE_LINK, 1, 1, cid)
-                x, quat, v, w = link[0], link[1], link[6], link[7]
-                cg = inverse_dynamics(body, q, qd, zeros, 0, cid)  # g + c; flags 0
-                tau = applied  # in the next step vector (state k + 1 complete)
-                pack(Z, _STATE_OFFSET + (k + 1) * _ROW_BYTES, *x, *v, *quat, *w, *q, *qd, 1.0,
-                     *cg, *tau)  # fmt: skip
-                countdown -= 1
+                    if why == kuka_steps.FAILED:
+                        raise RuntimeError(f"a PyBullet call failed in physics step {k} of {n}")
+                if why == kuka_steps.NEAR_WALL:  # the control law of step k: one compiled call
+                    applied, f0, f1, code, u0, u1 = control(
+                        Z, k, hypot(x[0], x[1]), command, x_d, Bt, law, armed, carry
+                    )
+                    if code:  # a human force (the common case), the reach wall, bad input
+                        if code < 0:  # the first step found a non-finite input: nothing moved
+                            _raise_non_finite(command, x_d)
+                        if code & _WALL:
+                            walls.append((k, u0, u1))
+                    if code & _HUMAN:
+                        push(body, EE_LINK, (f0, f1, 0.0), x, frame, cid)
+                    # positional arguments (no keyword dict); the target and gain lists are
+                    # unused in torque mode
+                    motors(body, joints, mode, zeros, zeros, applied, zeros, zeros, cid)
+                    step(cid)
+                    j0, j1, j2, j3, j4, j5, j6 = joint_states(body, joints, cid)
+                    q = (j0[0], j1[0], j2[0], j3[0], j4[0], j5[0], j6[0])
+                    qd = (j0[1], j1[1], j2[1], j3[1], j4[1], j5[1], j6[1])
+                    link = link_state(body, EE_LINK, 1, 1, cid)
+                    x, quat, v, w = link[0], link[1], link[6], link[7]
+                    cg = inverse_dynamics(body, q, qd, zeros, 0, cid)  # g + c; flags 0
+                    tau = applied  # in the next step vector (state k + 1 complete)
+                    pack(Z, _STATE_OFFSET + (k + 1) * _ROW_BYTES, *x, *v, *quat, *w, *q, *qd,
+                         1.0, *cg, *tau)  # fmt: skip
+                    k += 1
+                    countdown -= 1
                 if countdown <= 0:
                     self._q = q
                     self._refresh()
                     countdown, armed = self._countdown, self._limits_armed
-                    if k + 1 < n:
-                        segments.append((k + 1, self._readout))
+                    if k < n:
+                        segments.append((k, self._readout))
             self._carry = True
         finally:  # the state of the last step taken, even if PyBullet raised mid-way
             self._x, self._quat, self._v, self._w, self._tau = x, quat, v, w, tau
@@ -656,6 +705,14 @@ def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> flo
         middle = 0.5 * (inside + outside)
         inside, outside = (middle, outside) if good(middle) else (inside, middle)
     return inside
+
+
+def _state_tuples(z: np.ndarray) -> tuple[Any, ...]:
+    """The state slots of the step vector ``z`` as the simulator's tuples: ``x, x', quat,
+    omega, q, q', g + c, tau`` (the same floats, bit for bit)."""
+    s = z[Z_X.start :].tolist()
+    return (tuple(s[0:3]), tuple(s[3:6]), tuple(s[6:10]), tuple(s[10:13]), tuple(s[13:20]),
+            tuple(s[20:27]), tuple(s[28:35]), tuple(s[35:42]))  # fmt: skip
 
 
 def _read(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:

@@ -9,6 +9,7 @@ test, and ``pybullet.isConnected`` for the client life cycle.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pybullet
@@ -16,6 +17,7 @@ import pytest
 
 from hri_games.envs.backends.base import TRACE_FIELDS, PhysicsCommand, StepTrace
 from hri_games.envs.backends.bullet import quaternion_error, task_maps
+from hri_games.envs.backends.bullet_capi import c_api
 from hri_games.envs.backends.kuka import KukaBackend
 from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel, zoh_discretize
@@ -499,11 +501,13 @@ def test_traces_equal_those_of_the_previous_implementation(scenario):
         b.close()
 
 
-def _twins_pulled_into_the_wall():
-    """Two backends at P1 and the command of a human arm's pull into the reach wall."""
+def _twins_pulled_into_the_wall(c_api=(True, True)):
+    """Two backends at P1 (``c_api``: their options) and the command of a human arm's pull into
+    the reach wall."""
     cmd = command(robot_force=[60.0, 0.0], stiffness=[300.0, 300.0], point=[0.9, 0.1],
                   k_h=[400.0, 400.0], d_h=[10.0, 10.0])  # fmt: skip
-    twins = [KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False) for _ in range(2)]
+    twins = [KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False, c_api=c)
+             for c in c_api]  # fmt: skip
     for b in twins:
         b.reset([P1], [ZERO])
     return cmd, twins
@@ -648,3 +652,63 @@ def test_a_call_continues_from_the_last_calls_state_bit_for_bit():
     finally:
         for b in twins:
             b.close()
+
+
+def _linux_build():
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the C API loop finds pybullet's client table in Linux builds only")
+
+
+def test_the_c_api_loop_gives_the_python_calls_traces_bit_for_bit():
+    """The steps through PyBullet's C API (``kuka_steps``) against the same steps through
+    pybullet's Python functions (``c_api=False``) on twin backends: a human arm's pull into the
+    reach wall (the steps near the wall are the Python loop's in both), in calls of 1, 7 and 10
+    steps (refreshes inside calls and at their ends), then a reset and more steps: the traces
+    and the simulator's state, bit for bit."""
+    _linux_build()
+    cmd, twins = _twins_pulled_into_the_wall(c_api=(True, False))
+    try:
+        assert twins[0]._api is not None and twins[1]._api is None
+        reach = 0.0
+        for n in (1, 7, 10) * 25 + (10,) * 30:
+            traces = [b.simulate_packed(np.stack(cmd), hold(P1, n)) for b in twins]
+            np.testing.assert_array_equal(traces[0], traces[1])
+            assert np.array_equal(np.signbit(traces[0]), np.signbit(traces[1]))
+            reach = max(reach, float(np.hypot(*traces[0][-1, 0, 0])))
+        assert reach > 0.739  # the pull reached the wall (r_max 0.74 m): its steps were taken
+        for b in twins:
+            b.reset([P0], [[0.1, 0.0]])
+        calm = command(stiffness=[300.0, 300.0], human_force=[5.0, -3.0])
+        for n in (10, 1, 3):
+            traces = [b.simulate_packed(np.stack(calm), hold(P1, n)) for b in twins]
+            np.testing.assert_array_equal(traces[0], traces[1])
+        for read in ("position", "velocity", "joint_positions"):
+            np.testing.assert_array_equal(getattr(twins[0], read)(), getattr(twins[1], read)())
+        np.testing.assert_array_equal(twins[0].end_effector_pose()[1],
+                                      twins[1].end_effector_pose()[1])  # fmt: skip
+    finally:
+        for b in twins:
+            b.close()
+
+
+def test_c_api_handles_are_checked_and_a_failed_call_names_the_step(backend):
+    """The handle is the connection's (it sees the arm's 7 joints); a wrong body, a closed or
+    unknown connection raise; a PyBullet call failing inside the loop raises RuntimeError with
+    the step (here: the loop's table pointed at a body that does not exist)."""
+    _linux_build()
+    api = c_api()
+    assert api is not None  # pybullet's wheels keep the symbol table the lookup reads
+    client = backend.sim.client_id
+    assert api.handle(client, backend._body, 7) == backend._api[0]
+    with pytest.raises(RuntimeError, match="no usable C API handle"):
+        api.handle(client, backend._body, 8)
+    with pytest.raises(ValueError, match="client_id must be a pybullet connection"):
+        api.handle(-1, backend._body, 7)
+    other = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False)
+    closed = other.sim.client_id
+    other.close()
+    with pytest.raises(RuntimeError, match="no usable C API handle"):
+        api.handle(closed, 0, 7)
+    backend._api[1] = 99  # no such body: the state request fails after the step
+    with pytest.raises(RuntimeError, match="a PyBullet call failed in physics step 0 of 2"):
+        backend.simulate(command(stiffness=[300.0, 300.0]), hold(P1, 2))

@@ -1,0 +1,165 @@
+"""The kuka backend's physics steps in one compiled call, through PyBullet's C API.
+
+:func:`steps` is the loop of :meth:`KukaBackend._run <hri_games.envs.backends.kuka.KukaBackend>`
+with its PyBullet calls made in C (:mod:`~hri_games.envs.backends.bullet_capi`): per physics step
+the control law (:func:`~hri_games.envs.backends.kuka_law.control`), the human's force
+(``applyExternalForce``), the torques (``setJointMotorControlArray``, TORQUE_CONTROL),
+``stepSimulation``, then the state of the next step vector: the joint states, the point's link
+state with its velocity and forward kinematics, and ``g + c`` (``calculateInverseDynamics``).
+The C functions are those pybullet's wrappers call, with the same arguments in the same order, so
+the numbers are the Python loop's bit for bit (tests).
+
+It stops and leaves the rest to the caller's Python loop where that loop does something else:
+
+- before a step whose point is within a relative 1e-9 of the reach wall's radii (or beyond):
+  the control law takes ``r = hypot(x, y)`` from Python's ``math.hypot`` (libm's differs in the
+  last bit for ~1 % of arguments), which only the wall uses (``r`` inside the annulus decides
+  nothing else), so steps clear of the wall are the same with either;
+- after the step whose countdown reaches the refresh (``J``, ``M`` and the maps: Python calls);
+- at a non-finite input (the caller raises the error that names it) or a failed PyBullet call.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hri_games.envs.backends.bullet_capi import (
+    ACTUAL_STATE_COMPLETED,
+    CONTROL_MODE_TORQUE,
+    EF_WORLD_FRAME,
+    INVERSE_DYNAMICS_COMPLETED,
+    call_int,
+    call_pointer,
+    call_void,
+)
+from hri_games.envs.backends.kuka_law import control
+
+__all__ = ["API_FUNCTIONS", "DONE", "FAILED", "NEAR_WALL", "NON_FINITE", "REFRESH", "api_table",
+           "scratch", "steps"]  # fmt: skip
+
+# Why steps() returned (its third value).
+DONE, REFRESH, NEAR_WALL, NON_FINITE, FAILED = 0, 1, 2, 3, 4
+
+# The table of steps()' int64 ``api`` argument: the handle, the body and link, the joints' dof
+# indices, then the C functions' addresses in this order.
+API_FUNCTIONS = (
+    "b3SubmitClientCommandAndWaitStatus", "b3GetStatusType", "b3CanSubmitCommand",
+    "b3ApplyExternalForceCommandInit", "b3ApplyExternalForce", "b3JointControlCommandInit2",
+    "b3JointControlSetDesiredForceTorque", "b3InitStepSimulationCommand",
+    "b3RequestActualStateCommandInit", "b3RequestActualStateCommandComputeLinkVelocity",
+    "b3RequestActualStateCommandComputeForwardKinematics", "b3GetJointState", "b3GetLinkState",
+    "b3CalculateInverseDynamicsCommandInit2", "b3CalculateInverseDynamicsSetFlags",
+    "b3GetStatusInverseDynamicsJointForces",
+)  # fmt: skip
+_HANDLE, _BODY, _LINK, _DOFS = 0, 1, 2, 3  # the dofs: 7 entries
+(_SUBMIT, _STATUS_TYPE, _CAN_SUBMIT, _FORCE_INIT, _FORCE, _MOTORS_INIT, _TORQUE, _STEP_INIT,
+ _STATE_INIT, _LINK_VELOCITY, _KINEMATICS, _JOINT_STATE, _LINK_STATE, _DYNAMICS_INIT,
+ _DYNAMICS_FLAGS, _DYNAMICS_FORCES) = range(10, 10 + len(API_FUNCTIONS))  # fmt: skip
+
+# The float64 scratch: the C structs written by the API and the arrays it reads.
+_JOINTS = 0  # 7 b3JointSensorState: position, velocity, 6 reaction, motor torque (9 doubles)
+_LINK_STATE_AT = 64  # b3LinkState: 33 doubles (room for 40)
+_LINK_X, _LINK_QUAT, _LINK_V, _LINK_W = 0, 3, 21, 24  # its COM position, orientation, velocities
+_Q, _QD, _ZEROS, _GC, _F, _AT = 104, 111, 118, 125, 132, 135  # 7, 7, 7, 7, 3, 3
+_SCRATCH = 144
+_WALL_MARGIN = 1e-9  # relative; math.hypot and libm's hypot differ by at most an ulp
+_P_WALL = 4  # kuka_law's slot of the wall radii in ``law``
+_HUMAN = 2  # a bit of control()'s code
+
+
+def api_table(handle: int, body: int, link: int, dofs, addresses) -> np.ndarray:
+    """The ``api`` argument of :func:`steps`: ``addresses`` in :data:`API_FUNCTIONS` order."""
+    table = np.zeros(10 + len(API_FUNCTIONS), np.int64)
+    table[_HANDLE], table[_BODY], table[_LINK] = handle, body, link
+    table[_DOFS : _DOFS + 7] = dofs
+    table[10:] = addresses
+    return table
+
+
+def scratch() -> np.ndarray:
+    """The ``buffers`` argument of :func:`steps` (its zero accelerations stay zero)."""
+    return np.zeros(_SCRATCH)
+
+
+@njit(cache=True, error_model="numpy")
+def steps(Z, k, n, countdown, command, x_d, Bt, law, armed, carry, api, buffers):
+    """Physics steps ``k, k + 1, ...`` of ``n`` (module docstring): ``Z``, ``command``, ``x_d``,
+    ``Bt``, ``law``, ``armed``, ``carry`` as :func:`~hri_games.envs.backends.kuka_law.control`
+    takes them; ``countdown``: steps to the next refresh. Returns ``(k, countdown, why)``:
+    the next step to take, the countdown then, and :data:`DONE`, :data:`REFRESH`,
+    :data:`NEAR_WALL` or :data:`NON_FINITE` (step ``k`` not taken) or :data:`FAILED` (a PyBullet
+    call failed in step ``k``, after its ``stepSimulation``)."""
+    h, body, link = api[_HANDLE], np.int32(api[_BODY]), np.int32(api[_LINK])
+    at = buffers.ctypes.data
+    joints, link_state = at + 8 * _JOINTS, at + 8 * _LINK_STATE_AT
+    q, qd, zeros, gc = at + 8 * _Q, at + 8 * _QD, at + 8 * _ZEROS, at + 8 * _GC
+    force, point = at + 8 * _F, at + 8 * _AT
+    lo, hi = law[_P_WALL] * (1.0 + _WALL_MARGIN), law[_P_WALL + 1] * (1.0 - _WALL_MARGIN)
+    submit, seven, one = api[_SUBMIT], np.int32(7), np.int32(1)
+    while k < n:
+        z = Z[k]
+        # state 0 of a carried call is still in the last row (control() copies it)
+        x = Z[Z.shape[0] - 1] if k == 0 and carry else z
+        r = math.hypot(x[4], x[5])
+        if not lo < r < hi:  # near the wall or beyond: the caller's step (r as Python's)
+            return k, countdown, NEAR_WALL
+        applied, f0, f1, code, _, _ = control(Z, k, r, command, x_d, Bt, law, armed, carry)
+        if code < 0:
+            return k, countdown, NON_FINITE
+        if code & _HUMAN:  # applyExternalForce(body, link, (f0, f1, 0), x, WORLD_FRAME)
+            buffers[_F], buffers[_F + 1], buffers[_F + 2] = f0, f1, 0.0
+            buffers[_AT], buffers[_AT + 1], buffers[_AT + 2] = z[4], z[5], z[6]
+            cmd = call_pointer(api[_FORCE_INIT], (h,))
+            call_void(api[_FORCE], (cmd, body, link, force, point, np.int32(EF_WORLD_FRAME)))
+            call_pointer(submit, (h, cmd))
+        # setJointMotorControlArray(body, joints, TORQUE_CONTROL, forces=applied)
+        cmd = call_pointer(api[_MOTORS_INIT], (h, body, np.int32(CONTROL_MODE_TORQUE)))
+        for j in range(7):
+            call_int(api[_TORQUE], (cmd, np.int32(api[_DOFS + j]), applied[j]))
+        call_pointer(submit, (h, cmd))
+        if call_int(api[_CAN_SUBMIT], (h,)):  # stepSimulation, as its wrapper
+            call_pointer(submit, (h, call_pointer(api[_STEP_INIT], (h,))))
+        # getJointStates(body, range(7)) and getLinkState(body, link, computeLinkVelocity=1,
+        # computeForwardKinematics=1) from one state request: the joint states do not depend on
+        # the flags (the Python loop's two requests give the same numbers, tests)
+        cmd = call_pointer(api[_STATE_INIT], (h, body))
+        call_int(api[_LINK_VELOCITY], (cmd, one))
+        call_int(api[_KINEMATICS], (cmd, one))
+        status = call_pointer(submit, (h, cmd))
+        if call_int(api[_STATUS_TYPE], (status,)) != ACTUAL_STATE_COMPLETED:
+            return k, countdown, FAILED
+        for j in range(7):
+            where = joints + 8 * 9 * j
+            if not call_int(api[_JOINT_STATE], (h, status, np.int32(j), where)):
+                return k, countdown, FAILED
+        if not call_int(api[_LINK_STATE], (h, status, link, link_state)):
+            return k, countdown, FAILED
+        for j in range(7):
+            buffers[_Q + j] = buffers[_JOINTS + 9 * j]
+            buffers[_QD + j] = buffers[_JOINTS + 9 * j + 1]
+        # calculateInverseDynamics(body, q, q', 0, flags=0): g + c
+        cmd = call_pointer(api[_DYNAMICS_INIT], (h, body, q, seven, qd, zeros, seven))
+        call_void(api[_DYNAMICS_FLAGS], (cmd, np.int32(0)))
+        status = call_pointer(submit, (h, cmd))
+        if call_int(api[_STATUS_TYPE], (status,)) != INVERSE_DYNAMICS_COMPLETED:
+            return k, countdown, FAILED
+        call_int(api[_DYNAMICS_FORCES], (status, 0, 0, gc))
+        # the next step vector's state: x, x', quat, omega, q, q', 1, g + c, tau (slots 4-45)
+        nz, s = Z[k + 1], _LINK_STATE_AT
+        for i in range(3):
+            nz[4 + i], nz[7 + i] = buffers[s + _LINK_X + i], buffers[s + _LINK_V + i]
+            nz[14 + i] = buffers[s + _LINK_W + i]
+        for i in range(4):
+            nz[10 + i] = buffers[s + _LINK_QUAT + i]
+        for j in range(7):
+            nz[17 + j], nz[24 + j] = buffers[_Q + j], buffers[_QD + j]
+            nz[32 + j], nz[39 + j] = buffers[_GC + j], applied[j]
+        nz[31] = 1.0
+        k += 1
+        countdown -= 1
+        if countdown <= 0:
+            return k, countdown, REFRESH
+    return k, countdown, DONE
