@@ -33,6 +33,7 @@ from hri_games.envs.config import (
     termination_penalties,
 )
 from hri_games.envs.entry_points import entry_point
+from hri_games.envs.kuka_step import kuka_step
 from hri_games.envs.noise import ForceNoise
 from hri_games.envs.references import References
 from hri_games.envs.spaces import state_slices
@@ -196,12 +197,13 @@ class Simulation:
         self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
         self._point: _PointCall | None = None  # the compiled step's entry point on a grid
+        self._physics_call: _PointCall | None = None  # kuka_step's, on a grid
         self._result_width = self._result_dtype.itemsize // 8
 
     def __getstate__(self) -> dict:
         """Pickled without the compiled entry points (not picklable): a copy takes its own
         at its first step of a window."""
-        return {**self.__dict__, "_fixed": None, "_point": None}
+        return {**self.__dict__, "_fixed": None, "_point": None, "_physics_call": None}
 
     @property
     def state(self) -> np.ndarray:
@@ -351,8 +353,22 @@ class Simulation:
                                              self.episodes, command, trace, noise,
                                              self.noise.drift, state, results)  # fmt: skip
         else:  # the entry points of the same argument types (_FixedCalls)
-            fixed.commands(actions, self.constants, self.episodes, command)
-            trace = self.backend.simulate_packed(command, x_d)
+            physics = self.backend.compiled_physics(n) if self.N == 1 else None
+            if physics is None:
+                fixed.commands(actions, self.constants, self.episodes, command)
+                trace = self.backend.simulate_packed(command, x_d)
+            else:  # the three calls in one, physics in C (envs/kuka_step.py)
+                fixed_args = (self.constants, self.episodes, command, fixed.tables, win.start,
+                              win.limit, win.column)  # fmt: skip
+                args = (actions, *fixed_args, noise, self.noise.drift, state, results, x_d,
+                        *physics)  # fmt: skip
+                call = self._physics_call
+                if call is None or call.window is not win:
+                    call = self._physics_call = _PointCall(win, (), entry_point(kuka_step, args))
+                k, countdown, why = call.call(*args)
+                trace = self.backend.end_compiled(command, x_d, k, countdown, why)
+                if trace is None:  # the step is complete
+                    return
             finish = fixed.finish if fixed.takes(trace) else stages.finish
             finish(self.constants, self.episodes, command, trace, fixed.tables, win.start,
                    win.limit, win.column, noise, self.noise.drift, state,

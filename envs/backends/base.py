@@ -90,6 +90,13 @@ class Backend(ABC):
         default stacks :meth:`simulate`'s; a backend may override it to skip the named tuples."""
         return np.stack(self.simulate(PhysicsCommand(*command), x_d), axis=2)
 
+    def compiled_physics(self, n: int) -> tuple | None:
+        """The arguments with which a compiled control step runs this backend's ``n`` physics
+        steps inside it (the kuka backend's, :mod:`hri_games.envs.kuka_step`; its
+        ``end_compiled`` follows the call), or None: the env calls :meth:`simulate_packed` (the
+        default)."""
+        return None
+
     @abstractmethod
     def position(self) -> np.ndarray:
         """End-effector positions in the plane (m), ``(N, m)``, a copy."""

@@ -166,6 +166,7 @@ EE_LINK = 6  # lbr_iiwa_link_7
 # The simulator's state (x, x', quat, omega, q, q', 1, g + c, tau: slots 4-45) packed into a
 # row of Z from the tuples it returns, raw bytes in one C call (native float64)
 _PACK_STATE: Any = Struct("=42d").pack_into  # Any: numpy's stubs do not say arrays are buffers
+_UNPACK_STATE: Any = Struct("=42d").unpack_from  # and back (Z[k]'s state as the tuples)
 _STATE_OFFSET, _ROW_BYTES = 4 * 8, Z_SIZE * 8
 _COMMAND_SHAPE, _COMMAND_STRIDES = (6, 1, 2), (16, 16, 8)  # the env's (6, 1, 2), C order
 _X_D_ROW, _X_D_STRIDES = (1, 2), (16, 16, 8)  # x_d (n, 1, 2), C order
@@ -371,6 +372,8 @@ class KukaBackend(Backend):
         self._refresh_call: Any = None  # entry points (entry_point), found at the first call
         self._control_call: Any = None
         self._steps_call: Any = None
+        self._trace = np.zeros((0, 1, 5, self.m))  # kuka_step's trace buffer, reused
+        self._carried = False  # whether the call under way carried state 0 over
 
     def _api_table(self) -> np.ndarray | None:
         """:func:`kuka_steps.steps <hri_games.envs.backends.kuka_steps.steps>`' table of this
@@ -522,7 +525,53 @@ class KukaBackend(Backend):
             x_d = _unpack_x_d(x_d)
         return self._run(command, x_d)
 
-    def _run(self, command: np.ndarray, x_d: np.ndarray) -> np.ndarray:
+    def compiled_physics(self, n: int) -> tuple | None:
+        """The backend's arguments of :func:`~hri_games.envs.kuka_step.kuka_step` for a call of
+        ``n`` physics steps, from ``Z`` to the trace buffer, set up as :meth:`simulate` sets up
+        its loop; None without PyBullet's C API. :meth:`end_compiled` must follow the call."""
+        if self._api is None or not self.sim.connected:
+            return None
+        Z, carry = self._prepare(n)
+        trace = self._trace
+        if len(trace) != n:
+            trace = self._trace = np.zeros((n, 1, 5, self.m))
+        return (Z, self._countdown, self._Bt, self._law, self._limits_armed, carry, self._api,
+                self._buffers, self._readout, trace)  # fmt: skip
+
+    def end_compiled(self, command: np.ndarray, x_d: np.ndarray, k: int, countdown: int,
+                     why: int) -> np.ndarray | None:  # fmt: skip
+        """After :func:`~hri_games.envs.kuka_step.kuka_step` took steps ``0 .. k - 1`` of
+        ``len(x_d)``: the backend's state from them, and the refresh if one is due. If it
+        stopped early, the Python loop takes the rest of the call and returns its whole trace
+        (for :func:`~hri_games.envs.stages.finish`); else None (the call's trace is done)."""
+        self._countdown = countdown
+        if k:
+            (self._x, self._v, self._quat, self._w, self._q, self._qd, self._cg,
+             self._tau) = _state_tuples(self._Z, k)  # fmt: skip
+        if k < len(x_d) or why not in (kuka_steps.REFRESH, kuka_steps.DONE):
+            return self._run(command, x_d, start=(k, why))
+        self._carry = True
+        if countdown <= 0:  # as the loop after its last step
+            self._refresh()
+        return None
+
+    def _prepare(self, n: int) -> tuple[np.ndarray, bool]:
+        """The step vectors of a call of ``n`` steps, with state 0 in place (packed, or carried
+        over from the last call's last row: then True)."""
+        Z = self._Z  # the step vectors, state 0 (the last call's last) to n, reused
+        # state 0 is the last call's state n, still in Z[n] (the first step copies it) unless
+        # a reset or a failed call came in between, or n changed
+        carry = self._carry and len(Z) == n + 1
+        if not carry:
+            if len(Z) != n + 1:  # zeros: row n's force slots stay 0 (no step writes them)
+                Z = self._Z = np.zeros((n + 1, Z_SIZE))
+            _PACK_STATE(Z, _STATE_OFFSET, *self._x, *self._v, *self._quat, *self._w, *self._q,
+                        *self._qd, 1.0, *self._cg, *self._tau)  # fmt: skip
+        self._carry = False  # until the call completes
+        self._carried = carry
+        return Z, carry
+
+    def _run(self, command: np.ndarray, x_d: np.ndarray, start=None) -> np.ndarray:
         """The loop of :meth:`simulate` on the command ``(6, 1, 2)`` and ``x_d`` ``(n, 1, 2)``,
         both C-ordered float64; returns the trace ``(n, 1, 5, 2)``.
 
@@ -533,7 +582,7 @@ class KukaBackend(Backend):
         call) after the step before. With PyBullet's C API (:attr:`_api`) the steps go by runs
         in one compiled call (:func:`~hri_games.envs.backends.kuka_steps.steps`, the same calls
         in C), and this loop takes the steps that it leaves: those near the reach wall, and the
-        refreshes."""
+        refreshes. ``start``: ``(k, why)`` where :meth:`end_compiled` continues a call."""
         if not self.sim.connected:
             raise RuntimeError(
                 "simulate() on a closed kuka backend (env.close() was called): make a new env"
@@ -545,35 +594,39 @@ class KukaBackend(Backend):
         x, quat, v, w = self._x, self._quat, self._v, self._w
         q, qd, cg, tau = self._q, self._qd, self._cg, self._tau
         countdown, armed = self._countdown, self._limits_armed
-        Z = self._Z  # the step vectors, state 0 (the last call's last) to n, reused
-        # state 0 is the last call's state n, still in Z[n] (the first step copies it) unless
-        # a reset or a failed call came in between, or n changed
-        carry = self._carry and len(Z) == n + 1
-        if not carry:
-            if len(Z) != n + 1:  # zeros: row n's force slots stay 0 (no step writes them)
-                Z = self._Z = np.zeros((n + 1, Z_SIZE))
-            pack(Z, _STATE_OFFSET, *x, *v, *quat, *w, *q, *qd, 1.0, *cg, *tau)
-        self._carry = False  # until the loop completes
+        k, why = (0, kuka_steps.NEAR_WALL) if start is None else start
+        if start is None:
+            Z, carry = self._prepare(n)
+        else:  # steps 0 .. k - 1 taken by kuka_step, its state k in Z[k]
+            Z, carry = self._Z, self._carried
         segments = [(0, self._readout)]  # the readout maps in force from each step on
         walls = []  # (step, u_xy) where the reach wall made F differ from u
         control = self._control_call
         if control is None:  # the types of its arguments are fixed (float64 C-ordered arrays)
             types = (Z, 0, 0.5, command, x_d, Bt, law, armed, carry)
             control = self._control_call = entry_point(kuka_law.control, types)
-        api, runs, why = self._api, self._steps_call, kuka_steps.NEAR_WALL
+        api, runs = self._api, self._steps_call
         if api is not None and runs is None:
             run_types = (Z, 0, n, countdown, command, x_d, Bt, law, armed, carry, api,
                          self._buffers)  # fmt: skip
             runs = self._steps_call = entry_point(kuka_steps.steps, run_types)
-        k = 0
         try:
+            if why == kuka_steps.NON_FINITE:  # (from kuka_step) at the first step: none taken
+                _raise_non_finite(command, x_d)
+            if why == kuka_steps.FAILED:
+                raise RuntimeError(f"a PyBullet call failed in physics step {k} of {n}")
+            if why == kuka_steps.REFRESH:  # (from kuka_step) due before step k
+                self._q = q
+                self._refresh()
+                countdown, armed = self._countdown, self._limits_armed
+                segments.append((k, self._readout))
             while k < n:
                 if api is not None:  # a run of steps in C, until one that this loop takes
                     start = k
                     k, countdown, why = runs(Z, k, n, countdown, command, x_d, Bt, law, armed,
                                              carry, api, self._buffers)  # fmt: skip
                     if k > start:  # the state of step k, as the simulator's tuples would be
-                        x, v, quat, w, q, qd, cg, tau = _state_tuples(Z[k])
+                        x, v, quat, w, q, qd, cg, tau = _state_tuples(Z, k)
                     if why == kuka_steps.NON_FINITE:  # at the first step: nothing has moved
                         _raise_non_finite(command, x_d)
                     if why == kuka_steps.FAILED:
@@ -707,12 +760,11 @@ def _bisect(good, inside: float, outside: float, tolerance: float = 5e-4) -> flo
     return inside
 
 
-def _state_tuples(z: np.ndarray) -> tuple[Any, ...]:
-    """The state slots of the step vector ``z`` as the simulator's tuples: ``x, x', quat,
-    omega, q, q', g + c, tau`` (the same floats, bit for bit)."""
-    s = z[Z_X.start :].tolist()
-    return (tuple(s[0:3]), tuple(s[3:6]), tuple(s[6:10]), tuple(s[10:13]), tuple(s[13:20]),
-            tuple(s[20:27]), tuple(s[28:35]), tuple(s[35:42]))  # fmt: skip
+def _state_tuples(Z: np.ndarray, k: int) -> tuple[Any, ...]:
+    """The state slots of the step vector ``Z[k]`` as the simulator's tuples: ``x, x', quat,
+    omega, q, q', g + c, tau`` (the same floats, bit for bit; one C call reads them)."""
+    s = _UNPACK_STATE(Z, _STATE_OFFSET + k * _ROW_BYTES)
+    return s[0:3], s[3:6], s[6:10], s[10:13], s[13:20], s[20:27], s[28:35], s[35:42]
 
 
 def _read(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:

@@ -69,3 +69,64 @@ def test_bad_backend_options_are_refused_naming_the_argument(backend, options, m
     with pytest.raises(ValueError, match=r"backend_options") as err:
         coassembly_v1.parallel_env(backend=backend, backend_options=options)
     assert err.match(message)
+
+
+@pytest.mark.parametrize(("control_dt", "refresh"), [(1e-3, 10), (1e-2, 10), (1e-2, 7)])
+def test_the_one_call_step_through_the_c_api_is_the_python_loops_bit_for_bit(control_dt, refresh):
+    """The env's kuka step in one compiled call through PyBullet's C API (envs/kuka_step.py)
+    against the same env stepping pybullet's Python functions (``c_api=False``): seeded
+    episodes in force mode, the robot pushing out along X into the reach wall (whose steps the
+    compiled call hands to the Python loop) and the human at random, with a reset; a refresh
+    every 7 physics steps falls inside the calls of 10 (the Python loop takes it too): every
+    observation, reward, flag and info, bit for bit."""
+    import sys
+
+    import numpy as np
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the C API loop finds pybullet's client table in Linux builds only")
+    twins = [coassembly_v1.parallel_env(backend="kuka", control_dt=control_dt,
+                                        robot_action="force", human_action="force",
+                                        backend_options={"c_api": c_api,
+                                                         "inertia_refresh_steps": refresh})
+             for c_api in (True, False)]  # fmt: skip
+    try:
+        assert twins[0]._sim.backend._api is not None and twins[1]._sim.backend._api is None
+        rng = np.random.default_rng(5)
+        outputs = [[env.reset(seed=7)] for env in twins]
+        reach = 0.0
+        steps = 700 if control_dt == 1e-3 else 120
+        for i in range(steps):
+            actions = {"robot": np.array([1.0, rng.uniform(-0.2, 0.2)]),  # out along X
+                       "human": rng.uniform(-1, 1, 2)}  # fmt: skip
+            for env, out in zip(twins, outputs, strict=True):
+                reset = not env.agents or i == 2 * steps // 3  # a reset, from the wall
+                out.append(env.reset(seed=8) if reset else env.step(actions))
+            reach = max(reach, float(np.hypot(*twins[0]._sim.backend.position()[0])))
+        assert reach > 0.735  # pushed to the wall's radius (0.74 m)
+        for got, want in zip(*outputs, strict=True):
+            _assert_identical(got, want)
+    finally:
+        for env in twins:
+            env.close()
+
+
+def _assert_identical(got, want) -> None:
+    """Equal values of equal types, nested (arrays: equal dtypes, bits and sign bits)."""
+    import numpy as np
+
+    assert type(got) is type(want)
+    if isinstance(got, dict):
+        assert list(got) == list(want)
+        for key in got:
+            _assert_identical(got[key], want[key])
+    elif isinstance(got, tuple | list):
+        assert len(got) == len(want)
+        for a, b in zip(got, want, strict=True):
+            _assert_identical(a, b)
+    elif isinstance(got, np.ndarray):
+        assert got.dtype == want.dtype and got.shape == want.shape
+        np.testing.assert_array_equal(got, want)
+        assert np.array_equal(np.signbit(got), np.signbit(want))
+    else:
+        assert got == want or (got != got and want != want)

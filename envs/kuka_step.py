@@ -1,0 +1,62 @@
+"""The kuka backend's control step of one env in one compiled call, as the point backend's.
+
+The backend path of :class:`~hri_games.envs.simulation.Simulation` takes three calls per control
+step: :func:`~hri_games.envs.stages.commands`, the backend's ``simulate_packed``, and
+:func:`~hri_games.envs.stages.finish`. With PyBullet's C API (the kuka backend's
+:meth:`~hri_games.envs.backends.kuka.KukaBackend.compiled_physics`), :func:`kuka_step` runs the
+same three in one: the command, the physics steps in C
+(:func:`~hri_games.envs.backends.kuka_steps.steps`), the trace read from the step vectors, and
+the costs and state rows. The same functions on the same numbers, so the same results bit for bit
+(tests); measured, it spares a 1 kHz env step ~5 us of its ~35 us (the Python between the calls;
+``hri-games perf --only kuka_env``).
+
+Where the physics stops early (a step near the reach wall, a refresh due inside the call, a
+failed PyBullet call), it returns after the steps it took; the backend's Python loop takes the
+rest (:meth:`~hri_games.envs.backends.kuka.KukaBackend.end_compiled`) and the caller finishes as
+the three-call path does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from hri_games.envs.backends.kuka_law import Z_SIZE
+from hri_games.envs.backends.kuka_steps import steps
+from hri_games.envs.stages import commands, finish
+
+__all__ = ["kuka_step"]
+
+
+@njit(cache=True, error_model="numpy")
+def kuka_step(actions, constants, episodes, command, window, start, limit, column, noise, drift,
+              state, results, x_d, Z, countdown, Bt, law, armed, carry, api, buffers, readout,
+              trace):  # fmt: skip
+    """One control step of the one env: ``commands`` into ``command`` ``(6, 1, 2)``, the
+    physics steps on ``x_d`` ``(n, 1, 2)`` (``Z`` .. ``buffers``: as
+    :func:`~hri_games.envs.backends.kuka_steps.steps` takes them), the trace ``(n, 1, 5, 2)``
+    (row ``k`` is ``[Z[k], Z[k + 1]] @ readout``, the backend's ``_read``), then ``finish``
+    (the other arguments: as :func:`~hri_games.envs.stages.finish` takes them). Returns
+    ``steps``' ``(k, countdown, why)``; with ``k < n`` nothing after the physics was done."""
+    commands(actions, constants, episodes, command)
+    n = x_d.shape[0]
+    k, countdown, why = steps(Z, 0, n, countdown, command, x_d, Bt, law, armed, carry, api,
+                              buffers)  # fmt: skip
+    if k < n:
+        return k, countdown, why
+    # the products of the backend's _read, through the same BLAS routines as numpy's there (a
+    # vector's for one step, a matrix's for more: their roundings differ)
+    if n == 1:
+        rows = np.dot(Z.reshape(2 * Z_SIZE), readout).reshape(1, 10)
+    else:
+        pairs = np.empty((n, 2 * Z_SIZE))
+        for j in range(n):
+            pairs[j, :Z_SIZE], pairs[j, Z_SIZE:] = Z[j], Z[j + 1]
+        rows = np.dot(pairs, readout)
+    for j in range(n):
+        for t in range(5):
+            for a in range(2):
+                trace[j, 0, t, a] = rows[j, 2 * t + a]
+    finish(constants, episodes, command, trace, window, start, limit, column, noise, drift, state,
+           results)  # fmt: skip
+    return k, countdown, why
