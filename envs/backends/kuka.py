@@ -594,7 +594,7 @@ class KukaBackend(Backend):
         x, quat, v, w = self._x, self._quat, self._v, self._w
         q, qd, cg, tau = self._q, self._qd, self._cg, self._tau
         countdown, armed = self._countdown, self._limits_armed
-        k, why = (0, kuka_steps.NEAR_WALL) if start is None else start
+        k, why = (0, kuka_steps.DONE) if start is None else start  # DONE: nothing pending
         if start is None:
             Z, carry = self._prepare(n)
         else:  # steps 0 .. k - 1 taken by kuka_step, its state k in Z[k]
@@ -611,27 +611,12 @@ class KukaBackend(Backend):
                          self._buffers)  # fmt: skip
             runs = self._steps_call = entry_point(kuka_steps.steps, run_types)
         try:
-            if why == kuka_steps.NON_FINITE:  # (from kuka_step) at the first step: none taken
-                _raise_non_finite(command, x_d)
-            if why == kuka_steps.FAILED:
-                raise RuntimeError(f"a PyBullet call failed in physics step {k} of {n}")
-            if why == kuka_steps.REFRESH:  # (from kuka_step) due before step k
-                self._q = q
-                self._refresh()
-                countdown, armed = self._countdown, self._limits_armed
-                segments.append((k, self._readout))
-            while k < n:
-                if api is not None:  # a run of steps in C, until one that this loop takes
-                    start = k
-                    k, countdown, why = runs(Z, k, n, countdown, command, x_d, Bt, law, armed,
-                                             carry, api, self._buffers)  # fmt: skip
-                    if k > start:  # the state of step k, as the simulator's tuples would be
-                        x, v, quat, w, q, qd, cg, tau = _state_tuples(Z, k)
-                    if why == kuka_steps.NON_FINITE:  # at the first step: nothing has moved
-                        _raise_non_finite(command, x_d)
-                    if why == kuka_steps.FAILED:
-                        raise RuntimeError(f"a PyBullet call failed in physics step {k} of {n}")
-                if why == kuka_steps.NEAR_WALL:  # the control law of step k: one compiled call
+            while True:
+                if why == kuka_steps.NON_FINITE:  # at the first step: nothing has moved
+                    _raise_non_finite(command, x_d)
+                if why == kuka_steps.FAILED:
+                    raise RuntimeError(f"a PyBullet call failed in physics step {k} of {n}")
+                if why == kuka_steps.NEAR_WALL:  # step k here; the control law: one compiled call
                     applied, f0, f1, code, u0, u1 = control(
                         Z, k, hypot(x[0], x[1]), command, x_d, Bt, law, armed, carry
                     )
@@ -663,6 +648,16 @@ class KukaBackend(Backend):
                     countdown, armed = self._countdown, self._limits_armed
                     if k < n:
                         segments.append((k, self._readout))
+                if k == n:
+                    break
+                if api is None:  # this loop takes every step
+                    why = kuka_steps.NEAR_WALL
+                else:  # a run of steps in C, until one that this loop takes (or the end)
+                    start = k
+                    k, countdown, why = runs(Z, k, n, countdown, command, x_d, Bt, law, armed,
+                                             carry, api, self._buffers)  # fmt: skip
+                    if k > start:  # the state of step k, as the simulator's tuples would be
+                        x, v, quat, w, q, qd, cg, tau = _state_tuples(Z, k)
             self._carry = True
         finally:  # the state of the last step taken, even if PyBullet raised mid-way
             self._x, self._quat, self._v, self._w, self._tau = x, quat, v, w, tau
