@@ -3,8 +3,8 @@
 pybullet's Python functions are thin wrappers of its physics client's C API (the ``b3*`` functions
 of ``PhysicsClientC_API.h``, exported by the pybullet extension module itself). A compiled loop
 that calls the same C functions in the same order gets the same numbers without the wrappers'
-argument parsing and result tuples: for the kuka backend's physics step, ~18 us of PyBullet calls
-and ~10 us of Python around them become ~13 us (measured, ``hri-games perf --only kuka_``).
+argument parsing and result tuples: the kuka backend's physics step, ~20 us in calls of 10 with
+pybullet's Python functions, takes ~13 us (measured, ``hri-games perf --only kuka_backend``).
 
 Two things are not in the C API's exports:
 

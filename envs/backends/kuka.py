@@ -52,11 +52,13 @@ would no longer see the force through the dynamics but as a term of the commande
 
 Through PyBullet's C API (option ``c_api``, on where it is found: Linux builds of pybullet, see
 :mod:`~hri_games.envs.backends.bullet_capi`), the physics steps go by runs in one compiled call
-(:func:`kuka_steps.steps <hri_games.envs.backends.kuka_steps.steps>`): the same C functions that
-the Python calls below wrap, with the same arguments in the same order, so the same numbers bit
-for bit (tests); measured in one process, a physics step in calls of 10 from 19.6 to 14.4 us
-(``hri-games perf --only kuka_backend``). The Python loop takes the steps near the reach wall
-(the law's ``r`` is Python's ``math.hypot``) and the refreshes; without the C API, every step.
+(:func:`kuka_steps.steps <hri_games.envs.backends.kuka_steps.steps>`): the C functions that the
+Python calls below wrap, with the same arguments in the same order (one state request for the
+joint and link states), so the same numbers bit for bit (tests); in the env, the whole control
+step is one compiled call (:mod:`hri_games.envs.kuka_step`). Measured in one process, a physics
+step in calls of 10 from ~20 to ~13 us (``hri-games perf --only kuka_backend``). The Python loop
+takes the steps near the reach wall (the law's ``r`` is Python's ``math.hypot``) and the
+refreshes; without the C API, every step.
 
 Per physics step, one compiled call (:func:`kuka_law.control
 <hri_games.envs.backends.kuka_law.control>`) between the PyBullet calls: it completes

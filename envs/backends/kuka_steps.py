@@ -6,8 +6,10 @@ the control law (:func:`~hri_games.envs.backends.kuka_law.control`), the human's
 (``applyExternalForce``), the torques (``setJointMotorControlArray``, TORQUE_CONTROL),
 ``stepSimulation``, then the state of the next step vector: the joint states, the point's link
 state with its velocity and forward kinematics, and ``g + c`` (``calculateInverseDynamics``).
-The C functions are those pybullet's wrappers call, with the same arguments in the same order, so
-the numbers are the Python loop's bit for bit (tests).
+The C functions are those pybullet's wrappers call, with the same arguments in the same order,
+but for one state request where the Python loop makes two (``getJointStates``, then
+``getLinkState``: the joint states do not depend on the link state's flags); the numbers are the
+Python loop's bit for bit (tests).
 
 It stops and leaves the rest to the caller's Python loop where that loop does something else:
 
