@@ -185,6 +185,7 @@ _NONNEGATIVE = ("posture_stiffness", "posture_damping", "added_damping", "joint_
                 "wall_stiffness", "wall_damping")  # fmt: skip
 _POSITIVE = ("plane_height", "hold_frequency", "hold_damping_ratio", "max_task_inertia",
              "ik_tolerance")  # fmt: skip
+_SWITCHES = ("ground_plane", "c_api")
 _ANNULUS_CACHE: dict[tuple, tuple[float, float]] = {}
 
 
@@ -231,6 +232,9 @@ class KukaOptions:
         for name in _NONNEGATIVE:
             if not float(getattr(self, name)) >= 0.0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in _SWITCHES:
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         for name, low in (("state_cache_size", 0), ("inertia_refresh_steps", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < low:

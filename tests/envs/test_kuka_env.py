@@ -61,6 +61,7 @@ def test_backend_options_reach_the_kuka_backend_from_make_and_specs():
     [
         ("kuka", {"colour": 1}, r"unknown kuka option\(s\) \['colour'\]"),
         ("kuka", {"added_damping": -1.0}, "added_damping must be >= 0"),
+        ("kuka", {"c_api": "no"}, "c_api must be True or False, got 'no'"),
         ("point", {"added_damping": 1.0}, "'point' backend has no options"),
         ("kuka", [("added_damping", 1.0)], "must be a dict or None"),
     ],
