@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from hri_games.envs.backends.kuka_law import Z_SIZE
+from hri_games.envs.backends.kuka_law import readout as trace_rows
 from hri_games.envs.backends.kuka_steps import steps
 from hri_games.envs.stages import commands, finish
 
@@ -44,15 +44,8 @@ def kuka_step(actions, constants, episodes, command, window, start, limit, colum
                               buffers)  # fmt: skip
     if k < n:
         return k, countdown, why
-    # the products of the backend's _read, through the same BLAS routines as numpy's there (a
-    # vector's for one step, a matrix's for more: their roundings differ)
-    if n == 1:
-        rows = np.dot(Z.reshape(2 * Z_SIZE), readout).reshape(1, 10)
-    else:
-        pairs = np.empty((n, 2 * Z_SIZE))
-        for j in range(n):
-            pairs[j, :Z_SIZE], pairs[j, Z_SIZE:] = Z[j], Z[j + 1]
-        rows = np.dot(pairs, readout)
+    rows = np.empty((n, 10))
+    trace_rows(Z, 0, n, readout, rows)  # as the backend's _read (one readout: no refresh inside)
     for j in range(n):
         for t in range(5):
             for a in range(2):

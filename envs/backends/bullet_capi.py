@@ -33,7 +33,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["CApi", "c_api", "call_int", "call_pointer", "call_void"]
+__all__ = ["CApi", "c_api", "call_int", "call_pointer", "call_void", "load_int64"]
 
 # Values of PyBullet's C enums (SharedMemoryPublic.h): the statuses that the loops check, as
 # pybullet's own wrappers check them (EnumSharedMemoryServerStatus), a control mode and a frame.
@@ -41,6 +41,11 @@ ACTUAL_STATE_COMPLETED, INVERSE_DYNAMICS_COMPLETED = 21, 33
 CONTROL_MODE_TORQUE, EF_WORLD_FRAME = 1, 2
 
 _SHT_SYMTAB, _SHT_DYNSYM = 2, 11
+# x86-64 and AArch64: their C calling conventions pass a 32-bit int in the low half of a
+# register, as the calls below do (others, e.g. ppc64le, want it sign-extended)
+_MACHINES = (62, 183)
+_STT_OBJECT = 1
+_CLIENT_TABLE_BYTES = 8 * 1024  # sPhysicsClients1[MAX_PHYSICS_CLIENTS], pointers
 _SECTION = np.dtype(
     [("name", "<u4"), ("type", "<u4"), ("flags", "<u8"), ("addr", "<u8"), ("offset", "<u8"),
      ("size", "<u8"), ("link", "<u4"), ("info", "<u4"), ("align", "<u8"), ("entsize", "<u8")]
@@ -52,13 +57,15 @@ _SYMBOL = np.dtype(
 _ANCHOR = "b3CanSubmitCommand"  # an exported function: where the module was loaded
 
 
-def _symbols(path: str, wanted: dict[str, int]) -> dict[str, tuple[int, int]] | None:
-    """``{name: (value, size)}`` of the symbols ``wanted`` (name: the type of the section that
-    lists it) in the ELF64 little-endian shared object ``path``; None if it is not one or a
-    symbol is missing."""
+def _symbols(path: str, wanted: dict[str, int]) -> dict[str, tuple[int, int, int]] | None:
+    """``{name: (value, size, info)}`` of the symbols ``wanted`` (name: the type of the section
+    that lists it) in the ELF64 little-endian x86-64 or AArch64 shared object ``path``; None if
+    it is not one or a symbol is missing."""
     with open(path, "rb") as file:
         header = _read(file, 0, 64)
         if header[:6] != b"\x7fELF\x02\x01":  # ELF, 64-bit, little-endian
+            return None
+        if int.from_bytes(header[0x12:0x14], "little") not in _MACHINES:
             return None
         offset = int.from_bytes(header[0x28:0x30], "little")
         count = int.from_bytes(header[0x3C:0x3E], "little")
@@ -75,7 +82,7 @@ def _symbols(path: str, wanted: dict[str, int]) -> dict[str, tuple[int, int]] | 
             match = symbols[symbols["name"] == at + 1]
             if at < 0 or not match.size:
                 return None
-            found[name] = (int(match["value"][0]), int(match["size"][0]))
+            found[name] = (int(match["value"][0]), int(match["size"][0]), int(match["info"][0]))
         return found
 
 
@@ -96,12 +103,17 @@ class CApi:
         """The address of the exported C function ``name``."""
         return ctypes.cast(getattr(self._library, name), ctypes.c_void_p).value or 0
 
+    def slot(self, client_id: int) -> int:
+        """The address of the handle of pybullet's connection ``client_id`` (0 once it is
+        closed: a compiled loop checks it before each run, :func:`load_int64`)."""
+        if not 0 <= client_id < self._size // 8:
+            raise ValueError(f"client_id must be a pybullet connection, got {client_id}")
+        return self._clients + 8 * client_id
+
     def handle(self, client_id: int, body: int, num_joints: int) -> int:
         """The handle of pybullet's connection ``client_id``, checked: it can take a command and
         sees ``num_joints`` joints on ``body`` (what pybullet's ``getNumJoints`` reports)."""
-        if not 0 <= client_id < self._size // 8:
-            raise ValueError(f"client_id must be a pybullet connection, got {client_id}")
-        handle = ctypes.c_void_p.from_address(self._clients + 8 * client_id).value or 0
+        handle = ctypes.c_void_p.from_address(self.slot(client_id)).value or 0
         library = self._library
         if not (handle and library.b3CanSubmitCommand(handle)
                 and library.b3GetNumJoints(handle, body) == num_joints):  # fmt: skip
@@ -123,7 +135,9 @@ def c_api() -> CApi | None:
         return None
     library = ctypes.CDLL(path)
     base = (ctypes.cast(getattr(library, _ANCHOR), ctypes.c_void_p).value or 0) - found[_ANCHOR][0]
-    clients, size = found["sPhysicsClients1"]
+    clients, size, info = found["sPhysicsClients1"]
+    if info & 0xF != _STT_OBJECT or size != _CLIENT_TABLE_BYTES:  # not the table we know
+        return None
     return CApi(library, base + clients, size)
 
 
@@ -152,3 +166,15 @@ def _caller(restype):
 call_pointer = _caller(types.int64)  # a handle or pointer result
 call_int = _caller(types.int32)
 call_void = _caller(types.void)
+
+
+@intrinsic
+def load_int64(typingctx, address):
+    """The int64 at ``address`` (a client table's slot: is the handle still there?)."""
+    if not isinstance(address, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, llargs):
+        return builder.load(builder.inttoptr(llargs[0], ir.IntType(64).as_pointer()))
+
+    return types.int64(address), codegen

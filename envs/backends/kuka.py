@@ -134,6 +134,7 @@ the point at the annulus, inside the box.
 
 from __future__ import annotations
 
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, fields
 from math import hypot, isfinite
@@ -148,6 +149,8 @@ from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand
 from hri_games.envs.backends.bullet import BulletSim, task_maps
 from hri_games.envs.backends.bullet_capi import c_api
 from hri_games.envs.backends.kuka_law import (
+    CODE_HUMAN,
+    CODE_WALL,
     Z_GC,
     Z_ONE,
     Z_QD,
@@ -172,7 +175,6 @@ _UNPACK_STATE: Any = Struct("=42d").unpack_from  # and back (Z[k]'s state as the
 _STATE_OFFSET, _ROW_BYTES = 4 * 8, Z_SIZE * 8
 _COMMAND_SHAPE, _COMMAND_STRIDES = (6, 1, 2), (16, 16, 8)  # the env's (6, 1, 2), C order
 _X_D_ROW, _X_D_STRIDES = (1, 2), (16, 16, 8)  # x_d (n, 1, 2), C order
-_WALL, _HUMAN = 1, 2  # bits of kuka_law.control's code
 _BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
 _OUT_SENSED = slice(8, 10)  # the sensed force's columns of the readout (_read)
 _T0, _T1, _T2, _T3, _T4 = ((slice(None), slice(None), i) for i in range(5))  # trace fields
@@ -245,6 +247,8 @@ class KukaOptions:
                 raise ValueError(f"reach_limits must satisfy 0 <= r_min < r_max, got {lo_hi}")
         for name, arr in vec.items():
             object.__setattr__(self, name, tuple(float(a) for a in arr))
+        for name in ("state_cache_size", "inertia_refresh_steps"):  # 10.0 is 10: a count
+            object.__setattr__(self, name, int(getattr(self, name)))
 
 
 class KukaBackend(Backend):
@@ -388,11 +392,16 @@ class KukaBackend(Backend):
         api = c_api()
         if api is None:
             return None
-        client, body = self.sim.client, self._body
-        handle = api.handle(self.sim.client_id, body, len(self._joints))
+        client, body, client_id = self.sim.client, self._body, self.sim.client_id
+        try:
+            handle = api.handle(client_id, body, len(self._joints))
+        except RuntimeError as err:  # a client table that is not what it seems: stay in Python
+            warnings.warn(f"{err}; the kuka backend calls pybullet's Python functions instead",
+                          RuntimeWarning, stacklevel=3)  # fmt: skip
+            return None
         dofs = [client.getJointInfo(body, j)[4] for j in self._joints]  # the u index
         addresses = [api.address(name) for name in kuka_steps.API_FUNCTIONS]
-        return kuka_steps.api_table(handle, body, EE_LINK, dofs, addresses)
+        return kuka_steps.api_table(handle, api.slot(client_id), body, EE_LINK, dofs, addresses)
 
     def _reachable_annulus(self) -> tuple[float, float]:
         """Radii ``(r_min, r_max)`` of the plane's comfortably reachable annulus, tool down.
@@ -622,6 +631,11 @@ class KukaBackend(Backend):
                     _raise_non_finite(command, x_d)
                 if why == kuka_steps.FAILED:
                     raise RuntimeError(f"a PyBullet call failed in physics step {k} of {n}")
+                if why == kuka_steps.CLOSED:
+                    raise RuntimeError(
+                        f"the kuka backend's PyBullet connection {cid} was closed from outside "
+                        "(pybullet.disconnect): make a new env"
+                    )
                 if why == kuka_steps.NEAR_WALL:  # step k here; the control law: one compiled call
                     applied, f0, f1, code, u0, u1 = control(
                         Z, k, hypot(x[0], x[1]), command, x_d, Bt, law, armed, carry
@@ -629,9 +643,9 @@ class KukaBackend(Backend):
                     if code:  # a human force (the common case), the reach wall, bad input
                         if code < 0:  # the first step found a non-finite input: nothing moved
                             _raise_non_finite(command, x_d)
-                        if code & _WALL:
+                        if code & CODE_WALL:
                             walls.append((k, u0, u1))
-                    if code & _HUMAN:
+                    if code & CODE_HUMAN:
                         push(body, EE_LINK, (f0, f1, 0.0), x, frame, cid)
                     # positional arguments (no keyword dict); the target and gain lists are
                     # unused in torque mode
@@ -659,10 +673,10 @@ class KukaBackend(Backend):
                 if api is None:  # this loop takes every step
                     why = kuka_steps.NEAR_WALL
                 else:  # a run of steps in C, until one that this loop takes (or the end)
-                    start = k
+                    first = k
                     k, countdown, why = runs(Z, k, n, countdown, command, x_d, Bt, law, armed,
                                              carry, api, self._buffers)  # fmt: skip
-                    if k > start:  # the state of step k, as the simulator's tuples would be
+                    if k > first:  # the state of step k, as the simulator's tuples would be
                         x, v, quat, w, q, qd, cg, tau = _state_tuples(Z, k)
             self._carry = True
         finally:  # the state of the last step taken, even if PyBullet raised mid-way
@@ -770,23 +784,20 @@ def _state_tuples(Z: np.ndarray, k: int) -> tuple[Any, ...]:
 
 def _read(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
     """The trace ``(n, 10)`` from the ``n + 1`` stacked step vectors ``Z`` (C order): row ``k``
-    is ``[Z[k], Z[k + 1]] @ R`` with the readout ``R`` (92 x 10) in force at step ``k``.
+    is ``[Z[k], Z[k + 1]] @ R`` with the readout ``R`` (92 x 10) in force at step ``k``
+    (:func:`kuka_law.readout <hri_games.envs.backends.kuka_law.readout>`, which the one-call
+    env step uses too).
 
     Columns: position and velocity after the step, robot force (``F``: the caller puts ``u``
     back at the wall) and human force at its start (unit entries of ``R``: exact copies), then
     the sensed force, step ``k``'s residual ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k -
-    tau_k)``. ``[Z[k], Z[k + 1]]`` are adjacent in memory: row ``k`` of a strided view.
+    tau_k)``.
     """
     n = Z.shape[0] - 1
-    if n == 1:  # a 1 kHz call: the same one row, without the strided view's constructor
-        return Z.reshape(1, 2 * Z_SIZE).dot(segments[0][1])
-    pairs = np.ndarray((n, 2 * Z_SIZE), _FLOAT, Z, 0, Z.strides)
-    if len(segments) == 1:
-        return pairs.dot(segments[0][1])
     out = np.empty((n, 10))
     bounds = [k for k, _ in segments[1:]] + [n]
     for (start, R), stop in zip(segments, bounds, strict=True):
-        np.dot(pairs[start:stop], R, out=out[start:stop])
+        kuka_law.readout(Z, start, stop, R, out)
     return out
 
 

@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["Z_SIZE", "control", "refresh_from_tuples", "state_map"]
+__all__ = ["CODE_HUMAN", "CODE_WALL", "Z_SIZE", "control", "readout", "refresh_from_tuples",
+           "state_map"]  # fmt: skip
 
 # The step vector ``z`` (46 entries), one row of the call's buffer per physics step: written at
 # the start of step k from what the simulator reported after the step before (state k), with the
@@ -28,6 +29,7 @@ Z_U, Z_F, Z_X, Z_V = slice(0, 2), slice(2, 4), slice(4, 7), slice(7, 10)  # u_xy
 Z_QUAT, Z_W, Z_Q, Z_QD = slice(10, 14), slice(14, 17), slice(17, 24), slice(24, 31)
 Z_ONE, Z_GC, Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the step before
 Z_SIZE = 46
+CODE_WALL, CODE_HUMAN = 1, 2  # the bits of control()'s code: the reach wall acted, a human force
 
 
 def state_map(C, kp: float, kd: float, target) -> np.ndarray:
@@ -319,5 +321,21 @@ def control(Z, k, r, c, x_d, Bt, law, armed, carry):
             t[i] = limit
         elif value < -limit:
             t[i] = -limit
-    code = (1 if wall else 0) + (2 if human else 0)
+    code = (CODE_WALL if wall else 0) + (CODE_HUMAN if human else 0)
     return (t[0], t[1], t[2], t[3], t[4], t[5], t[6]), f0, f1, code, u0, u1
+
+
+@njit(cache=True, error_model="numpy")
+def readout(Z, start, stop, R, out):
+    """Rows ``start .. stop - 1`` of a call's trace into ``out`` ``(n, 10)``: row ``k`` is
+    ``[Z[k], Z[k + 1]] @ R`` (``Z`` ``(n + 1, Z_SIZE)``, the readout ``R`` ``(2 Z_SIZE, 10)``).
+    One BLAS call: a vector product for one row, a matrix product for more (their roundings may
+    differ; every path of the backend reads its trace here)."""
+    if stop - start == 1:
+        out[start] = np.dot(Z[start : start + 2].reshape(2 * Z_SIZE), R)
+        return
+    pairs = np.empty((stop - start, 2 * Z_SIZE))
+    for j in range(start, stop):
+        pairs[j - start, :Z_SIZE] = Z[j]
+        pairs[j - start, Z_SIZE:] = Z[j + 1]
+    out[start:stop] = np.dot(pairs, R)

@@ -18,7 +18,10 @@ It stops and leaves the rest to the caller's Python loop where that loop does so
   last bit for ~1 % of arguments), which only the wall uses (``r`` inside the annulus decides
   nothing else), so steps clear of the wall are the same with either;
 - after the step whose countdown reaches the refresh (``J``, ``M`` and the maps: Python calls);
-- at a non-finite input (the caller raises the error that names it) or a failed PyBullet call.
+- at a non-finite input (the caller raises the error that names it), a failed PyBullet call (the
+  simulator has then taken the step, the step vectors not: the backend's state stays the step
+  before, as with the Python calls), or a connection closed from outside (``pybullet.disconnect``:
+  its handle is checked before each run, not used).
 """
 
 from __future__ import annotations
@@ -36,17 +39,19 @@ from hri_games.envs.backends.bullet_capi import (
     call_int,
     call_pointer,
     call_void,
+    load_int64,
 )
-from hri_games.envs.backends.kuka_law import control
+from hri_games.envs.backends.kuka_law import CODE_HUMAN, control
 
-__all__ = ["API_FUNCTIONS", "DONE", "FAILED", "NEAR_WALL", "NON_FINITE", "REFRESH", "api_table",
-           "scratch", "steps"]  # fmt: skip
+__all__ = ["API_FUNCTIONS", "CLOSED", "DONE", "FAILED", "NEAR_WALL", "NON_FINITE", "REFRESH",
+           "api_table", "scratch", "steps"]  # fmt: skip
 
 # Why steps() returned (its third value).
-DONE, REFRESH, NEAR_WALL, NON_FINITE, FAILED = 0, 1, 2, 3, 4
+DONE, REFRESH, NEAR_WALL, NON_FINITE, FAILED, CLOSED = 0, 1, 2, 3, 4, 5
 
-# The table of steps()' int64 ``api`` argument: the handle, the body and link, the joints' dof
-# indices, then the C functions' addresses in this order.
+# The table of steps()' int64 ``api`` argument: the handle and the address of its slot in
+# pybullet's client table, the body and link, the dof indices of joints 0-6, then the C
+# functions' addresses in this order.
 API_FUNCTIONS = (
     "b3SubmitClientCommandAndWaitStatus", "b3GetStatusType", "b3CanSubmitCommand",
     "b3ApplyExternalForceCommandInit", "b3ApplyExternalForce", "b3JointControlCommandInit2",
@@ -56,28 +61,28 @@ API_FUNCTIONS = (
     "b3CalculateInverseDynamicsCommandInit2", "b3CalculateInverseDynamicsSetFlags",
     "b3GetStatusInverseDynamicsJointForces",
 )  # fmt: skip
-_HANDLE, _BODY, _LINK, _DOFS = 0, 1, 2, 3  # the dofs: 7 entries
+_HANDLE, _BODY, _LINK, _DOFS, _SLOT = 0, 1, 2, 3, 17  # the dofs: 7 entries
 (_SUBMIT, _STATUS_TYPE, _CAN_SUBMIT, _FORCE_INIT, _FORCE, _MOTORS_INIT, _TORQUE, _STEP_INIT,
  _STATE_INIT, _LINK_VELOCITY, _KINEMATICS, _JOINT_STATE, _LINK_STATE, _DYNAMICS_INIT,
- _DYNAMICS_FLAGS, _DYNAMICS_FORCES) = range(10, 10 + len(API_FUNCTIONS))  # fmt: skip
+ _DYNAMICS_FLAGS, _DYNAMICS_FORCES) = range(18, 18 + len(API_FUNCTIONS))  # fmt: skip
 
 # The float64 scratch: the C structs written by the API and the arrays it reads.
 _JOINTS = 0  # 7 b3JointSensorState: position, velocity, 6 reaction, motor torque (9 doubles)
+# (the iiwa's 7 revolute joints: 7 dofs, so inverse dynamics writes 7 doubles)
 _LINK_STATE_AT = 64  # b3LinkState: 33 doubles (room for 40)
 _LINK_X, _LINK_QUAT, _LINK_V, _LINK_W = 0, 3, 21, 24  # its COM position, orientation, velocities
-_Q, _QD, _ZEROS, _GC, _F, _AT = 104, 111, 118, 125, 132, 135  # 7, 7, 7, 7, 3, 3
+_Q, _QD, _ZEROS, _GC, _HUMAN_FORCE, _HUMAN_AT = 104, 111, 118, 125, 132, 135  # 7, 7, 7, 7, 3, 3
 _SCRATCH = 144
 _WALL_MARGIN = 1e-9  # relative; math.hypot and libm's hypot differ by at most an ulp
 _P_WALL = 4  # kuka_law's slot of the wall radii in ``law``
-_HUMAN = 2  # a bit of control()'s code
 
 
-def api_table(handle: int, body: int, link: int, dofs, addresses) -> np.ndarray:
+def api_table(handle: int, slot: int, body: int, link: int, dofs, addresses) -> np.ndarray:
     """The ``api`` argument of :func:`steps`: ``addresses`` in :data:`API_FUNCTIONS` order."""
-    table = np.zeros(10 + len(API_FUNCTIONS), np.int64)
-    table[_HANDLE], table[_BODY], table[_LINK] = handle, body, link
+    table = np.zeros(18 + len(API_FUNCTIONS), np.int64)
+    table[_HANDLE], table[_SLOT], table[_BODY], table[_LINK] = handle, slot, body, link
     table[_DOFS : _DOFS + 7] = dofs
-    table[10:] = addresses
+    table[18:] = addresses
     return table
 
 
@@ -92,13 +97,18 @@ def steps(Z, k, n, countdown, command, x_d, Bt, law, armed, carry, api, buffers)
     ``Bt``, ``law``, ``armed``, ``carry`` as :func:`~hri_games.envs.backends.kuka_law.control`
     takes them; ``countdown``: steps to the next refresh. Returns ``(k, countdown, why)``:
     the next step to take, the countdown then, and :data:`DONE`, :data:`REFRESH`,
-    :data:`NEAR_WALL` or :data:`NON_FINITE` (step ``k`` not taken) or :data:`FAILED` (a PyBullet
-    call failed in step ``k``, after its ``stepSimulation``)."""
+    :data:`NEAR_WALL`, :data:`NON_FINITE` or :data:`CLOSED` (step ``k`` not taken; a refresh
+    overdue at the start, after one that failed: :data:`REFRESH` first) or :data:`FAILED` (a
+    PyBullet call failed in step ``k``, after its ``stepSimulation``)."""
     h, body, link = api[_HANDLE], np.int32(api[_BODY]), np.int32(api[_LINK])
-    at = buffers.ctypes.data
-    joints, link_state = at + 8 * _JOINTS, at + 8 * _LINK_STATE_AT
-    q, qd, zeros, gc = at + 8 * _Q, at + 8 * _QD, at + 8 * _ZEROS, at + 8 * _GC
-    force, point = at + 8 * _F, at + 8 * _AT
+    if load_int64(api[_SLOT]) != h:  # closed from outside: the handle would be freed memory
+        return k, countdown, CLOSED
+    if countdown <= 0:  # overdue (the last refresh failed): the caller's, before any step
+        return k, countdown, REFRESH
+    memory = buffers.ctypes.data  # the scratch's address; the C API's structs and arrays in it
+    joints, link_state = memory + 8 * _JOINTS, memory + 8 * _LINK_STATE_AT
+    q, qd, zeros = memory + 8 * _Q, memory + 8 * _QD, memory + 8 * _ZEROS
+    gc, force, point = memory + 8 * _GC, memory + 8 * _HUMAN_FORCE, memory + 8 * _HUMAN_AT
     lo, hi = law[_P_WALL] * (1.0 + _WALL_MARGIN), law[_P_WALL + 1] * (1.0 - _WALL_MARGIN)
     submit, seven, one = api[_SUBMIT], np.int32(7), np.int32(1)
     while k < n:
@@ -111,9 +121,10 @@ def steps(Z, k, n, countdown, command, x_d, Bt, law, armed, carry, api, buffers)
         applied, f0, f1, code, _, _ = control(Z, k, r, command, x_d, Bt, law, armed, carry)
         if code < 0:
             return k, countdown, NON_FINITE
-        if code & _HUMAN:  # applyExternalForce(body, link, (f0, f1, 0), x, WORLD_FRAME)
-            buffers[_F], buffers[_F + 1], buffers[_F + 2] = f0, f1, 0.0
-            buffers[_AT], buffers[_AT + 1], buffers[_AT + 2] = z[4], z[5], z[6]
+        if code & CODE_HUMAN:  # applyExternalForce(body, link, (f0, f1, 0), x, WORLD_FRAME)
+            buffers[_HUMAN_FORCE], buffers[_HUMAN_FORCE + 1] = f0, f1
+            buffers[_HUMAN_FORCE + 2] = 0.0
+            buffers[_HUMAN_AT], buffers[_HUMAN_AT + 1], buffers[_HUMAN_AT + 2] = z[4], z[5], z[6]
             cmd = call_pointer(api[_FORCE_INIT], (h,))
             call_void(api[_FORCE], (cmd, body, link, force, point, np.int32(EF_WORLD_FRAME)))
             call_pointer(submit, (h, cmd))
@@ -133,9 +144,9 @@ def steps(Z, k, n, countdown, command, x_d, Bt, law, armed, carry, api, buffers)
         status = call_pointer(submit, (h, cmd))
         if call_int(api[_STATUS_TYPE], (status,)) != ACTUAL_STATE_COMPLETED:
             return k, countdown, FAILED
-        for j in range(7):
-            where = joints + 8 * 9 * j
-            if not call_int(api[_JOINT_STATE], (h, status, np.int32(j), where)):
+        for j in range(7):  # joints 0-6
+            state_at = joints + 8 * 9 * j
+            if not call_int(api[_JOINT_STATE], (h, status, np.int32(j), state_at)):
                 return k, countdown, FAILED
         if not call_int(api[_LINK_STATE], (h, status, link, link_state)):
             return k, countdown, FAILED

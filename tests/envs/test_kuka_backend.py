@@ -712,3 +712,43 @@ def test_c_api_handles_are_checked_and_a_failed_call_names_the_step(backend):
     backend._api[1] = 99  # no such body: the state request fails after the step
     with pytest.raises(RuntimeError, match="a PyBullet call failed in physics step 0 of 2"):
         backend.simulate(command(stiffness=[300.0, 300.0]), hold(P1, 2))
+
+
+def test_a_connection_closed_from_outside_raises_instead_of_using_its_freed_handle():
+    """``pybullet.disconnect`` of the backend's client (the env's is often id 0, pybullet's
+    default): the next call raises, also when a new connection took the id, and never reads the
+    freed handle (which crashed the process before the slot check)."""
+    _linux_build()
+    for reuse in (False, True):
+        b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False)
+        client, other = b.sim.client_id, None
+        try:
+            run(b, command(stiffness=[300.0, 300.0]), np.tile(P1, (3, 1)))
+            pybullet.disconnect(physicsClientId=client)
+            if reuse:
+                other = pybullet.connect(pybullet.DIRECT)
+                assert other == client
+            with pytest.raises(RuntimeError, match=f"connection {client} was closed from outside"):
+                run(b, command(stiffness=[300.0, 300.0]), np.tile(P1, (3, 1)))
+        finally:
+            if other is not None:
+                pybullet.disconnect(physicsClientId=other)
+            # closed on pybullet's side already: neither the backend nor its BulletClient (when
+            # collected) may close the id again, which a later connection may hold by then
+            b.sim._connected = False
+            b.sim._client._client = -1
+
+
+def test_the_client_table_lookup_declines_files_it_does_not_know(tmp_path):
+    """Not an ELF file, or an ELF without pybullet's client table: no symbols (the backend then
+    keeps pybullet's Python functions), never a guess."""
+    from hri_games.envs.backends.bullet_capi import _symbols
+
+    _linux_build()
+
+    junk = tmp_path / "junk.so"
+    junk.write_bytes(b"\x7fELF not really")
+    assert _symbols(str(junk), {"sPhysicsClients1": 2}) is None
+    assert _symbols(sys.executable, {"sPhysicsClients1": 2, "b3CanSubmitCommand": 11}) is None
+    found = _symbols(pybullet.__file__, {"sPhysicsClients1": 2})
+    assert found is not None and found["sPhysicsClients1"][1] == 8 * 1024  # 1024 handles
