@@ -752,3 +752,22 @@ def test_the_client_table_lookup_declines_files_it_does_not_know(tmp_path):
     assert _symbols(sys.executable, {"sPhysicsClients1": 2, "b3CanSubmitCommand": 11}) is None
     found = _symbols(pybullet.__file__, {"sPhysicsClients1": 2})
     assert found is not None and found["sPhysicsClients1"][1] == 8 * 1024  # 1024 handles
+
+
+def test_a_handle_that_fails_its_check_leaves_the_python_loop_with_a_warning(monkeypatch):
+    """Where the client table's entry does not pass its check, the backend warns and steps
+    through pybullet's Python functions (the same numbers: the twin tests above)."""
+    from hri_games.envs.backends import bullet_capi
+
+    def refuse(self, client_id, body, num_joints):
+        raise RuntimeError(f"pybullet connection {client_id} has no usable C API handle")
+
+    monkeypatch.setattr(bullet_capi.CApi, "handle", refuse)
+    with pytest.warns(RuntimeWarning, match="calls pybullet's Python functions instead"):
+        b = KukaBackend(DT, ImpedanceModel.paper(), ground_plane=False)
+    try:
+        assert b._api is None
+        trace = run(b, command(stiffness=[300.0, 300.0]), np.tile(P1, (5, 1)))
+        assert np.isfinite(trace.position).all()
+    finally:
+        b.close()
