@@ -196,8 +196,8 @@ class Simulation:
         self._fixed: _FixedCalls | None = None  # the kuka branch's entry points
         self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
-        self._point: _PointCall | None = None  # the compiled step's entry point on a grid
-        self._physics_call: _PointCall | None = None  # kuka_step's, on a grid
+        self._point: _WindowCall | None = None  # the compiled step's entry point on a grid
+        self._physics_call: _WindowCall | None = None  # kuka_step's, on a grid
         self._result_width = self._result_dtype.itemsize // 8
 
     def __getstate__(self) -> dict:
@@ -324,7 +324,7 @@ class Simulation:
                 fixed = (self.constants, self.episodes, self.backend.envs, win.tables,
                          win.start, win.limit, win.column, None)  # fmt: skip
                 args = (actions, *fixed, noise, self.noise.drift, state, results)
-                point = self._point = _PointCall(win, fixed, entry_point(stages.point_step, args))
+                point = self._point = _WindowCall(win, fixed, entry_point(stages.point_step, args))
             point.call(actions, *point.fixed, noise, self.noise.drift, state, results)
 
     def _backend_step(self, actions, noise, state, results) -> None:
@@ -358,14 +358,16 @@ class Simulation:
                 fixed.commands(actions, self.constants, self.episodes, command)
                 trace = self.backend.simulate_packed(command, x_d)
             else:  # the three calls in one, physics in C (envs/kuka_step.py)
-                fixed_args = (self.constants, self.episodes, command, fixed.tables, win.start,
-                              win.limit, win.column)  # fmt: skip
-                args = (actions, *fixed_args, noise, self.noise.drift, state, results, x_d,
-                        *physics)  # fmt: skip
                 call = self._physics_call
                 if call is None or call.window is not win:
-                    call = self._physics_call = _PointCall(win, (), entry_point(kuka_step, args))
-                k, countdown, why = call.call(*args)
+                    fixed_args = (self.constants, self.episodes, command, fixed.tables,
+                                  win.start, win.limit, win.column)  # fmt: skip
+                    args = (actions, *fixed_args, noise, self.noise.drift, state, results, x_d,
+                            *physics)  # fmt: skip
+                    call = _WindowCall(win, fixed_args, entry_point(kuka_step, args))
+                    self._physics_call = call
+                k, countdown, why = call.call(actions, *call.fixed, noise, self.noise.drift,
+                                              state, results, x_d, *physics)  # fmt: skip
                 trace = self.backend.end_compiled(command, x_d, k, countdown, why)
                 if trace is None:  # the step is complete
                     return
@@ -375,11 +377,12 @@ class Simulation:
                    results)  # fmt: skip
 
 
-class _PointCall(NamedTuple):
-    """:func:`~hri_games.envs.stages.point_step`'s entry point
-    (:mod:`hri_games.envs.entry_points`) for the argument types of one grid ``window``, and the
-    arguments that window fixes (the simulation's records and the window's tables and indices);
-    the action, the noise, the drift and the fresh outputs come per step."""
+class _WindowCall(NamedTuple):
+    """A one-call control step's entry point (:mod:`hri_games.envs.entry_points`:
+    :func:`~hri_games.envs.stages.point_step`, or :func:`~hri_games.envs.kuka_step.kuka_step`)
+    for the argument types of one grid ``window``, and the arguments that window fixes (the
+    simulation's records and the window's tables and indices); the action, the noise, the drift
+    and the fresh outputs (and the kuka backend's state) come per step."""
 
     window: object
     fixed: tuple
