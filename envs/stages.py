@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hri_games.envs.backends.point import advance_env, discretise_env
+from hri_games.envs.backends.point import axis_map, discretise_env, physics_sample
 from hri_games.trajectory import block_scratch, evaluate_window_block
 
 __all__ = [
@@ -50,6 +50,7 @@ __all__ = [
     "episode_dtype",
     "finish",
     "joint_action",
+    "joint_columns",
     "point_step",
     "reset_row",
     "result_columns",
@@ -157,43 +158,113 @@ def _scaled(actions, i, c, column):
 @njit(cache=True, inline="always", error_model="numpy")
 def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
     """Costs, mean forces, safety and rewards of one env's control step into ``out`` (its
-    :func:`result_dtype` record); ``episode.x``, ``episode.v``: the state the step started from.
+    :func:`result_dtype` record) from its physics ``trace`` ``(4, n, m)``; ``episode.x``,
+    ``episode.v``: the state the step started from.
 
-    ``trace``: ``(4, n, m)``; ``x_h``, ``x_d``: the window's tables, sample ``j`` (the start of
-    physics step ``j``) at ``[row + j, column]``; ``sums``: ``(5, m, m)`` scratch. The samples
-    of each term (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) are summed over the physics
-    steps in time order, as squares (the diagonal of ``sums``) and, with full weights, as cross
-    products; the weights apply once at the end.
+    ``x_h``, ``x_d``: the window's tables, sample ``j`` (the start of physics step ``j``) at
+    ``[row + j, column, a]``; ``sums``: ``(5, m, m)`` scratch (full weights only). Per axis, the
+    samples of each term (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) are summed over the
+    physics steps in time order (:func:`_add_sample`), then weighted (:func:`_add_axis`);
+    :func:`_close_step` finishes. :func:`advance_integrate_env` is the same with the physics
+    inline.
     """
     n, m = trace.shape[1], trace.shape[2]
-    for t in range(5):
-        for a in range(m):
-            for b in range(m):
-                sums[t, a, b] = 0.0
     outside = forced = False
     force_limit = episode.force_limit
-    for a in range(m):  # the diagonal sums in locals (the compiler would reload array entries)
+    terms = _NO_TERMS
+    for a in range(m):
         low, high = episode.low[a], episode.high[a]
-        s0 = s1 = s2 = s3 = s4 = u_sum = f_sum = 0.0
+        sample = _NO_SUMS
         xa, va = episode.x[a], episode.v[a]  # the sample physics step j starts at
         for j in range(n):
             u, f = trace[2, j, a], trace[3, j, a]
-            eh, er = xa - x_h[row + j, column, a], xa - x_d[row + j, column, a]
-            s0 += eh * eh
-            s1 += va * va
-            s2 += u * u
-            s3 += f * f
-            s4 += er * er
-            u_sum += u
-            f_sum += f
+            target = x_d[row + j, column, a]
+            sample = _add_sample(sample, xa, va, u, f, x_h[row + j, column, a], target)
+            forced |= abs(f) > force_limit
             xa, va = trace[0, j, a], trace[1, j, a]  # the limits hold at every sample
             outside |= (xa < low) | (xa > high)
+        terms = _add_axis(c, a, sample, n, terms, sums, out)
+    _close_step(c, episode, trace, x_h, x_d, row, column, terms, outside, forced, sums, out)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def advance_integrate_env(c, env, episode, command, x_h, x_d, row, column, trace, sums, out):
+    """:func:`~hri_games.envs.backends.point.advance_env` then :func:`integrate_env`, one axis
+    at a time with each physics sample summed as it is made (the samples stay in registers);
+    the same numbers, bit for bit. ``env``: the env's physics record (discretised); ``trace``
+    ``(4, n, m)`` is written as ``advance_env`` writes it."""
+    n, m = trace.shape[1], trace.shape[2]
+    outside = forced = False
+    force_limit = episode.force_limit
+    terms = _NO_TERMS
+    x, v = env.x, env.v
+    for a in range(m):
+        low, high = episode.low[a], episode.high[a]
+        axis = axis_map(env, command, a)
+        sample = _NO_SUMS
+        xe, ve = x[a], v[a]
+        for j in range(n):
+            target = x_d[row + j, column, a]
+            u, f, x1, v1 = physics_sample(axis, xe, ve, target)
+            sample = _add_sample(sample, xe, ve, u, f, x_h[row + j, column, a], target)
             forced |= abs(f) > force_limit
+            xe, ve = x1, v1
+            trace[0, j, a], trace[1, j, a], trace[2, j, a], trace[3, j, a] = xe, ve, u, f
+            outside |= (xe < low) | (xe > high)
+        x[a], v[a] = xe, ve
+        terms = _add_axis(c, a, sample, n, terms, sums, out)
+    _close_step(c, episode, trace, x_h, x_d, row, column, terms, outside, forced, sums, out)
+
+
+# An axis's running sums (x - x_h, x', u, f, x - x_d squared, then u, f), and the weighted terms
+# (robot's four, human's four, in TERMS order) before the first axis.
+_NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+_NO_TERMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _add_sample(sample, xa, va, u, f, human_target, target):
+    """An axis's sums after one more physics sample (position ``xa``, velocity ``va``, forces
+    ``u``, ``f`` at its start; the window's ``x_h`` and ``x_d`` there)."""
+    s0, s1, s2, s3, s4, u_sum, f_sum = sample
+    eh, er = xa - human_target, xa - target
+    return (s0 + eh * eh, s1 + va * va, s2 + u * u, s3 + f * f, s4 + er * er, u_sum + u,
+            f_sum + f)  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _add_axis(c, a, sample, n, terms, sums, out):
+    """Axis ``a``'s sums into the step: its mean forces into ``out``; with diagonal weights its
+    weighted squares added to ``terms`` (axis after axis: the order of a sum over the weights'
+    diagonal); with full weights its squares into ``sums``' diagonal (:func:`_close_step`
+    weighs them). The robot's tracking term is on ``x - x_d`` (the fifth sum)."""
+    s0, s1, s2, s3, s4, u_sum, f_sum = sample
+    out.u_mean[a] = u_sum / n
+    out.f_mean[a] = f_sum / n
+    if c.full:
         sums[0, a, a], sums[1, a, a], sums[2, a, a] = s0, s1, s2
         sums[3, a, a], sums[4, a, a] = s3, s4
-        out.u_mean[a] = u_sum / n
-        out.f_mean[a] = f_sum / n
+        return terms
+    w = c.weights
+    r0, r1, r2, r3, h0, h1, h2, h3 = terms
+    return (r0 + w[ROBOT, 0, a, a] * s4, r1 + w[ROBOT, 1, a, a] * s1, r2 + w[ROBOT, 2, a, a] * s2,
+            r3 + w[ROBOT, 3, a, a] * s3, h0 + w[HUMAN, 0, a, a] * s0, h1 + w[HUMAN, 1, a, a] * s1,
+            h2 + w[HUMAN, 2, a, a] * s2, h3 + w[HUMAN, 3, a, a] * s3)  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _close_step(c, episode, trace, x_h, x_d, row, column, terms, outside, forced, sums, out):
+    """The step's terms, costs, safety code and rewards into ``out``, from the diagonal
+    ``terms`` of :func:`_add_axis`, or with full weights from ``sums`` and the cross products
+    of the trace's samples (summed in time order); ``outside``, ``forced``: a sample left the
+    workspace box, a force exceeded the limit."""
+    n, m = trace.shape[1], trace.shape[2]
     if c.full:
+        for t in range(5):
+            for a in range(m):
+                for b in range(m):
+                    if a != b:
+                        sums[t, a, b] = 0.0
         for j in range(n):
             for a in range(m):
                 for b in range(m):
@@ -202,27 +273,31 @@ def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
                         sb = _samples(episode, trace, x_h, x_d, row + j, column, j, b)
                         for t in range(5):
                             sums[t, a, b] += sa[t] * sb[t]
-    codes = c.codes
-    safety = codes[1] if outside else (codes[2] if forced else codes[0])
-    out.safety = safety
-    for agent in range(2):
-        if agent == ROBOT and not c.general:
-            continue  # coordination: the robot bears the human's cost (below)
-        total = 0.0
-        for t in range(4):
-            source = 4 if (agent == ROBOT and t == 0) else t  # the robot tracks x_d
-            term = 0.0
-            for a in range(m):
-                for b in range(m):
-                    if a == b or c.full:
+        for agent in range(2):
+            for t in range(4):
+                source = 4 if (agent == ROBOT and t == 0) else t  # the robot tracks x_d
+                term = 0.0
+                for a in range(m):
+                    for b in range(m):
                         term += c.weights[agent, t, a, b] * sums[source, a, b]
-            out.terms[agent, t] = term
-            total += term
-        out.cost[agent] = total
+                out.terms[agent, t] = term
+    else:
+        r0, r1, r2, r3, h0, h1, h2, h3 = terms
+        out.terms[ROBOT, 0], out.terms[ROBOT, 1] = r0, r1
+        out.terms[ROBOT, 2], out.terms[ROBOT, 3] = r2, r3
+        out.terms[HUMAN, 0], out.terms[HUMAN, 1] = h0, h1
+        out.terms[HUMAN, 2], out.terms[HUMAN, 3] = h2, h3
     if not c.general:  # coordination: the robot bears the human's cost
         for t in range(4):
             out.terms[ROBOT, t] = out.terms[HUMAN, t]
-        out.cost[ROBOT] = out.cost[HUMAN]
+    for agent in range(2):
+        total = 0.0
+        for t in range(4):
+            total += out.terms[agent, t]
+        out.cost[agent] = total
+    codes = c.codes
+    safety = codes[1] if outside else (codes[2] if forced else codes[0])
+    out.safety = safety
     stopped = safety != codes[0]
     out.terminated = 1.0 if stopped else 0.0
     for agent in range(2):  # a safety stop costs the agent its penalty on top
@@ -303,6 +378,20 @@ def joint_action(robot, human, out):
     return finite
 
 
+@njit(cache=True)
+def joint_columns(actions, first, out):
+    """Copy one agent's actions ``(N, w)`` into columns ``first .. first + w`` of the joint
+    actions ``out`` ``(N, width)`` (as float64); True if every entry is finite (the vector
+    env's check and copy in one pass)."""
+    finite = True
+    for i in range(actions.shape[0]):
+        for j in range(actions.shape[1]):
+            value = np.float64(actions[i, j])
+            out[i, first + j] = value
+            finite = finite and math.isfinite(value)
+    return finite
+
+
 # -- the drivers -----------------------------------------------------------------------------
 # ``window``: the :class:`~hri_games.envs.references.Window`'s tables ``(x_d, x_h, x_d_dot,
 # x_h_dot, engaged)`` and per-env ``start``, ``limit``, ``column`` (its docstring says how they
@@ -352,8 +441,8 @@ def _step_block(actions, c, episodes, physics, window, start, limit, column, noi
         episode, row, col = episodes[i], min(start[i], limit), column[i]
         command_env(actions, i, c, episode, command)
         discretise_env(physics[i], command, c.physics_dt)
-        advance_env(physics[i], command, x_d, row, col, trace)
-        integrate_env(c, episode, trace, x_h, x_d, row, col, sums, results[i])
+        advance_integrate_env(c, physics[i], episode, command, x_h, x_d, row, col, trace, sums,
+                              results[i])  # fmt: skip
         _end_step(episode, trace, results[i])
         _last_samples(c, episode, command, trace, last)
         state_row(state, i, c, episode, window, row + n, col, last, noise, drift)

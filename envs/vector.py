@@ -41,6 +41,7 @@ from gymnasium.vector.utils import batch_space
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
+from hri_games.envs import stages
 from hri_games.envs.simulation import AGENTS, Simulation, StepResult
 from hri_games.envs.spaces import action_space, observation_space
 from hri_games.envs.vector_outputs import BatchedOutputs
@@ -114,10 +115,15 @@ class CoAssemblyVectorEnv(VectorEnv):
         self.single_action_space = action_space(agent, mode[agent], config.m)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._partner_action_shape = action_space(self.partner, mode[self.partner]).shape
         self._obs_size = self.single_observation_space.shape[0]
         self._partner_obs_size = observation_space(self.partner, config.m).shape[0]
         self._sim = Simulation(config, self.num_envs)
+        # the joint action, robot then human (the simulation's layout), written by _take
+        self._joint = np.zeros((self.num_envs, self._sim.robot_dim + self._sim.human_dim))
+        self._action_shapes = {
+            agent: ((self.num_envs, *action_space(agent, mode[agent], config.m).shape), first)
+            for agent, first in (("robot", 0), ("human", self._sim.robot_dim))
+        }
         self._batched = BatchedOutputs(self.num_envs, config.m, self._column, self._obs_size)
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._episode_start = np.ones(self.num_envs, dtype=bool)
@@ -137,7 +143,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         self._episode_start[:] = True
         self._partner_state = None
         self._started = True
-        return self._outputs(None, np.zeros(self.num_envs, dtype=bool))
+        return self._outputs(None, np.zeros(self.num_envs, dtype=bool))[:2]
 
     def _seeds(self, seed):
         N = self.num_envs
@@ -168,16 +174,16 @@ class CoAssemblyVectorEnv(VectorEnv):
                 "step() called before reset(), or after a reset or autoreset of a sub-env "
                 "failed (no valid episode): call reset()"
             )
-        learner = self._check(actions, self.agent, self.single_action_space.shape)
+        self._take(actions, self.agent)
         partner_obs = np.ascontiguousarray(self._sim.state[:, : self._partner_obs_size], np.float32)
         partner_action, self._partner_state = self.partner_policy.predict(
             partner_obs, state=self._partner_state, episode_start=self._episode_start,
             deterministic=self.deterministic_partner,
         )  # fmt: skip
-        partner = self._check(partner_action, self.partner, self._partner_action_shape)
-        joint = (learner, partner) if self.agent == "robot" else (partner, learner)
+        self._take(partner_action, self.partner)
         resetting = self._needs_reset
-        result = self._sim.step(np.concatenate(joint, axis=1), active=~resetting)
+        kept = ~resetting
+        result = self._sim.advance(self._joint, active=kept)  # the joint action checked
         try:
             for i in np.flatnonzero(resetting):
                 self._sim.reset_env(i)
@@ -186,10 +192,7 @@ class CoAssemblyVectorEnv(VectorEnv):
             raise
         # The step of a sub-env being reset (next-step mode) is discarded: reward 0, not done,
         # zero step infos.
-        rewards = np.where(resetting, 0.0, result.reward[:, self._column])
-        terminations = result.terminated & ~resetting
-        truncations = result.truncated & ~resetting
-        observations, infos = self._outputs(result, ~resetting)
+        observations, infos, rewards, terminations, truncations = self._outputs(result, kept)
         ended = terminations | truncations
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             self._episode_start = ended
@@ -219,7 +222,8 @@ class CoAssemblyVectorEnv(VectorEnv):
         except BaseException:
             self._started = False  # that sub-env holds no valid episode
             raise
-        observations, infos = self._outputs(result, ~ended)  # the reset: nothing integrated yet
+        # the reset: nothing integrated yet
+        observations, infos = self._outputs(result, ~ended)[:2]
         infos.update(final_obs=final_obs, _final_obs=ended.copy(), final_info=final_info,
                      _final_info=ended.copy())  # fmt: skip
         return observations, infos
@@ -230,20 +234,23 @@ class CoAssemblyVectorEnv(VectorEnv):
         if sim is not None:
             sim.backend.close()
 
-    def _check(self, actions, agent: str, shape) -> np.ndarray:
-        a = np.asarray(actions, dtype=np.float64)
-        want = (self.num_envs, *shape)
-        if a.shape != want:
-            raise ValueError(f"actions of agent {agent!r} must have shape {want}, got {a.shape}")
-        if not np.isfinite(a).all():
+    def _take(self, actions, agent: str) -> None:
+        """Check ``agent``'s actions (shape, finite) and copy them, as float64, into its columns
+        of the joint action (one compiled pass: :func:`~hri_games.envs.stages.joint_columns`)."""
+        a = np.asarray(actions)
+        if a.dtype != np.float64 and a.dtype != np.float32:  # the copy converts these exactly
+            a = np.asarray(a, dtype=np.float64)
+        shape, first = self._action_shapes[agent]
+        if a.shape != shape:
+            raise ValueError(f"actions of agent {agent!r} must have shape {shape}, got {a.shape}")
+        if not stages.joint_columns(a, first, self._joint):
             bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
             raise NonFiniteError(
                 f"actions of agent {agent!r} must be finite; sub-env(s) {bad[:10]}"
             )
-        return a
 
-    def _outputs(self, result: StepResult | None, kept: np.ndarray) -> tuple[np.ndarray, dict]:
-        """The observations and batched infos (:class:`~hri_games.envs.vector_outputs.
-        BatchedOutputs`); the step quantities are zero for the sub-envs not ``kept`` (those that
-        were (re)set; ``result`` None: all)."""
+    def _outputs(self, result: StepResult | None, kept: np.ndarray) -> tuple:
+        """The observations, batched infos, rewards, terminations and truncations
+        (:class:`~hri_games.envs.vector_outputs.BatchedOutputs`); the step quantities are zero
+        for the sub-envs not ``kept`` (those that were (re)set; ``result`` None: all)."""
         return self._batched(self._sim.state, result, kept)

@@ -36,7 +36,8 @@ class BatchedOutputs:
         columns = result_columns(m)
         self._columns = (columns["reward"].start + column, columns["cost"].start + column,
                          columns["terms"].start + 4 * column, columns["u_mean"].start,
-                         columns["f_mean"].start, columns["safety"].start)  # fmt: skip
+                         columns["f_mean"].start, columns["safety"].start,
+                         columns["terminated"].start, columns["truncated"].start)  # fmt: skip
         # a reset's values: read, then replaced by zeros (reads of every row keep the kernel's
         # loops branch-free)
         self._no_values = np.zeros((num_envs, columns["truncated"].stop))
@@ -44,13 +45,17 @@ class BatchedOutputs:
                                ((num_envs,), np.int64))  # fmt: skip
 
     def __call__(self, state: np.ndarray, result: StepResult | None, kept: np.ndarray):
-        """``(observations, infos)`` from the state rows and the step's ``result``; the step
-        quantities are zero for the sub-envs not ``kept`` (``result`` None: all)."""
+        """``(observations, infos, rewards, terminations, truncations)`` from the state rows and
+        the step's ``result`` (the learner's reward; ``terminated``, ``truncated`` as bool); the
+        step quantities are zero (False) for the sub-envs not ``kept`` (``result`` None: all).
+        The last three are new arrays every call (small: their memory comes from the heap)."""
         N, rows = self._N, self._rows
         values = self._no_values if result is None else result.flat.reshape(N, -1)
         observations, fields, safety = self._blocks.take()
-        _write_outputs(state, values, kept, self._columns, self._m, observations, fields,
-                       safety)  # fmt: skip
+        rewards = np.empty(N)
+        terminations, truncations = np.empty(N, np.bool_), np.empty(N, np.bool_)
+        _write_outputs(state, values, kept, self._columns, self._m, observations, fields, safety,
+                       rewards, terminations, truncations)  # fmt: skip
         infos = {name: fields[rows[name]].T for name in _INFO_FIELDS}
         infos.update(t=fields[rows["t"].start], engaged=fields[rows["engaged"].start])
         infos.update(u=fields[rows["u"]].T, f=fields[rows["f"]].T, cost=fields[rows["cost"].start],
@@ -60,7 +65,7 @@ class BatchedOutputs:
         masks = np.ones((len(infos), N), dtype=bool)  # one block, a row per key
         for key, mask in zip(list(infos), masks, strict=True):
             infos["_" + key] = mask
-        return observations, infos
+        return observations, infos, rewards, terminations, truncations
 
 
 class _Blocks:
@@ -103,19 +108,22 @@ def _info_rows(m: int) -> dict[str, slice]:
 
 
 @njit(cache=True)
-def _write_outputs(state, values, kept, columns, m, observations, fields, safety):
+def _write_outputs(state, values, kept, columns, m, observations, fields, safety, rewards,
+                   terminations, truncations):  # fmt: skip
     """One pass over the sub-envs: ``observations`` (the first columns of ``state``, as
     float32), ``fields`` (:func:`_info_rows`: ``state`` transposed, then the step quantities of
-    the learner) and ``safety``, from the state rows and the step's values ``(N, K)``
+    the learner), ``safety``, the learner's ``rewards`` and the bool ``terminations`` and
+    ``truncations``, from the state rows and the step's values ``(N, K)``
     (:func:`~hri_games.envs.stages.result_columns`). ``columns``: the start columns of the
-    learner's reward, cost, terms, then of ``u_mean``, ``f_mean`` ``(m,)``, ``safety``. A
-    sub-env not ``kept`` gets zero step quantities (as ``np.where(kept, value, 0)``).
+    learner's reward, cost, terms, then of ``u_mean``, ``f_mean`` ``(m,)``, ``safety``,
+    ``terminated``, ``truncated``. A sub-env not ``kept`` gets zero step quantities (as
+    ``np.where(kept, value, 0)``; False as ``value & kept``).
 
     By blocks of 64 sub-envs, field after field: the rows of ``fields`` are ``N`` floats apart
     (a power of two for the usual ``N``, all in one cache set), so writing a sub-env's fields
     one after the other would evict its own lines."""
     N, S = state.shape
-    reward, cost, terms, u, f, code = columns
+    reward, cost, terms, u, f, code, terminated, truncated = columns
     for i0 in range(0, N, 64):
         i1 = min(i0 + 64, N)
         for i in range(i0, i1):
@@ -138,6 +146,10 @@ def _write_outputs(state, values, kept, columns, m, observations, fields, safety
                 fields[S + 2 * m + 2 + t, i] = _kept(kept[i], values[i, terms + t])
         for i in range(i0, i1):
             safety[i] = np.int64(_kept(kept[i], values[i, code]))
+        for i in range(i0, i1):
+            rewards[i] = _kept(kept[i], values[i, reward])
+            terminations[i] = kept[i] and values[i, terminated] != 0.0
+            truncations[i] = kept[i] and values[i, truncated] != 0.0
 
 
 @njit(cache=True, inline="always")

@@ -35,7 +35,15 @@ from hri_games._validation import check_positive_scalar
 from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.model import ImpedanceModel
 
-__all__ = ["PointBackend", "advance_env", "diagonal_zoh", "discretise_env", "physics_dtype"]
+__all__ = [
+    "PointBackend",
+    "advance_env",
+    "axis_map",
+    "diagonal_zoh",
+    "discretise_env",
+    "physics_dtype",
+    "physics_sample",
+]
 
 # The pole-pair formula of ``diagonal_zoh`` has a relative error ~ eps / (q h) (q: half the gap
 # between the two real poles); below this q h the cosh/sinh form is used (no overflow there).
@@ -162,21 +170,39 @@ def advance_env(env, command, x_d, row, column, trace):
     records each step's end position and velocity and its starting forces ``u``, ``f``. (The
     state and coefficients are locals over the steps: the compiler cannot tell that the trace's
     stores leave the record alone, and would reload them every step.)"""
-    x, v, P, Q, B = env.x, env.v, env.P, env.Q, env.B
+    x, v = env.x, env.v
     for a in range(x.shape[0]):
-        robot_force, K, human_force = command[0, a], command[1, a], command[2, a]
-        point, K_h, D_h = command[3, a], command[4, a], command[5, a]
-        f0 = human_force + K_h * point  # f = f0 - K_h x - D_h x'
-        p0, q0, b0, p1, q1, b1 = P[0, a], Q[0, a], B[0, a], P[1, a], Q[1, a], B[1, a]
+        axis = axis_map(env, command, a)
         xe, ve = x[a], v[a]
         for j in range(trace.shape[1]):
-            target = x_d[row + j, column, a]
-            trace[2, j, a] = (target - xe) * K + robot_force
-            trace[3, j, a] = f0 - (K_h * xe + D_h * ve)
-            r = K * target + (robot_force + f0)
-            xe, ve = p0 * xe + q0 * ve + b0 * r, p1 * xe + q1 * ve + b1 * r
-            trace[0, j, a], trace[1, j, a] = xe, ve
+            u, f, xe, ve = physics_sample(axis, xe, ve, x_d[row + j, column, a])
+            trace[0, j, a], trace[1, j, a], trace[2, j, a], trace[3, j, a] = xe, ve, u, f
         x[a], v[a] = xe, ve
+
+
+@njit(cache=True, inline="always")
+def axis_map(env, command, a):
+    """Axis ``a``'s constants over a control step, as one tuple of scalars (the compiler keeps
+    them in registers; it would reload record fields after every store to a trace or result):
+    ``(p0, q0, b0, p1, q1, b1)`` the ZOH rows, then ``K``, the robot force, ``f0 = f_h + K_h p``
+    (the human force is ``f0 - K_h x - D_h x'``), ``K_h``, ``D_h``."""
+    robot_force, K, human_force = command[0, a], command[1, a], command[2, a]
+    point, K_h, D_h = command[3, a], command[4, a], command[5, a]
+    P, Q, B = env.P, env.Q, env.B
+    return (P[0, a], Q[0, a], B[0, a], P[1, a], Q[1, a], B[1, a], K, robot_force,
+            human_force + K_h * point, K_h, D_h)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def physics_sample(axis, xe, ve, target):
+    """One physics step of one axis (:func:`axis_map`'s ``axis``) from ``xe``, ``ve`` with
+    ``x_d = target`` held: ``(u, f, x, x')``, the starting forces of ``base.py`` and the state
+    at the step's end (the exact map)."""
+    p0, q0, b0, p1, q1, b1, K, robot_force, f0, K_h, D_h = axis
+    u = (target - xe) * K + robot_force
+    f = f0 - (K_h * xe + D_h * ve)
+    r = K * target + (robot_force + f0)
+    return u, f, p0 * xe + q0 * ve + b0 * r, p1 * xe + q1 * ve + b1 * r
 
 
 @njit(cache=True, error_model="numpy")
