@@ -412,12 +412,15 @@ def point_step(actions, constants, episodes, physics, window, start, limit, colu
     cost the one-env step a microsecond of argument checks.)
     """
     c, N, m = constants[0], episodes.shape[0], noise.shape[1]
+    n = c.substeps
+    command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
+    sums = np.empty((5, m, m))
     if paths is None:  # a grid: one block, no evaluation
         _step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift,
-                    state, results, 0, N)  # fmt: skip
+                    state, results, 0, N, command, trace, last, sums)  # fmt: skip
         return
-    # The scratch lives in this branch only: a variable that one branch leaves undefined cost
-    # numba's loops a quarter of the vector env's step.
+    # The window's scratch lives in this branch only: a variable that one branch leaves
+    # undefined cost numba's loops a quarter of the vector env's step.
     B = window[0].shape[1]  # envs per block
     rows, k, scratch = np.empty(B, np.int64), np.empty(B, np.int64), block_scratch(B, m)
     for j0 in range(0, N, B):
@@ -425,18 +428,22 @@ def point_step(actions, constants, episodes, physics, window, start, limit, colu
         _evaluate_block(paths, episodes, j0, j1, c.substeps, c.physics_dt, window, rows, k,
                         scratch)  # fmt: skip
         _step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift,
-                    state, results, j0, j1)  # fmt: skip
+                    state, results, j0, j1, command, trace, last, sums)  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift, state,
-                results, j0, j1):  # fmt: skip
+                results, j0, j1, command, trace, last, sums):  # fmt: skip
     """The four stages for envs ``j0 .. j1`` (``c``: the constants' record), as
-    :func:`point_step` describes them."""
-    m, n = noise.shape[1], c.substeps
+    :func:`point_step` describes them; ``command``, ``trace``, ``last``, ``sums``: one env's
+    scratch (the stages' docstrings give their shapes).
+
+    Compiled without numba's reference counting (``_nrt=False``, as numba's own string and
+    sort kernels are): every array an inlined stage takes is a new variable to numba, counted
+    up and down per env with atomic operations that took 40% of the step at 1 kHz (55 of 100
+    ns per env, by perf). So nothing here allocates: the scratch comes from the caller."""
+    n = c.substeps
     x_d, x_h = window[0], window[1]
-    command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
-    sums = np.empty((5, m, m))
     for i in range(j0, j1):
         episode, row, col = episodes[i], min(start[i], limit), column[i]
         command_env(actions, i, c, episode, command)
