@@ -44,7 +44,7 @@ from hri_games.envs.config import config_from_kwargs
 from hri_games.envs import stages
 from hri_games.envs.simulation import AGENTS, Simulation, StepResult
 from hri_games.envs.spaces import action_space, observation_space
-from hri_games.envs.vector_outputs import BatchedOutputs
+from hri_games.envs.vector_outputs import BatchedOutputs, partner_observations
 from hri_games.envs.views import split_seed
 from hri_games.errors import NonFiniteError
 
@@ -175,7 +175,7 @@ class CoAssemblyVectorEnv(VectorEnv):
                 "failed (no valid episode): call reset()"
             )
         self._take(actions, self.agent)
-        partner_obs = np.ascontiguousarray(self._sim.state[:, : self._partner_obs_size], np.float32)
+        partner_obs = partner_observations(self._sim.state, self._partner_obs_size)
         partner_action, self._partner_state = self.partner_policy.predict(
             partner_obs, state=self._partner_state, episode_start=self._episode_start,
             deterministic=self.deterministic_partner,

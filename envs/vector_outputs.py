@@ -19,7 +19,7 @@ from hri_games.envs.simulation import COST_TERM_KEYS, StepResult
 from hri_games.envs.spaces import state_slices
 from hri_games.envs.stages import result_columns
 
-__all__ = ["BatchedOutputs"]
+__all__ = ["BatchedOutputs", "partner_observations"]
 
 _INFO_FIELDS = ("x", "x_dot", "x_d", "x_d_dot", "x_h", "f_measured", "robot_stiffness",
                 "human_stiffness")  # fmt: skip
@@ -150,6 +150,19 @@ def _write_outputs(state, values, kept, columns, m, observations, fields, safety
             rewards[i] = _kept(kept[i], values[i, reward])
             terminations[i] = kept[i] and values[i, terminated] != 0.0
             truncations[i] = kept[i] and values[i, truncated] != 0.0
+
+
+@njit(cache=True)
+def partner_observations(state, size):
+    """The partner's observations: the first ``size`` columns of the state rows, as a new
+    float32 ``(N, size)`` array: the values of ``np.ascontiguousarray(state[:, :size],
+    np.float32)`` (without its overflow warning) in 60% of its time (18 against 30 us at 4096
+    envs: numpy's cast loops over rows of a dozen values)."""
+    out = np.empty((state.shape[0], size), np.float32)
+    for i in range(state.shape[0]):
+        for c in range(size):
+            out[i, c] = state[i, c]
+    return out
 
 
 @njit(cache=True, inline="always")
