@@ -190,7 +190,8 @@ class Simulation:
         self._compiled = compiled_step and isinstance(backend, PointBackend) and backend.diagonal
         self.state_size = state_slices(self.m)["time_remaining"].stop
         self._state = np.zeros((num_envs, self.state_size))  # the current rows (resets included)
-        self._result_state: np.ndarray | None = None  # the rows the last StepResult holds
+        # the rows held outside (the last StepResult's, or kept: keep_state), never written again
+        self._held_state: np.ndarray | None = None
         self._commands = np.zeros((6, num_envs, self.m))  # PhysicsCommand's fields, reused
         self._fixed: _FixedCalls | None = None  # the kuka branch's entry points
         self._no_noise = np.zeros((num_envs, self.m))
@@ -207,6 +208,12 @@ class Simulation:
     def state(self) -> np.ndarray:
         """``(N, size)`` current global state rows: the last step's, or the first of an episode
         for the envs reset since (read-only by convention)."""
+        return self._state
+
+    def keep_state(self) -> np.ndarray:
+        """:attr:`state`, for a caller that keeps it (or views of it): a later reset writes
+        into a copy, so the rows returned here are never written again."""
+        self._held_state = self._state
         return self._state
 
     # -- episodes ----------------------------------------------------------------------------
@@ -251,8 +258,8 @@ class Simulation:
         episode["x"], episode["v"] = x0, 0.0
         self.backend.reset(self.episodes["x"][i : i + 1], self.episodes["v"][i : i + 1], envs=[i])
         measured = self.noise.reset(i, rng, reseeded)
-        if self._state is self._result_state:
-            self._state = self._state.copy()  # the last StepResult keeps its own rows
+        if self._state is self._held_state:
+            self._state = self._state.copy()  # the rows held outside stay as they were
         noise = np.zeros((1, self.m)) + measured
         stages.reset_row(self._state[i : i + 1], 0, self.constants, self.episodes[i : i + 1],
                          win.tables, win.start, win.limit, win.column, noise,
@@ -304,7 +311,7 @@ class Simulation:
             self._compiled_step(actions, noise, state, results)
         else:
             self._backend_step(actions, noise, state, results)
-        self._state = self._result_state = state
+        self._state = self._held_state = state
         return StepResult((state, flat, results))
 
     def _compiled_step(self, actions, noise, state, results) -> None:

@@ -253,4 +253,4 @@ class CoAssemblyVectorEnv(VectorEnv):
         """The observations, batched infos, rewards, terminations and truncations
         (:class:`~hri_games.envs.vector_outputs.BatchedOutputs`); the step quantities are zero
         for the sub-envs not ``kept`` (those that were (re)set; ``result`` None: all)."""
-        return self._batched(self._sim.state, result, kept)
+        return self._batched(self._sim.keep_state(), result, kept)  # infos: views of the rows

@@ -2,10 +2,13 @@
 
 :class:`BatchedOutputs` writes the learner's observations and every info key of a single view,
 batched (Gymnasium's vector-env infos, each with its ``_key`` mask), from the simulation's state
-rows and a step's result records. The info arrays are views of one field-major block (a row per
-field), written by :func:`_write_outputs` block by block of 64 sub-envs. Their memory is reused
-(:class:`_Blocks`) once nothing outside holds any of a step's arrays, which spares the page
-faults of fresh memory every step.
+rows and a step's result records. The infos of state fields (``x``, ``t``, ...) are views of
+the state rows themselves (columns of the ``(N, size)`` rows: no copy, and the simulation never
+writes rows it has handed out, :meth:`~hri_games.envs.simulation.Simulation.keep_state`); the
+step quantities (``u``, ``cost``, ...) are views of one field-major block (a row per field),
+written by :func:`_write_outputs` block by block of 64 sub-envs with the observations. Their
+memory is reused (:class:`_Blocks`) once nothing outside holds any of a step's arrays, which
+spares the page faults of fresh memory every step.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ class BatchedOutputs:
 
     def __init__(self, num_envs: int, m: int, column: int, obs_size: int) -> None:
         self._N, self._m = num_envs, m
-        self._rows = _info_rows(m)
+        self._columns_of = state_slices(m)  # the state rows' columns
+        self._rows = _step_rows(m)
         size = self._rows[COST_TERM_KEYS[-1]].stop
         columns = result_columns(m)
         self._columns = (columns["reward"].start + column, columns["cost"].start + column,
@@ -48,16 +52,17 @@ class BatchedOutputs:
         """``(observations, infos, rewards, terminations, truncations)`` from the state rows and
         the step's ``result`` (the learner's reward; ``terminated``, ``truncated`` as bool); the
         step quantities are zero (False) for the sub-envs not ``kept`` (``result`` None: all).
-        The last three are new arrays every call (small: their memory comes from the heap)."""
-        N, rows = self._N, self._rows
+        The infos of state fields are views of ``state`` (the caller must not write it again);
+        the last three are new arrays every call (small: their memory comes from the heap)."""
+        N, rows, columns = self._N, self._rows, self._columns_of
         values = self._no_values if result is None else result.flat.reshape(N, -1)
         observations, fields, safety = self._blocks.take()
         rewards = np.empty(N)
         terminations, truncations = np.empty(N, np.bool_), np.empty(N, np.bool_)
         _write_outputs(state, values, kept, self._columns, self._m, observations, fields, safety,
                        rewards, terminations, truncations)  # fmt: skip
-        infos = {name: fields[rows[name]].T for name in _INFO_FIELDS}
-        infos.update(t=fields[rows["t"].start], engaged=fields[rows["engaged"].start])
+        infos = {name: state[:, columns[name]] for name in _INFO_FIELDS}
+        infos.update(t=state[:, columns["t"].start], engaged=state[:, columns["engaged"].start])
         infos.update(u=fields[rows["u"]].T, f=fields[rows["f"]].T, cost=fields[rows["cost"].start],
                      safety=safety,
                      termination_penalty=fields[rows["termination_penalty"].start])  # fmt: skip
@@ -94,12 +99,10 @@ def _references(arrays: tuple[np.ndarray, ...]) -> list[int]:
     return [sys.getrefcount(a) for a in arrays]
 
 
-def _info_rows(m: int) -> dict[str, slice]:
-    """The rows of :class:`BatchedOutputs`' field-major block: the global state's
-    fields (:func:`~hri_games.envs.spaces.state_slices`), then ``u``, ``f`` ``(m,)``, ``cost``,
-    ``termination_penalty`` and the :data:`COST_TERM_KEYS`."""
-    rows = state_slices(m)
-    start = rows["time_remaining"].stop
+def _step_rows(m: int) -> dict[str, slice]:
+    """The rows of :class:`BatchedOutputs`' field-major block of step quantities: ``u``, ``f``
+    ``(m,)``, ``cost``, ``termination_penalty`` and the :data:`COST_TERM_KEYS`."""
+    rows, start = {}, 0
     for name, width in (("u", m), ("f", m), ("cost", 1), ("termination_penalty", 1),
                         *((key, 1) for key in COST_TERM_KEYS)):  # fmt: skip
         rows[name] = slice(start, start + width)
@@ -111,39 +114,35 @@ def _info_rows(m: int) -> dict[str, slice]:
 def _write_outputs(state, values, kept, columns, m, observations, fields, safety, rewards,
                    terminations, truncations):  # fmt: skip
     """One pass over the sub-envs: ``observations`` (the first columns of ``state``, as
-    float32), ``fields`` (:func:`_info_rows`: ``state`` transposed, then the step quantities of
-    the learner), ``safety``, the learner's ``rewards`` and the bool ``terminations`` and
-    ``truncations``, from the state rows and the step's values ``(N, K)``
-    (:func:`~hri_games.envs.stages.result_columns`). ``columns``: the start columns of the
-    learner's reward, cost, terms, then of ``u_mean``, ``f_mean`` ``(m,)``, ``safety``,
-    ``terminated``, ``truncated``. A sub-env not ``kept`` gets zero step quantities (as
-    ``np.where(kept, value, 0)``; False as ``value & kept``).
+    float32), ``fields`` (:func:`_step_rows`: the step quantities of the learner), ``safety``,
+    the learner's ``rewards`` and the bool ``terminations`` and ``truncations``, from the state
+    rows and the step's values ``(N, K)`` (:func:`~hri_games.envs.stages.result_columns`).
+    ``columns``: the start columns of the learner's reward, cost, terms, then of ``u_mean``,
+    ``f_mean`` ``(m,)``, ``safety``, ``terminated``, ``truncated``. A sub-env not ``kept`` gets
+    zero step quantities (as ``np.where(kept, value, 0)``; False as ``value & kept``).
 
     By blocks of 64 sub-envs, field after field: the rows of ``fields`` are ``N`` floats apart
     (a power of two for the usual ``N``, all in one cache set), so writing a sub-env's fields
     one after the other would evict its own lines."""
-    N, S = state.shape
+    N = state.shape[0]
     reward, cost, terms, u, f, code, terminated, truncated = columns
     for i0 in range(0, N, 64):
         i1 = min(i0 + 64, N)
         for i in range(i0, i1):
             for c in range(observations.shape[1]):
                 observations[i, c] = state[i, c]
-        for c in range(S):
-            for i in range(i0, i1):
-                fields[c, i] = state[i, c]
         for a in range(m):
             for i in range(i0, i1):
-                fields[S + a, i] = _kept(kept[i], values[i, u + a])
+                fields[a, i] = _kept(kept[i], values[i, u + a])
             for i in range(i0, i1):
-                fields[S + m + a, i] = _kept(kept[i], values[i, f + a])
+                fields[m + a, i] = _kept(kept[i], values[i, f + a])
         for i in range(i0, i1):
-            fields[S + 2 * m, i] = _kept(kept[i], values[i, cost])
+            fields[2 * m, i] = _kept(kept[i], values[i, cost])
         for i in range(i0, i1):
-            fields[S + 2 * m + 1, i] = _kept(kept[i], -values[i, reward] - values[i, cost])
+            fields[2 * m + 1, i] = _kept(kept[i], -values[i, reward] - values[i, cost])
         for t in range(4):
             for i in range(i0, i1):
-                fields[S + 2 * m + 2 + t, i] = _kept(kept[i], values[i, terms + t])
+                fields[2 * m + 2 + t, i] = _kept(kept[i], values[i, terms + t])
         for i in range(i0, i1):
             safety[i] = np.int64(_kept(kept[i], values[i, code]))
         for i in range(i0, i1):

@@ -254,21 +254,30 @@ def test_a_bad_autoreset_mode_names_the_argument_and_the_valid_values(bad):
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
 def test_returned_arrays_are_not_written_by_later_steps(mode):
     """The step's arrays reuse the memory of earlier steps' only when nothing holds them: kept
-    observations and infos (and views of them) stay as they were returned."""
+    observations and infos (and views of them) stay as they were returned, through later steps,
+    autoresets and resets."""
     kw = dict(scenario=SHORT, randomize=True)
     vec = gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=3, vectorization_mode="vector_entry_point",
                        autoreset_mode=mode, **kw)  # fmt: skip
     rng = np.random.default_rng(5)
-    kept = [vec.reset(seed=1)]
-    for t in range(120):
+    kept, copies = [], []
+
+    def keep(obs, infos):
+        kept.append((obs, infos))
+        copies.append((np.copy(obs), _copies(infos)))
+
+    keep(*vec.reset(seed=1))
+    keep(*vec.reset(seed=2))  # a reset right after a reset (the infos of state fields are views
+    for t in range(120):  # of the state rows, which resets write)
         obs, _, _, _, infos = vec.step(rng.uniform(-1, 1, vec.action_space.shape))
         if t % 3 == 0:
-            kept.append((obs, infos))
+            keep(obs, infos)
         elif t % 3 == 1:
-            kept.append((obs[1:], infos["x"].T))  # views only
-    copies = [(np.copy(a), _copies(b)) for a, b in kept]
+            keep(obs[1:], infos["x"].T)  # views only
     for _ in range(30):
         vec.step(rng.uniform(-1, 1, vec.action_space.shape))
+    vec.reset(seed=3)
+    vec.step(rng.uniform(-1, 1, vec.action_space.shape))
     for (a, b), (a0, b0) in zip(kept, copies, strict=True):
         np.testing.assert_array_equal(a, a0)
         assert_same(_copies(b), b0)
