@@ -455,11 +455,13 @@ def _step_block(actions, c, episodes, physics, window, start, limit, column, noi
         state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _evaluate_block(paths, episodes, j0, j1, n, dt, window, rows, k, scratch):
     """The live window of envs ``j0 .. j1`` at their physics indices into the one-block
     ``window`` (env ``j0 + b`` at column ``b``), as the window of every env
-    (:meth:`~hri_games.scenarios.ScenarioBatch.window`) computes it."""
+    (:meth:`~hri_games.scenarios.ScenarioBatch.window`) computes it. (Without reference
+    counting, as :func:`_step_block`: the two dozen arrays it passes on were counted per
+    block.)"""
     reference, intent, start, release = paths
     x_d, x_h, x_d_dot, x_h_dot, engaged = window
     for b in range(j1 - j0):

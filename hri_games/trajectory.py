@@ -152,28 +152,30 @@ def _block_constants(times, points, last, row, t_first, t_last, b, t0, duration,
 @njit(cache=True, error_model="numpy")
 def block_scratch(B, m):
     """:func:`_block`'s scratch for ``B`` rows: ``(B,)`` rows ``t0, duration, s`` of each
-    path, ``t_on, t_off, engaged``, int64 ``k``; ``(m, B)`` ``p0, delta`` of each path. Separate
-    arrays, not views of one: the compiler then knows that they do not overlap and
-    vectorises the loops over rows."""
+    path, ``t_on, t_off, engaged``, int64 ``k``; ``(m, B)`` ``p0, delta`` of each path; the
+    bool ``(B,)`` mask of the rows whose window crosses a knot. Separate arrays, not views of
+    one: the compiler then knows that they do not overlap and vectorises the loops over rows."""
     rows = (np.empty(B), np.empty(B), np.empty(B), np.empty(B), np.empty(B), np.empty(B),
             np.empty(B), np.empty(B), np.empty(B), np.empty(B, np.int64))  # fmt: skip
-    return rows, (np.empty((m, B)), np.empty((m, B)), np.empty((m, B)), np.empty((m, B)))
+    axes = (np.empty((m, B)), np.empty((m, B)), np.empty((m, B)), np.empty((m, B)))
+    return rows, axes, np.empty(B, np.bool_)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch):
     """:func:`_evaluate_window` for rows ``j0 .. j1``, right for those whose window crosses
     no knot of either path (one segment per path throughout; the others are redone one by
     one): per instant the profiles of all rows in one loop (it vectorises), then the axes.
-    Every output element is written once, in order. Returns which rows cross a knot (a mask
-    over ``j0 .. j1``). ``scratch``: :func:`block_scratch`, ``B >= j1 - j0``."""
+    Every output element is written once, in order. Writes which rows cross a knot into the
+    scratch's mask (its first ``j1 - j0`` entries). ``scratch``: :func:`block_scratch`,
+    ``B >= j1 - j0``. (Compiled without reference counting: :func:`evaluate_window_block`.)"""
     pos, pos_over, vel, vel_over, on = out
     times, points, last = base
     times_o, points_o, last_o = override
     nb, m = j1 - j0, points.shape[2]
     t0, duration, s, t0_o, duration_o, s_o, t_on, t_off, engaged, kb = scratch[0]
     p0, delta, p0_o, delta_o = scratch[1]
-    crossing = np.zeros(nb, np.bool_)
+    crossing = scratch[2]
     for b in range(nb):
         j = j0 + b
         row, t_first, t_last = rows[j], k[j] * dt, (k[j] + n) * dt
@@ -214,7 +216,6 @@ def _block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch)
             vel_over[j0 + b, a] = delta_o[a, b] * ds_o[b] / duration_o[b] if engaged[b] else v
     for b in range(nb):
         on[j0 + b] = engaged[b]
-    return crossing
 
 
 @njit(cache=True, error_model="numpy")
@@ -245,15 +246,22 @@ def _row(base, override, start, release, row, k, n, dt, out, j):
 WINDOW_BLOCK = 64
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def evaluate_window_block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch):
     """:func:`_evaluate_window` for its rows ``j0 .. j1`` (at most :data:`WINDOW_BLOCK`):
     :func:`_block`, then :func:`_row` for the rows whose window crosses a knot. ``scratch``:
     :func:`block_scratch` of ``WINDOW_BLOCK`` rows. The compiled point step calls it block by
-    block into tables of one block (:mod:`hri_games.envs.stages`)."""
-    crossing = _block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch)
-    for b in np.flatnonzero(crossing):
-        _row(base, override, start, release, rows[j0 + b], k[j0 + b], n, dt, out, j0 + b)
+    block into tables of one block (:mod:`hri_games.envs.stages`).
+
+    It and :func:`_block` are compiled without numba's reference counting (``_nrt=False``, as
+    numba's own string and sort kernels are; they allocate nothing): the dozens of arrays
+    passed down per block, and per row to :func:`_block`'s inlined helpers, were counted up
+    and down with atomic operations, 6% of the vector env's compiled step (perf)."""
+    _block(base, override, start, release, rows, k, n, dt, out, j0, j1, scratch)
+    crossing = scratch[2]
+    for b in range(j1 - j0):
+        if crossing[b]:
+            _row(base, override, start, release, rows[j0 + b], k[j0 + b], n, dt, out, j0 + b)
 
 
 @njit(cache=True, error_model="numpy")
