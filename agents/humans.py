@@ -20,6 +20,8 @@ Models with memory (integral action, reaction delay) keep it per batch row; ``ep
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -85,6 +87,17 @@ def _outside_unit(obs, column):
     return False
 
 
+@njit(cache=True)
+def _all_finite(obs):
+    """Whether every entry of the C-contiguous ``obs`` is finite (numpy's
+    ``all(isfinite(obs))``, in one loop that vectorises: 4 against numpy's 8 us at 4096 x 15)."""
+    flat = obs.ravel()
+    finite = True
+    for k in range(flat.size):
+        finite &= math.isfinite(flat[k])
+    return finite
+
+
 @njit(cache=True, error_model="numpy")
 def _corrective_action(obs, fields, axes, stiffness, damping, extra, force_mode, constants, out):
     """:class:`CorrectiveHuman`'s law on the ``(N, n)`` observation, one row at a time, into
@@ -97,24 +110,26 @@ def _corrective_action(obs, fields, axes, stiffness, damping, extra, force_mode,
     numpy formulas in :meth:`CorrectiveHuman._act`'s history, element for element (the
     values are theirs bit for bit): ``engaged * axis``, ``x_h + T x_h' + extra / K`` or
     ``K e + D (x_h' - x') + extra``, :func:`~hri_games.interface.human_impedance_to_action`'s
-    ``(p - x) / scale`` and ``2 (K_e - lo) / (hi - lo) - 1``, clipped to [-1, 1].
+    ``(p - x) / scale`` and ``2 (K_e - lo) / (hi - lo) - 1``, clipped to [-1, 1]. ``obs``
+    float64, or float32 (each value read as float64: the same numbers as numpy's conversion).
     """
     damping_time, offset_scale, k_lo, k_hi, max_force = constants
     x0, v0, xh0, vh0, e0 = fields
     m = axes.shape[0]
     for j in range(obs.shape[0]):
-        e = obs[j, e0]
+        e = np.float64(obs[j, e0])  # (a float32 batch read as float64, as numpy converts it)
         for a in range(m):
             engaged = e * axes[a]
-            x = obs[j, x0 + a]
+            x, x_h = np.float64(obs[j, x0 + a]), np.float64(obs[j, xh0 + a])
+            v, v_h = np.float64(obs[j, v0 + a]), np.float64(obs[j, vh0 + a])
             if force_mode:
-                f = stiffness[a] * (obs[j, xh0 + a] - x)
-                f = f + damping[a] * (obs[j, vh0 + a] - obs[j, v0 + a]) + extra[j, a]
+                f = stiffness[a] * (x_h - x)
+                f = f + damping[a] * (v_h - v) + extra[j, a]
                 out[j, a] = min(max(engaged * f / max_force, -1.0), 1.0)
             else:
                 point = x
                 if engaged > 0.0:
-                    point = obs[j, xh0 + a] + damping_time * obs[j, vh0 + a]
+                    point = x_h + damping_time * v_h
                     point = point + extra[j, a] / stiffness[a]
                 offset = (point - x) / offset_scale
                 unit = 2.0 * (engaged * stiffness[a] - k_lo) / (k_hi - k_lo) - 1.0
@@ -347,11 +362,30 @@ class CorrectiveHuman(HumanModel):
             extra = extra + f_I
         return extra
 
+    def _check_observation(self, observation) -> tuple[np.ndarray, bool]:
+        """The base's check; a float32 ``(N, n)`` batch (a vector env's) is checked in one
+        compiled pass and kept float32 (the law reads it as float64): the float64 copy and
+        numpy's ``isfinite`` cost a third of a 4096-row ``predict``. The integral action's
+        numpy formulas take the float64 copy."""
+        if (
+            type(observation) is np.ndarray
+            and observation.dtype == np.float32
+            and observation.ndim == 2
+            and observation.shape[1] == self.observation_size
+            and observation.flags.c_contiguous
+            and not self.integral_gain.any()
+            and _all_finite(observation)
+        ):
+            return observation, False
+        return super()._check_observation(observation)  # (names what is wrong, if anything)
+
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.ascontiguousarray(obs, dtype=np.float64)
+        if obs.dtype != np.float32 or self.integral_gain.any():
+            obs = np.ascontiguousarray(obs, dtype=np.float64)
         rows, m, sl = obs.shape[0], self.m, self.layout.slices
         if _outside_unit(obs, sl["engaged"].start):
-            self._fields(obs)  # raises the ValueError that names the engaged values
+            # raises the ValueError that names the engaged values
+            self._fields(np.asarray(obs, dtype=np.float64))
         if np.any(self.integral_gain):  # the integral's memory needs the error and engagement
             get = self.layout.get
             engaged = get(obs, "engaged") * self.engaged_axes

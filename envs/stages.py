@@ -16,9 +16,11 @@ A control step of :class:`~hri_games.envs.simulation.Simulation` is four stages 
 Two drivers run them for ``N`` envs:
 
 - :func:`point_step`: all four in one compiled call, env by env (the point backend with a
-  diagonal model, whose physics is compiled too). Each env's physics trace is ``n x m`` scratch,
-  so nothing ``N``-sized is written between the stages, and one call per control step leaves the
-  shell of a single env little to do;
+  diagonal model, whose physics is compiled too), stages 2 and 3 fused per axis
+  (:func:`advance_integrate_env`: each physics sample summed as it is made). Each env's physics
+  trace is ``n x m`` scratch, so nothing ``N``-sized is written between the stages, and one call
+  per control step leaves the shell of a single env little to do. Its loops are compiled
+  without numba's reference counting (:func:`_step_block`);
 - :func:`commands` then the backend's ``simulate_packed`` then :func:`finish`: any other backend
   (kuka, a full impedance model), the packed trace in between.
 

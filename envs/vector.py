@@ -40,8 +40,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from hri_games._validation import check_seed
-from hri_games.envs.config import config_from_kwargs
 from hri_games.envs import stages
+from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.simulation import AGENTS, Simulation, StepResult
 from hri_games.envs.spaces import action_space, observation_space
 from hri_games.envs.vector_outputs import BatchedOutputs, partner_observations

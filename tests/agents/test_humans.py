@@ -517,3 +517,36 @@ def test_corrective_act_equals_the_numpy_formulas_bit_for_bit(kwargs):
         assert got.dtype == want.dtype
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"action_mode": "force", "force_noise_std": 2.0},
+        {"action_mode": "force", "integral_gain": 500.0},
+        {"engaged_axes": (True, False), "stiffness": (250.0, 900.0)},
+    ],
+)
+def test_a_float32_batch_gives_the_actions_of_its_float64_copy(kwargs):
+    """A float32 batch (what a vector env passes) is read in place, as float64: the actions
+    equal those of the same values converted by numpy first, bit for bit, over steps (noise
+    stream, integral memory); bad float32 batches raise as float64 ones do."""
+    fast, reference = make_human("corrective", **kwargs), make_human("corrective", **kwargs)
+    fast.reset(seed=3)
+    reference.reset(seed=3)
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        batch = rng.normal(0.0, 0.2, (130, 15)).astype(np.float32)
+        batch[:, -1] = rng.choice([0.0, 1.0, 0.25], 130)
+        got, _ = fast.predict(batch)
+        want, _ = reference.predict(batch.astype(np.float64))
+        assert got.dtype == want.dtype == np.float32
+        np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
+    bad = batch.copy()
+    bad[7, 3] = np.inf
+    with pytest.raises(ValueError, match="non-finite"):
+        fast.predict(bad)
+    bad[7, 3], bad[9, -1] = 0.0, 2.0
+    with pytest.raises(ValueError, match=r"engaged must lie in \[0, 1\]"):
+        fast.predict(bad)
