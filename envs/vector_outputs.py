@@ -6,7 +6,7 @@ rows and a step's result records. The infos of state fields (``x``, ``t``, ...) 
 the state rows themselves (columns of the ``(N, size)`` rows: no copy, and the simulation never
 writes rows it has handed out, :meth:`~hri_games.envs.simulation.Simulation.keep_state`); the
 step quantities (``u``, ``cost``, ...) are views of one field-major block (a row per field),
-written by :func:`_write_outputs` block by block of 64 sub-envs with the observations. Their
+written by :func:`_write_outputs` sub-env after sub-env with the observations. Their
 memory is reused (:class:`_Blocks`) once nothing outside holds any of a step's arrays, which
 spares the page faults of fresh memory every step.
 """
@@ -24,6 +24,7 @@ from hri_games.envs.stages import result_columns
 
 __all__ = ["BatchedOutputs", "partner_observations"]
 
+_PAD = 8  # floats after each row of the step block: one cache line (_write_outputs)
 _INFO_FIELDS = ("x", "x_dot", "x_d", "x_d_dot", "x_h", "f_measured", "robot_stiffness",
                 "human_stiffness")  # fmt: skip
 
@@ -45,7 +46,9 @@ class BatchedOutputs:
         # a reset's values: read, then replaced by zeros (reads of every row keep the kernel's
         # loops branch-free)
         self._no_values = np.zeros((num_envs, columns["truncated"].stop))
-        self._blocks = _Blocks(((num_envs, obs_size), np.float32), ((size, num_envs), np.float64),
+        # the step block's rows padded by a cache line (_write_outputs)
+        self._blocks = _Blocks(((num_envs, obs_size), np.float32),
+                               ((size, num_envs + _PAD), np.float64),
                                ((num_envs,), np.int64))  # fmt: skip
 
     def __call__(self, state: np.ndarray, result: StepResult | None, kept: np.ndarray):
@@ -56,7 +59,9 @@ class BatchedOutputs:
         the last three are new arrays every call (small: their memory comes from the heap)."""
         N, rows, columns = self._N, self._rows, self._columns_of
         values = self._no_values if result is None else result.flat.reshape(N, -1)
-        observations, fields, safety = self._blocks.take()
+        observations, padded, safety = self._blocks.take()
+        # a view: the infos' views of it hold the padded block, reused once nothing holds it
+        fields = padded[:, :N]
         rewards = np.empty(N)
         terminations, truncations = np.empty(N, np.bool_), np.empty(N, np.bool_)
         _write_outputs(state, values, kept, self._columns, self._m, observations, fields, safety,
@@ -121,34 +126,27 @@ def _write_outputs(state, values, kept, columns, m, observations, fields, safety
     ``f_mean`` ``(m,)``, ``safety``, ``terminated``, ``truncated``. A sub-env not ``kept`` gets
     zero step quantities (as ``np.where(kept, value, 0)``; False as ``value & kept``).
 
-    By blocks of 64 sub-envs, field after field: the rows of ``fields`` are ``N`` floats apart
-    (a power of two for the usual ``N``, all in one cache set), so writing a sub-env's fields
-    one after the other would evict its own lines."""
-    N = state.shape[0]
+    Sub-env after sub-env, its values read in order. The rows of ``fields`` are ``N + _PAD``
+    floats apart: ``N`` apart (a power of two for the usual ``N``) they would all fall in one
+    cache set, and writing a sub-env's fields one after the other would evict the lines the
+    next sub-envs write (padded: 55 against 95 us at 4096 sub-envs, the earlier field-by-field
+    pass by blocks of 64 sub-envs)."""
     reward, cost, terms, u, f, code, terminated, truncated = columns
-    for i0 in range(0, N, 64):
-        i1 = min(i0 + 64, N)
-        for i in range(i0, i1):
-            for c in range(observations.shape[1]):
-                observations[i, c] = state[i, c]
+    for i in range(state.shape[0]):
+        k = kept[i]
+        for c in range(observations.shape[1]):
+            observations[i, c] = state[i, c]
         for a in range(m):
-            for i in range(i0, i1):
-                fields[a, i] = _kept(kept[i], values[i, u + a])
-            for i in range(i0, i1):
-                fields[m + a, i] = _kept(kept[i], values[i, f + a])
-        for i in range(i0, i1):
-            fields[2 * m, i] = _kept(kept[i], values[i, cost])
-        for i in range(i0, i1):
-            fields[2 * m + 1, i] = _kept(kept[i], -values[i, reward] - values[i, cost])
+            fields[a, i] = _kept(k, values[i, u + a])
+            fields[m + a, i] = _kept(k, values[i, f + a])
+        fields[2 * m, i] = _kept(k, values[i, cost])
+        fields[2 * m + 1, i] = _kept(k, -values[i, reward] - values[i, cost])
         for t in range(4):
-            for i in range(i0, i1):
-                fields[2 * m + 2 + t, i] = _kept(kept[i], values[i, terms + t])
-        for i in range(i0, i1):
-            safety[i] = np.int64(_kept(kept[i], values[i, code]))
-        for i in range(i0, i1):
-            rewards[i] = _kept(kept[i], values[i, reward])
-            terminations[i] = kept[i] and values[i, terminated] != 0.0
-            truncations[i] = kept[i] and values[i, truncated] != 0.0
+            fields[2 * m + 2 + t, i] = _kept(k, values[i, terms + t])
+        safety[i] = np.int64(_kept(k, values[i, code]))
+        rewards[i] = _kept(k, values[i, reward])
+        terminations[i] = k and values[i, terminated] != 0.0
+        truncations[i] = k and values[i, truncated] != 0.0
 
 
 @njit(cache=True)
