@@ -2,10 +2,13 @@
 
 :class:`BatchedOutputs` writes the learner's observations and every info key of a single view,
 batched (Gymnasium's vector-env infos, each with its ``_key`` mask), from the simulation's state
-rows and a step's result records. The info arrays are views of one field-major block (a row per
-field), written by :func:`_write_outputs` block by block of 64 sub-envs. Their memory is reused
-(:class:`_Blocks`) once nothing outside holds any of a step's arrays, which spares the page
-faults of fresh memory every step.
+rows and a step's result records. The infos of state fields (``x``, ``t``, ...) are views of
+the state rows themselves (columns of the ``(N, size)`` rows: no copy, and the simulation never
+writes rows it has handed out, :meth:`~hri_games.envs.simulation.Simulation.keep_state`); the
+step quantities (``u``, ``cost``, ...) are views of one field-major block (a row per field),
+written by :func:`_write_outputs` sub-env after sub-env with the observations. Their
+memory is reused (:class:`_Blocks`) once nothing outside holds any of a step's arrays, which
+spares the page faults of fresh memory every step.
 """
 
 from __future__ import annotations
@@ -19,8 +22,9 @@ from hri_games.envs.simulation import COST_TERM_KEYS, StepResult
 from hri_games.envs.spaces import state_slices
 from hri_games.envs.stages import result_columns
 
-__all__ = ["BatchedOutputs"]
+__all__ = ["BatchedOutputs", "partner_observations"]
 
+_PAD = 8  # floats after each row of the step block: one cache line (_write_outputs)
 _INFO_FIELDS = ("x", "x_dot", "x_d", "x_d_dot", "x_h", "f_measured", "robot_stiffness",
                 "human_stiffness")  # fmt: skip
 
@@ -31,28 +35,39 @@ class BatchedOutputs:
 
     def __init__(self, num_envs: int, m: int, column: int, obs_size: int) -> None:
         self._N, self._m = num_envs, m
-        self._rows = _info_rows(m)
+        self._columns_of = state_slices(m)  # the state rows' columns
+        self._rows = _step_rows(m)
         size = self._rows[COST_TERM_KEYS[-1]].stop
         columns = result_columns(m)
         self._columns = (columns["reward"].start + column, columns["cost"].start + column,
                          columns["terms"].start + 4 * column, columns["u_mean"].start,
-                         columns["f_mean"].start, columns["safety"].start)  # fmt: skip
+                         columns["f_mean"].start, columns["safety"].start,
+                         columns["terminated"].start, columns["truncated"].start)  # fmt: skip
         # a reset's values: read, then replaced by zeros (reads of every row keep the kernel's
         # loops branch-free)
         self._no_values = np.zeros((num_envs, columns["truncated"].stop))
-        self._blocks = _Blocks(((num_envs, obs_size), np.float32), ((size, num_envs), np.float64),
+        # the step block's rows padded by a cache line (_write_outputs)
+        self._blocks = _Blocks(((num_envs, obs_size), np.float32),
+                               ((size, num_envs + _PAD), np.float64),
                                ((num_envs,), np.int64))  # fmt: skip
 
     def __call__(self, state: np.ndarray, result: StepResult | None, kept: np.ndarray):
-        """``(observations, infos)`` from the state rows and the step's ``result``; the step
-        quantities are zero for the sub-envs not ``kept`` (``result`` None: all)."""
-        N, rows = self._N, self._rows
+        """``(observations, infos, rewards, terminations, truncations)`` from the state rows and
+        the step's ``result`` (the learner's reward; ``terminated``, ``truncated`` as bool); the
+        step quantities are zero (False) for the sub-envs not ``kept`` (``result`` None: all).
+        The infos of state fields are views of ``state`` (the caller must not write it again);
+        the last three are new arrays every call (small: their memory comes from the heap)."""
+        N, rows, columns = self._N, self._rows, self._columns_of
         values = self._no_values if result is None else result.flat.reshape(N, -1)
-        observations, fields, safety = self._blocks.take()
-        _write_outputs(state, values, kept, self._columns, self._m, observations, fields,
-                       safety)  # fmt: skip
-        infos = {name: fields[rows[name]].T for name in _INFO_FIELDS}
-        infos.update(t=fields[rows["t"].start], engaged=fields[rows["engaged"].start])
+        observations, padded, safety = self._blocks.take()
+        # a view: the infos' views of it hold the padded block, reused once nothing holds it
+        fields = padded[:, :N]
+        rewards = np.empty(N)
+        terminations, truncations = np.empty(N, np.bool_), np.empty(N, np.bool_)
+        _write_outputs(state, values, kept, self._columns, self._m, observations, fields, safety,
+                       rewards, terminations, truncations)  # fmt: skip
+        infos = {name: state[:, columns[name]] for name in _INFO_FIELDS}
+        infos.update(t=state[:, columns["t"].start], engaged=state[:, columns["engaged"].start])
         infos.update(u=fields[rows["u"]].T, f=fields[rows["f"]].T, cost=fields[rows["cost"].start],
                      safety=safety,
                      termination_penalty=fields[rows["termination_penalty"].start])  # fmt: skip
@@ -60,7 +75,7 @@ class BatchedOutputs:
         masks = np.ones((len(infos), N), dtype=bool)  # one block, a row per key
         for key, mask in zip(list(infos), masks, strict=True):
             infos["_" + key] = mask
-        return observations, infos
+        return observations, infos, rewards, terminations, truncations
 
 
 class _Blocks:
@@ -89,12 +104,10 @@ def _references(arrays: tuple[np.ndarray, ...]) -> list[int]:
     return [sys.getrefcount(a) for a in arrays]
 
 
-def _info_rows(m: int) -> dict[str, slice]:
-    """The rows of :class:`BatchedOutputs`' field-major block: the global state's
-    fields (:func:`~hri_games.envs.spaces.state_slices`), then ``u``, ``f`` ``(m,)``, ``cost``,
-    ``termination_penalty`` and the :data:`COST_TERM_KEYS`."""
-    rows = state_slices(m)
-    start = rows["time_remaining"].stop
+def _step_rows(m: int) -> dict[str, slice]:
+    """The rows of :class:`BatchedOutputs`' field-major block of step quantities: ``u``, ``f``
+    ``(m,)``, ``cost``, ``termination_penalty`` and the :data:`COST_TERM_KEYS`."""
+    rows, start = {}, 0
     for name, width in (("u", m), ("f", m), ("cost", 1), ("termination_penalty", 1),
                         *((key, 1) for key in COST_TERM_KEYS)):  # fmt: skip
         rows[name] = slice(start, start + width)
@@ -103,41 +116,50 @@ def _info_rows(m: int) -> dict[str, slice]:
 
 
 @njit(cache=True)
-def _write_outputs(state, values, kept, columns, m, observations, fields, safety):
+def _write_outputs(state, values, kept, columns, m, observations, fields, safety, rewards,
+                   terminations, truncations):  # fmt: skip
     """One pass over the sub-envs: ``observations`` (the first columns of ``state``, as
-    float32), ``fields`` (:func:`_info_rows`: ``state`` transposed, then the step quantities of
-    the learner) and ``safety``, from the state rows and the step's values ``(N, K)``
-    (:func:`~hri_games.envs.stages.result_columns`). ``columns``: the start columns of the
-    learner's reward, cost, terms, then of ``u_mean``, ``f_mean`` ``(m,)``, ``safety``. A
-    sub-env not ``kept`` gets zero step quantities (as ``np.where(kept, value, 0)``).
+    float32), ``fields`` (:func:`_step_rows`: the step quantities of the learner), ``safety``,
+    the learner's ``rewards`` and the bool ``terminations`` and ``truncations``, from the state
+    rows and the step's values ``(N, K)`` (:func:`~hri_games.envs.stages.result_columns`).
+    ``columns``: the start columns of the learner's reward, cost, terms, then of ``u_mean``,
+    ``f_mean`` ``(m,)``, ``safety``, ``terminated``, ``truncated``. A sub-env not ``kept`` gets
+    zero step quantities (as ``np.where(kept, value, 0)``; False as ``value & kept``).
 
-    By blocks of 64 sub-envs, field after field: the rows of ``fields`` are ``N`` floats apart
-    (a power of two for the usual ``N``, all in one cache set), so writing a sub-env's fields
-    one after the other would evict its own lines."""
-    N, S = state.shape
-    reward, cost, terms, u, f, code = columns
-    for i0 in range(0, N, 64):
-        i1 = min(i0 + 64, N)
-        for i in range(i0, i1):
-            for c in range(observations.shape[1]):
-                observations[i, c] = state[i, c]
-        for c in range(S):
-            for i in range(i0, i1):
-                fields[c, i] = state[i, c]
+    Sub-env after sub-env, its values read in order. The rows of ``fields`` are ``N + _PAD``
+    floats apart: ``N`` apart (a power of two for the usual ``N``) they would all fall in one
+    cache set, and writing a sub-env's fields one after the other would evict the lines the
+    next sub-envs write (padded: 55 against 95 us at 4096 sub-envs, the earlier field-by-field
+    pass by blocks of 64 sub-envs)."""
+    reward, cost, terms, u, f, code, terminated, truncated = columns
+    for i in range(state.shape[0]):
+        k = kept[i]
+        for c in range(observations.shape[1]):
+            observations[i, c] = state[i, c]
         for a in range(m):
-            for i in range(i0, i1):
-                fields[S + a, i] = _kept(kept[i], values[i, u + a])
-            for i in range(i0, i1):
-                fields[S + m + a, i] = _kept(kept[i], values[i, f + a])
-        for i in range(i0, i1):
-            fields[S + 2 * m, i] = _kept(kept[i], values[i, cost])
-        for i in range(i0, i1):
-            fields[S + 2 * m + 1, i] = _kept(kept[i], -values[i, reward] - values[i, cost])
+            fields[a, i] = _kept(k, values[i, u + a])
+            fields[m + a, i] = _kept(k, values[i, f + a])
+        fields[2 * m, i] = _kept(k, values[i, cost])
+        fields[2 * m + 1, i] = _kept(k, -values[i, reward] - values[i, cost])
         for t in range(4):
-            for i in range(i0, i1):
-                fields[S + 2 * m + 2 + t, i] = _kept(kept[i], values[i, terms + t])
-        for i in range(i0, i1):
-            safety[i] = np.int64(_kept(kept[i], values[i, code]))
+            fields[2 * m + 2 + t, i] = _kept(k, values[i, terms + t])
+        safety[i] = np.int64(_kept(k, values[i, code]))
+        rewards[i] = _kept(k, values[i, reward])
+        terminations[i] = k and values[i, terminated] != 0.0
+        truncations[i] = k and values[i, truncated] != 0.0
+
+
+@njit(cache=True)
+def partner_observations(state, size):
+    """The partner's observations: the first ``size`` columns of the state rows, as a new
+    float32 ``(N, size)`` array: the values of ``np.ascontiguousarray(state[:, :size],
+    np.float32)`` (without its overflow warning) in 60% of its time (18 against 30 us at 4096
+    envs: numpy's cast loops over rows of a dozen values)."""
+    out = np.empty((state.shape[0], size), np.float32)
+    for i in range(state.shape[0]):
+        for c in range(size):
+            out[i, c] = state[i, c]
+    return out
 
 
 @njit(cache=True, inline="always")
