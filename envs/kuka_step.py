@@ -7,8 +7,8 @@ step: :func:`~hri_games.envs.stages.commands`, the backend's ``simulate_packed``
 same three in one: the command, the physics steps in C
 (:func:`~hri_games.envs.backends.kuka_steps.steps`), the trace read from the step vectors, and
 the costs and state rows. The same functions on the same numbers, so the same results bit for bit
-(tests); measured, it spares a 1 kHz env step ~5 us of its ~35 us (the Python between the calls;
-``hri-games perf --only kuka_env``).
+(tests); measured, it spares a 1 kHz env step ~5 us of Python between the calls (~35 -> ~30 us
+with the C API loop alone; ``hri-games perf --only kuka_env``).
 
 Where the physics stops early (a step near the reach wall, a refresh due inside the call, a
 failed PyBullet call), it returns after the steps it took; the backend's Python loop takes the
