@@ -30,16 +30,18 @@ __all__ = ["kuka_step"]
 
 @njit(cache=True, error_model="numpy")
 def kuka_step(actions, constants, episodes, command, window, start, limit, column, noise, drift,
-              state, results, x_d, Z, countdown, Bt, law, armed, carry, api, buffers, readout,
+              state, results, Z, countdown, Bt, law, armed, carry, api, buffers, readout,
               trace):  # fmt: skip
-    """One control step of the one env: ``commands`` into ``command`` ``(6, 1, 2)``, the
-    physics steps on ``x_d`` ``(n, 1, 2)`` (``Z`` .. ``buffers``: as
+    """One control step of the one env on a grid window: ``commands`` into ``command``
+    ``(6, 1, 2)``, the physics steps on the window's ``x_d`` rows (``Z`` .. ``buffers``: as
     :func:`~hri_games.envs.backends.kuka_steps.steps` takes them), the trace ``(n, 1, 5, 2)``
     (row ``k`` is ``[Z[k], Z[k + 1]] @ readout``, the backend's ``_read``), then ``finish``
     (the other arguments: as :func:`~hri_games.envs.stages.finish` takes them). Returns
     ``steps``' ``(k, countdown, why)``; with ``k < n`` nothing after the physics was done."""
     commands(actions, constants, episodes, command)
-    n = x_d.shape[0]
+    n = trace.shape[0]
+    first = min(start[0], limit)  # as Window.desired: the rows of the n physics steps
+    x_d = window[0][first : first + n]
     k, countdown, why = steps(Z, 0, n, countdown, command, x_d, Bt, law, armed, carry, api,
                               buffers)  # fmt: skip
     if k < n:

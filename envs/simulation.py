@@ -341,16 +341,11 @@ class Simulation:
         win, live = self.references.step_window(self._k)  # a grid's: kept between steps
         if live:  # (step_window's live tables are the compiled step's: not filled here)
             win = self.references.window(self._k)
-        if self.N == 1 and not live:  # win.desired(n) of one env on a grid, inline (~1 us)
-            first = min(int(self._k[0]), win.limit)
-            x_d = win.x_d[first : first + n]
-        else:
-            x_d = win.desired(n)
         command, fixed = self._commands, self._fixed
         if live or fixed is None or fixed.window is not win:  # the types resolved per call
             # (a live window is new every step; a grid's lasts until a reset)
             stages.commands(actions, self.constants, self.episodes, command)
-            trace = self.backend.simulate_packed(command, x_d)
+            trace = self.backend.simulate_packed(command, win.desired(n))
             tables = win.tables
             stages.finish(self.constants, self.episodes, command, trace, tables, win.start,
                           win.limit, win.column, noise, self.noise.drift, state,
@@ -359,29 +354,28 @@ class Simulation:
                 self._fixed = _FixedCalls.of(win, tables, actions, self.constants,
                                              self.episodes, command, trace, noise,
                                              self.noise.drift, state, results)  # fmt: skip
-        else:  # the entry points of the same argument types (_FixedCalls)
-            physics = self.backend.compiled_physics(n) if self.N == 1 else None
-            if physics is None:
-                fixed.commands(actions, self.constants, self.episodes, command)
-                trace = self.backend.simulate_packed(command, x_d)
-            else:  # the three calls in one, physics in C (envs/kuka_step.py)
-                call = self._physics_call
-                if call is None or call.window is not win:
-                    fixed_args = (self.constants, self.episodes, command, fixed.tables,
-                                  win.start, win.limit, win.column)  # fmt: skip
-                    args = (actions, *fixed_args, noise, self.noise.drift, state, results, x_d,
-                            *physics)  # fmt: skip
-                    call = _WindowCall(win, fixed_args, entry_point(kuka_step, args))
-                    self._physics_call = call
-                k, countdown, why = call.call(actions, *call.fixed, noise, self.noise.drift,
-                                              state, results, x_d, *physics)  # fmt: skip
-                trace = self.backend.end_compiled(command, x_d, k, countdown, why)
-                if trace is None:  # the step is complete
-                    return
-            finish = fixed.finish if fixed.takes(trace) else stages.finish
-            finish(self.constants, self.episodes, command, trace, fixed.tables, win.start,
-                   win.limit, win.column, noise, self.noise.drift, state,
-                   results)  # fmt: skip
+            return
+        # the entry points of the same argument types (_FixedCalls)
+        physics = self.backend.compiled_physics(n) if self.N == 1 else None
+        if physics is None:
+            fixed.commands(actions, self.constants, self.episodes, command)
+            trace = self.backend.simulate_packed(command, win.desired(n))
+        else:  # the three calls in one, physics in C (envs/kuka_step.py)
+            call = self._physics_call
+            if call is None or call.window is not win:
+                fixed_args = (self.constants, self.episodes, command, fixed.tables, win.start,
+                              win.limit, win.column)  # fmt: skip
+                args = (actions, *fixed_args, noise, self.noise.drift, state, results, *physics)
+                call = _WindowCall(win, fixed_args, entry_point(kuka_step, args))
+                self._physics_call = call
+            k, countdown, why = call.call(actions, *call.fixed, noise, self.noise.drift, state,
+                                          results, *physics)  # fmt: skip
+            trace = self.backend.end_compiled(command, win, k, countdown, why)
+            if trace is None:  # the step is complete
+                return
+        finish = fixed.finish if fixed.takes(trace) else stages.finish
+        finish(self.constants, self.episodes, command, trace, fixed.tables, win.start, win.limit,
+               win.column, noise, self.noise.drift, state, results)  # fmt: skip
 
 
 class _WindowCall(NamedTuple):

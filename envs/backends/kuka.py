@@ -139,7 +139,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, fields
 from math import hypot, isfinite
 from struct import Struct
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -163,6 +163,9 @@ from hri_games.envs.backends.kuka_law import (
 from hri_games.envs.entry_points import entry_point
 from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel
+
+if TYPE_CHECKING:
+    from hri_games.envs.references import Window
 
 __all__ = ["EE_LINK", "IIWA14_TORQUE_LIMITS", "KukaBackend", "KukaOptions"]
 
@@ -384,6 +387,7 @@ class KukaBackend(Backend):
         self._steps_call: Any = None
         self._trace = np.zeros((0, 1, 5, self.m))  # kuka_step's trace buffer, reused
         self._carried = False  # whether the call under way carried state 0 over
+        self._state_row = -1  # the row of Z ahead of the state tuples (_sync_state), or -1
 
     def _api_table(self) -> np.ndarray | None:
         """:func:`kuka_steps.steps <hri_games.envs.backends.kuka_steps.steps>`' table of this
@@ -441,6 +445,7 @@ class KukaBackend(Backend):
         self._cg = self._inverse_dynamics(body, self._q, self._qd, self._zeros)  # g + c
         self._x, self._quat, self._v, self._w = link[0], link[1], link[6], link[7]
         self._tau = (0.0,) * 7  # the torque of the step before, in the next step vector
+        self._state_row = -1  # the tuples are the state
         self._carry = False  # simulate()'s Z[n] is not this state: the next call packs it
         self._countdown -= 1
         if self._countdown <= 0:
@@ -453,6 +458,7 @@ class KukaBackend(Backend):
         common case; where it declines (a
         capped task inertia, near a singularity) the numpy path :meth:`_assemble` does the same.
         """
+        self._sync_state()
         body, q = self._body, self._q
         self._countdown = self._refresh_steps
         mass = self._mass_matrix(body, q)  # tuples of floats, passed as they are
@@ -492,23 +498,28 @@ class KukaBackend(Backend):
 
     def _jacobian_matrix(self) -> np.ndarray:
         """The 6 x 7 geometric Jacobian ``[J_v; J_omega]`` of the point, at the current state."""
+        self._sync_state()
         lin, ang = self._jacobian(self._body, EE_LINK, self._com, self._q, self._zeros, self._zeros)
         return np.array(lin + ang, dtype=_FLOAT)
 
     def position(self) -> np.ndarray:
         """End-effector position in the plane (m), world X, Y: ``(1, 2)``, a copy."""
+        self._sync_state()
         return np.array((self._x[:2],))
 
     def velocity(self) -> np.ndarray:
         """End-effector velocity in the plane (m/s): ``(1, 2)``, a copy."""
+        self._sync_state()
         return np.array((self._v[:2],))
 
     def end_effector_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """World position (m, 3) and orientation quaternion (x, y, z, w) of the point, copies."""
+        self._sync_state()
         return np.array(self._x), np.array(self._quat)
 
     def joint_positions(self) -> np.ndarray:
         """Joint angles (rad, 7), a copy."""
+        self._sync_state()
         return np.array(self._q)
 
     # -- Backend API -----------------------------------------------------------------------
@@ -553,22 +564,32 @@ class KukaBackend(Backend):
         return (Z, self._countdown, self._Bt, self._law, self._limits_armed, carry, self._api,
                 self._buffers, self._readout, trace)  # fmt: skip
 
-    def end_compiled(self, command: np.ndarray, x_d: np.ndarray, k: int, countdown: int,
+    def end_compiled(self, command: np.ndarray, window: Window, k: int, countdown: int,
                      why: int) -> np.ndarray | None:  # fmt: skip
-        """After :func:`~hri_games.envs.kuka_step.kuka_step` took steps ``0 .. k - 1`` of
-        ``len(x_d)``: the backend's state from them, and the refresh if one is due. If it
-        stopped early, the Python loop takes the rest of the call and returns its whole trace
-        (for :func:`~hri_games.envs.stages.finish`); else None (the call's trace is done)."""
+        """After :func:`~hri_games.envs.kuka_step.kuka_step` took steps ``0 .. k - 1`` of the
+        call's ``n`` on the grid ``window``: the backend's state from them, and the refresh if
+        one is due. If it stopped early, the Python loop takes the rest of the call on
+        ``window.desired(n)`` and returns its whole trace (for
+        :func:`~hri_games.envs.stages.finish`); else None (the call's trace is done)."""
         self._countdown = countdown
-        if k:
-            (self._x, self._v, self._quat, self._w, self._q, self._qd, self._cg,
-             self._tau) = _state_tuples(self._Z, k)  # fmt: skip
-        if k < len(x_d) or why not in (kuka_steps.REFRESH, kuka_steps.DONE):
-            return self._run(command, x_d, start=(k, why))
+        if k:  # the state is Z[k]'s: read into the tuples when something asks (_sync_state)
+            self._state_row = k
+        n = len(self._trace)
+        if k < n or why not in (kuka_steps.REFRESH, kuka_steps.DONE):
+            return self._run(command, window.desired(n), start=(k, why))
         self._carry = True
         if countdown <= 0:  # as the loop after its last step
             self._refresh()
         return None
+
+    def _sync_state(self) -> None:
+        """The state tuples (``_x`` .. ``_tau``) from the step vector that holds the state,
+        where a compiled call left it there: read once, when something asks (it cost a 1 kHz
+        env step ~1.5 us, which the next compiled call does not need: it carries ``Z[n]``)."""
+        if self._state_row >= 0:
+            (self._x, self._v, self._quat, self._w, self._q, self._qd, self._cg,
+             self._tau) = _state_tuples(self._Z, self._state_row)  # fmt: skip
+            self._state_row = -1
 
     def _prepare(self, n: int) -> tuple[np.ndarray, bool]:
         """The step vectors of a call of ``n`` steps, with state 0 in place (packed, or carried
@@ -578,6 +599,7 @@ class KukaBackend(Backend):
         # a reset or a failed call came in between, or n changed
         carry = self._carry and len(Z) == n + 1
         if not carry:
+            self._sync_state()  # (before Z is replaced)
             if len(Z) != n + 1:  # zeros: row n's force slots stay 0 (no step writes them)
                 Z = self._Z = np.zeros((n + 1, Z_SIZE))
             _PACK_STATE(Z, _STATE_OFFSET, *self._x, *self._v, *self._quat, *self._w, *self._q,
@@ -605,6 +627,7 @@ class KukaBackend(Backend):
         n = len(x_d)
         (body, joints, cid, motors, step, push, mode, frame, joint_states, link_state,
          inverse_dynamics, zeros, Bt, law) = self._loop_constants  # fmt: skip
+        self._sync_state()
         pack = _PACK_STATE
         x, quat, v, w = self._x, self._quat, self._v, self._w
         q, qd, cg, tau = self._q, self._qd, self._cg, self._tau

@@ -79,7 +79,8 @@ def test_the_one_call_step_through_the_c_api_is_the_python_loops_bit_for_bit(con
     episodes in force mode, the robot pushing out along X into the reach wall (whose steps the
     compiled call hands to the Python loop) and the human at random, with a reset; a refresh
     every 7 physics steps falls inside the calls of 10 (the Python loop takes it too): every
-    observation, reward, flag and info, bit for bit."""
+    observation, reward, flag and info, bit for bit; and the backend's state, which the C API
+    loop reads from its step vectors only when asked, is the simulator's."""
     import sys
 
     import numpy as np
@@ -104,6 +105,13 @@ def test_the_one_call_step_through_the_c_api_is_the_python_loops_bit_for_bit(con
                 reset = not env.agents or i == 2 * steps // 3  # a reset, from the wall
                 out.append(env.reset(seed=8) if reset else env.step(actions))
             reach = max(reach, float(np.hypot(*twins[0]._sim.backend.position()[0])))
+            if i % 25 == 0:  # the state a compiled call leaves in its step vectors, when asked:
+                arm, twin = twins[0]._sim.backend, twins[1]._sim.backend  # the simulator's own
+                states = arm.sim.client.getJointStates(arm._body, arm._joints)
+                np.testing.assert_array_equal(arm.joint_positions(), [s[0] for s in states])
+                pose, twin_pose = arm.end_effector_pose(), twin.end_effector_pose()
+                for got, want in zip(pose, twin_pose, strict=True):
+                    np.testing.assert_array_equal(got, want)
         assert reach > 0.735  # pushed to the wall's radius (0.74 m)
         for got, want in zip(*outputs, strict=True):
             _assert_identical(got, want)
