@@ -368,9 +368,9 @@ class Simulation:
                 args = (actions, *fixed_args, noise, self.noise.drift, state, results, *physics)
                 call = _WindowCall(win, fixed_args, entry_point(kuka_step, args))
                 self._physics_call = call
-            k, countdown, why = call.call(actions, *call.fixed, noise, self.noise.drift, state,
-                                          results, *physics)  # fmt: skip
-            trace = self.backend.end_compiled(command, win, k, countdown, why)
+            outcome = call.call(actions, *call.fixed, noise, self.noise.drift, state, results,
+                                *physics)  # fmt: skip
+            trace = self.backend.end_compiled(command, win, *outcome)
             if trace is None:  # the step is complete
                 return
         finish = fixed.finish if fixed.takes(trace) else stages.finish

@@ -33,11 +33,12 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["CApi", "c_api", "call_int", "call_pointer", "call_void", "load_int64"]
+__all__ = ["CApi", "c_api", "call_int", "call_pointer", "call_void", "load_int32", "load_int64"]
 
 # Values of PyBullet's C enums (SharedMemoryPublic.h): the statuses that the loops check, as
 # pybullet's own wrappers check them (EnumSharedMemoryServerStatus), a control mode and a frame.
 ACTUAL_STATE_COMPLETED, INVERSE_DYNAMICS_COMPLETED = 21, 33
+JACOBIAN_COMPLETED, MASS_MATRIX_COMPLETED = 35, 37
 CONTROL_MODE_TORQUE, EF_WORLD_FRAME = 1, 2
 
 _SHT_SYMTAB, _SHT_DYNSYM = 2, 11
@@ -168,13 +169,22 @@ call_int = _caller(types.int32)
 call_void = _caller(types.void)
 
 
-@intrinsic
-def load_int64(typingctx, address):
-    """The int64 at ``address`` (a client table's slot: is the handle still there?)."""
-    if not isinstance(address, types.Integer):
-        return None
+def _loader(bits: int):
+    """An intrinsic ``load(address)``: the ``bits``-bit integer at ``address``, as int64."""
 
-    def codegen(context, builder, signature, llargs):
-        return builder.load(builder.inttoptr(llargs[0], ir.IntType(64).as_pointer()))
+    @intrinsic
+    def load(typingctx, address):
+        if not isinstance(address, types.Integer):
+            return None
 
-    return types.int64(address), codegen
+        def codegen(context, builder, signature, llargs):
+            value = builder.load(builder.inttoptr(llargs[0], ir.IntType(bits).as_pointer()))
+            return value if bits == 64 else builder.sext(value, ir.IntType(64))
+
+        return types.int64(address), codegen
+
+    return load
+
+
+load_int64 = _loader(64)  # a client table's slot: is the handle still there?
+load_int32 = _loader(32)  # an ``int`` that a C function wrote through a pointer

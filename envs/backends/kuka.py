@@ -58,7 +58,9 @@ joint and link states), so the same numbers bit for bit (tests); in the env, the
 step is one compiled call (:mod:`hri_games.envs.kuka_step`). Measured in one process, a physics
 step in calls of 10 from ~20 to ~13 us (``hri-games perf --only kuka_backend``). The Python loop
 takes the steps near the reach wall (the law's ``r`` is Python's ``math.hypot``) and the
-refreshes; without the C API, every step.
+refreshes, but for those that fall after the last step of the env's one-call step (all of them
+in the env's default set-ups: a refresh every 10 physics steps, calls of 1 or 10), which that
+call makes in C too; without the C API, every step.
 
 Per physics step, one compiled call (:func:`kuka_law.control
 <hri_games.envs.backends.kuka_law.control>`) between the PyBullet calls: it completes
@@ -301,7 +303,7 @@ class KukaBackend(Backend):
                 tuple(self._zeros), self._Bt, self._law,
             )  # fmt: skip
             self._api = self._api_table() if opt.c_api else None
-            self._buffers = kuka_steps.scratch()
+            self._buffers = kuka_steps.scratch(self._com)
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
             self.sim.close()
@@ -329,7 +331,6 @@ class KukaBackend(Backend):
             self.joint_lower + opt.joint_limit_margin,
             self.joint_upper - opt.joint_limit_margin,
         )
-        self._limit_arrays = (self.joint_lower.copy(), self.joint_upper.copy())
         # The per-step limit check is armed (at a refresh) when a joint could enter the band
         # before the next refresh at the URDF's 10 rad/s joint speed limit.
         self._arm_band = opt.joint_limit_margin + 10.0 * opt.inertia_refresh_steps * self.physics_dt
@@ -362,10 +363,10 @@ class KukaBackend(Backend):
         C, kp, kd = self._C, self._hold_kp, self._hold_kd
         self._state_map = kuka_law.state_map(C, kp, kd, self._orientation)
         self._refresh_steps = opt.inertia_refresh_steps
-        self._refresh_constants = (  # refresh_from_tuples' arguments after S
-            *self._limit_arrays, self._arm_band, opt.max_task_inertia, self._state_map,
-            self._posture_map, self._hold_kp * self._height, self.physics_dt, opt.joint_damping,
-            self._Bt,
+        self._refresh_table = kuka_law.refresh_table(  # the refresh's constants
+            self.joint_lower, self.joint_upper, self._arm_band, opt.max_task_inertia,
+            self._hold_kp * self._height, self.physics_dt, opt.joint_damping, self._refresh_steps,
+            self._state_map, self._posture_map,
         )  # fmt: skip
         # Bound calls: BulletClient.__getattr__ builds a partial per access (~1 us each); the
         # loop of simulate() calls the module's functions with the client id (no partial).
@@ -466,7 +467,7 @@ class KukaBackend(Backend):
         # a new array each time: a running simulate() keeps the old one for its earlier steps
         readout = self._readout_template.copy()
         S = readout[:, _OUT_SENSED]
-        args = (mass, lin, ang, q, S, *self._refresh_constants)
+        args = (mass, lin, ang, q, S, self._refresh_table, self._Bt)
         if self._refresh_call is None:  # its types are fixed: the simulator's tuples, own arrays
             self._refresh_call = entry_point(kuka_law.refresh_from_tuples, args)
         code = self._refresh_call(*args)
@@ -562,16 +563,17 @@ class KukaBackend(Backend):
         if len(trace) != n:
             trace = self._trace = np.zeros((n, 1, 5, self.m))
         return (Z, self._countdown, self._Bt, self._law, self._limits_armed, carry, self._api,
-                self._buffers, self._readout, trace)  # fmt: skip
+                self._buffers, self._readout, self._refresh_table, trace)  # fmt: skip
 
     def end_compiled(self, command: np.ndarray, window: Window, k: int, countdown: int,
-                     why: int) -> np.ndarray | None:  # fmt: skip
+                     why: int, armed: bool) -> np.ndarray | None:  # fmt: skip
         """After :func:`~hri_games.envs.kuka_step.kuka_step` took steps ``0 .. k - 1`` of the
         call's ``n`` on the grid ``window``: the backend's state from them, and the refresh if
-        one is due. If it stopped early, the Python loop takes the rest of the call on
+        one is due (and not made by the call: ``armed`` is the joint barrier's arming after it).
+        If it stopped early, the Python loop takes the rest of the call on
         ``window.desired(n)`` and returns its whole trace (for
         :func:`~hri_games.envs.stages.finish`); else None (the call's trace is done)."""
-        self._countdown = countdown
+        self._countdown, self._limits_armed = countdown, armed
         if k:  # the state is Z[k]'s: read into the tuples when something asks (_sync_state)
             self._state_row = k
         n = len(self._trace)

@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["CODE_HUMAN", "CODE_WALL", "Z_SIZE", "control", "readout", "refresh_from_tuples",
-           "state_map"]  # fmt: skip
+__all__ = ["CODE_HUMAN", "CODE_WALL", "Z_SIZE", "control", "readout", "refresh_arrays",
+           "refresh_from_tuples", "refresh_period", "refresh_table", "state_map"]  # fmt: skip
 
 # The step vector ``z`` (46 entries), one row of the call's buffer per physics step: written at
 # the start of step k from what the simulator reported after the step before (state k), with the
@@ -136,13 +136,31 @@ def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return C
 
 
+# The refresh's constants, one float64 vector (refresh_table): the joint limits, the arming
+# band, the inertia cap, the height set-point's gain, dt, the joint damping, the refresh period
+# in steps, then the state map (13 x 6) and the posture map (15 x 7), flat, C order.
+_R_LOW, _R_HIGH = 0, 7
+_R_BAND, _R_CAP, _R_HEIGHT, _R_DT, _R_DAMPING, _R_STEPS, _R_STATE = range(14, 21)
+_R_POSTURE = _R_STATE + 13 * 6
+_R_SIZE = _R_POSTURE + 15 * 7
+
+
+def refresh_table(lower, upper, band: float, max_inertia: float, height_gain: float, dt: float,
+                  joint_damping: float, refresh_steps: int, state_map: np.ndarray,
+                  posture_map: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The ``table`` argument of :func:`refresh_arrays` (layout: the ``_R_*`` slots)."""
+    table = np.empty(_R_SIZE)
+    table[_R_LOW : _R_LOW + 7], table[_R_HIGH : _R_HIGH + 7] = lower, upper
+    table[_R_BAND:_R_STATE] = band, max_inertia, height_gain, dt, joint_damping, refresh_steps
+    table[_R_STATE:_R_POSTURE] = np.ravel(state_map)
+    table[_R_POSTURE:_R_SIZE] = np.ravel(posture_map)
+    return table
+
+
 @njit(cache=True, error_model="numpy")
-def refresh_from_tuples(mass, lin, ang, q, S, lower, upper, band, max_inertia, state_map,
-                         posture_map, height_gain, dt, joint_damping, Bt) -> int:  # fmt: skip
-    """:func:`refresh_maps` on the simulator's tuples (``calculateMassMatrix``, the two halves
-    of ``calculateJacobian``; no numpy conversion in Python), and the arming of the joint
-    barrier's per-step check: a joint closer than ``band`` to a limit. Returns ``1`` if the
-    maps were written, ``+ 2`` if armed."""
+def refresh_from_tuples(mass, lin, ang, q, S, table, Bt) -> int:
+    """:func:`refresh_arrays` on the simulator's tuples (``calculateMassMatrix``, the two halves
+    of ``calculateJacobian``; no numpy conversion in Python)."""
     n = len(q)
     M = np.empty((n, n))
     J = np.empty((6, n))
@@ -153,13 +171,31 @@ def refresh_from_tuples(mass, lin, ang, q, S, lower, upper, band, max_inertia, s
         for j in range(n):
             J[i, j] = lin[i][j]
             J[i + 3, j] = ang[i][j]
+    return refresh_arrays(M, J, q, S, table, Bt)
+
+
+@njit(cache=True, error_model="numpy")
+def refresh_arrays(M, J, q, S, table, Bt) -> int:
+    """:func:`refresh_maps` on the mass matrix ``M`` and Jacobian ``J`` at the joint angles
+    ``q``, the constants from ``table`` (:func:`refresh_table`), and the arming of the joint
+    barrier's per-step check: a joint closer than the band to a limit. Returns ``1`` if the maps
+    were written, ``+ 2`` if armed."""
+    band = table[_R_BAND]
     armed = False
-    for i in range(n):
-        if q[i] - lower[i] < band or upper[i] - q[i] < band:
+    for i in range(len(q)):
+        if q[i] - table[_R_LOW + i] < band or table[_R_HIGH + i] - q[i] < band:
             armed = True
-    ok = refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt,
-                       joint_damping, Bt, S)  # fmt: skip
+    state_map = table[_R_STATE:_R_POSTURE].reshape((13, 6))
+    posture_map = table[_R_POSTURE:_R_SIZE].reshape((15, 7))
+    ok = refresh_maps(M, J, table[_R_CAP], state_map, posture_map, table[_R_HEIGHT],
+                      table[_R_DT], table[_R_DAMPING], Bt, S)  # fmt: skip
     return int(ok) + 2 * int(armed)
+
+
+@njit(cache=True)
+def refresh_period(table) -> int:
+    """The refresh period in physics steps, from :func:`refresh_table`'s ``table``."""
+    return int(table[_R_STEPS])
 
 
 @njit(cache=True, error_model="numpy")

@@ -17,7 +17,11 @@ It stops and leaves the rest to the caller's Python loop where that loop does so
   the control law takes ``r = hypot(x, y)`` from Python's ``math.hypot`` (libm's differs in the
   last bit for ~1 % of arguments), which only the wall uses (``r`` inside the annulus decides
   nothing else), so steps clear of the wall are the same with either;
-- after the step whose countdown reaches the refresh (``J``, ``M`` and the maps: Python calls);
+- after the step whose countdown reaches the refresh (``J``, ``M`` and the maps). The env's
+  one-call step (:mod:`hri_games.envs.kuka_step`) makes a refresh due after its last step in C
+  too: :func:`dynamics` gets ``M`` and ``J`` through the C calls of ``calculateMassMatrix`` and
+  ``calculateJacobian``, and the backend's compiled maps take them (where an inertia cap acts,
+  the backend's numpy path instead);
 - at a non-finite input (the caller raises the error that names it), a failed PyBullet call (the
   simulator has then taken the step, the step vectors not: the backend's state stays the step
   before, as with the Python calls), or a connection closed from outside (``pybullet.disconnect``:
@@ -36,15 +40,18 @@ from hri_games.envs.backends.bullet_capi import (
     CONTROL_MODE_TORQUE,
     EF_WORLD_FRAME,
     INVERSE_DYNAMICS_COMPLETED,
+    JACOBIAN_COMPLETED,
+    MASS_MATRIX_COMPLETED,
     call_int,
     call_pointer,
     call_void,
+    load_int32,
     load_int64,
 )
 from hri_games.envs.backends.kuka_law import CODE_HUMAN, control
 
 __all__ = ["API_FUNCTIONS", "CLOSED", "DONE", "FAILED", "NEAR_WALL", "NON_FINITE", "REFRESH",
-           "api_table", "scratch", "steps"]  # fmt: skip
+           "api_table", "dynamics", "scratch", "steps"]  # fmt: skip
 
 # Why steps() returned (its third value).
 DONE, REFRESH, NEAR_WALL, NON_FINITE, FAILED, CLOSED = 0, 1, 2, 3, 4, 5
@@ -59,12 +66,15 @@ API_FUNCTIONS = (
     "b3RequestActualStateCommandInit", "b3RequestActualStateCommandComputeLinkVelocity",
     "b3RequestActualStateCommandComputeForwardKinematics", "b3GetJointState", "b3GetLinkState",
     "b3CalculateInverseDynamicsCommandInit2", "b3CalculateInverseDynamicsSetFlags",
-    "b3GetStatusInverseDynamicsJointForces",
+    "b3GetStatusInverseDynamicsJointForces", "b3CalculateMassMatrixCommandInit",
+    "b3CalculateMassMatrixSetFlags", "b3GetStatusMassMatrix", "b3CalculateJacobianCommandInit",
+    "b3GetStatusJacobian",
 )  # fmt: skip
 _HANDLE, _BODY, _LINK, _DOFS, _SLOT = 0, 1, 2, 3, 17  # the dofs: 7 entries
 (_SUBMIT, _STATUS_TYPE, _CAN_SUBMIT, _FORCE_INIT, _FORCE, _MOTORS_INIT, _TORQUE, _STEP_INIT,
  _STATE_INIT, _LINK_VELOCITY, _KINEMATICS, _JOINT_STATE, _LINK_STATE, _DYNAMICS_INIT,
- _DYNAMICS_FLAGS, _DYNAMICS_FORCES) = range(18, 18 + len(API_FUNCTIONS))  # fmt: skip
+ _DYNAMICS_FLAGS, _DYNAMICS_FORCES, _MASS_INIT, _MASS_FLAGS, _MASS_MATRIX, _JACOBIAN_INIT,
+ _JACOBIAN) = range(18, 18 + len(API_FUNCTIONS))  # fmt: skip
 
 # The float64 scratch: the C structs written by the API and the arrays it reads.
 _JOINTS = 0  # 7 b3JointSensorState: position, velocity, 6 reaction, motor torque (9 doubles)
@@ -72,7 +82,10 @@ _JOINTS = 0  # 7 b3JointSensorState: position, velocity, 6 reaction, motor torqu
 _LINK_STATE_AT = 64  # b3LinkState: 33 doubles (room for 40)
 _LINK_X, _LINK_QUAT, _LINK_V, _LINK_W = 0, 3, 21, 24  # its COM position, orientation, velocities
 _Q, _QD, _ZEROS, _GC, _HUMAN_FORCE, _HUMAN_AT = 104, 111, 118, 125, 132, 135  # 7, 7, 7, 7, 3, 3
-_SCRATCH = 144
+# the refresh's: the mass matrix (7 x 7), the Jacobian's halves (3 x 7 each), the Jacobian's
+# point in the link frame (3), and an int that the API writes through a pointer
+_MASS, _LINEAR, _ANGULAR, _POINT, _COUNT = 144, 193, 214, 235, 238
+_SCRATCH = 240
 _WALL_MARGIN = 1e-9  # relative; math.hypot and libm's hypot differ by at most an ulp
 _P_WALL = 4  # kuka_law's slot of the wall radii in ``law``
 
@@ -86,9 +99,12 @@ def api_table(handle: int, slot: int, body: int, link: int, dofs, addresses) -> 
     return table
 
 
-def scratch() -> np.ndarray:
-    """The ``buffers`` argument of :func:`steps` (its zero accelerations stay zero)."""
-    return np.zeros(_SCRATCH)
+def scratch(point) -> np.ndarray:
+    """The ``buffers`` argument of :func:`steps` and :func:`dynamics` (its zero accelerations
+    stay zero), with the Jacobian's ``point`` (3, in the link frame)."""
+    buffers = np.zeros(_SCRATCH)
+    buffers[_POINT : _POINT + 3] = point
+    return buffers
 
 
 @njit(cache=True, error_model="numpy")
@@ -176,3 +192,52 @@ def steps(Z, k, n, countdown, command, x_d, Bt, law, armed, carry, api, buffers)
         if countdown <= 0:
             return k, countdown, REFRESH
     return k, countdown, DONE
+
+
+@njit(cache=True, error_model="numpy")
+def dynamics(api, buffers, M, J) -> bool:
+    """The mass matrix ``M`` (7 x 7) and the point's Jacobian ``J`` (6 x 7, ``[J_v; J_omega]``) at
+    the joint angles of the last step (the scratch's ``q``): ``calculateMassMatrix(body, q)`` and
+    ``calculateJacobian(body, link, point, q, 0, 0)``, the C calls of pybullet's wrappers in
+    their order, read as they read them (row ``r``, column ``c`` at ``r * 7 + c``). False, with
+    ``M`` and ``J`` undefined, where a call failed or the connection was closed (the caller's
+    Python calls then raise their errors)."""
+    h, body, link = api[_HANDLE], np.int32(api[_BODY]), np.int32(api[_LINK])
+    if load_int64(api[_SLOT]) != h:
+        return False
+    memory = buffers.ctypes.data
+    q, zeros, count = memory + 8 * _Q, memory + 8 * _ZEROS, memory + 8 * _COUNT
+    submit, status_type = api[_SUBMIT], api[_STATUS_TYPE]
+    cmd = call_pointer(api[_MASS_INIT], (h, body, q, np.int32(7)))
+    call_void(api[_MASS_FLAGS], (cmd, np.int32(0)))
+    status = call_pointer(submit, (h, cmd))
+    if call_int(status_type, (status,)) != MASS_MATRIX_COMPLETED:
+        return False
+    buffers[_COUNT] = 0.0
+    call_int(api[_MASS_MATRIX], (h, status, count, 0))  # the dof count first, as the wrapper
+    if load_int32(count) != 7:
+        return False
+    call_int(api[_MASS_MATRIX], (h, status, 0, memory + 8 * _MASS))
+    cmd = call_pointer(api[_JACOBIAN_INIT], (h, body, link, memory + 8 * _POINT, q, zeros, zeros))
+    status = call_pointer(submit, (h, cmd))
+    if call_int(status_type, (status,)) != JACOBIAN_COMPLETED:
+        return False
+    buffers[_COUNT] = 0.0
+    call_int(api[_JACOBIAN], (status, count, 0, 0))
+    if load_int32(count) != 7:
+        return False
+    call_int(api[_JACOBIAN], (status, 0, memory + 8 * _LINEAR, memory + 8 * _ANGULAR))
+    for i in range(7):
+        for j in range(7):
+            M[i, j] = buffers[_MASS + 7 * i + j]
+    for i in range(3):
+        for j in range(7):
+            J[i, j] = buffers[_LINEAR + 7 * i + j]
+            J[3 + i, j] = buffers[_ANGULAR + 7 * i + j]
+    return True
+
+
+@njit(cache=True)
+def joint_angles(buffers):
+    """The last step's joint angles in the scratch (a view)."""
+    return buffers[_Q : _Q + 7]

@@ -72,15 +72,21 @@ def test_bad_backend_options_are_refused_naming_the_argument(backend, options, m
     assert err.match(message)
 
 
-@pytest.mark.parametrize(("control_dt", "refresh"), [(1e-3, 10), (1e-2, 10), (1e-2, 7)])
-def test_the_one_call_step_through_the_c_api_is_the_python_loops_bit_for_bit(control_dt, refresh):
+@pytest.mark.parametrize(
+    ("control_dt", "refresh", "cap"), [(1e-3, 10, 100.0), (1e-2, 10, 100.0), (1e-2, 7, 100.0),
+                                       (1e-3, 10, 2.0)],
+)  # fmt: skip
+def test_the_one_call_step_through_the_c_api_is_the_python_loops_bit_for_bit(control_dt, refresh,
+                                                                               cap):  # fmt: skip
     """The env's kuka step in one compiled call through PyBullet's C API (envs/kuka_step.py)
     against the same env stepping pybullet's Python functions (``c_api=False``): seeded
     episodes in force mode, the robot pushing out along X into the reach wall (whose steps the
     compiled call hands to the Python loop) and the human at random, with a reset; a refresh
-    every 7 physics steps falls inside the calls of 10 (the Python loop takes it too): every
-    observation, reward, flag and info, bit for bit; and the backend's state, which the C API
-    loop reads from its step vectors only when asked, is the simulator's."""
+    every 7 physics steps falls inside the calls of 10 (the Python loop takes it too), one at
+    the end of a call is made in C; with a 2 kg cap on the task inertia (3 to 9 kg here) every
+    refresh in C declines and the numpy path takes it. Every observation, reward, flag and
+    info, bit for bit; and the backend's state, which the C API loop reads from its step
+    vectors only when asked, is the simulator's."""
     import sys
 
     import numpy as np
@@ -90,7 +96,8 @@ def test_the_one_call_step_through_the_c_api_is_the_python_loops_bit_for_bit(con
     twins = [coassembly_v1.parallel_env(backend="kuka", control_dt=control_dt,
                                         robot_action="force", human_action="force",
                                         backend_options={"c_api": c_api,
-                                                         "inertia_refresh_steps": refresh})
+                                                         "inertia_refresh_steps": refresh,
+                                                         "max_task_inertia": cap})
              for c_api in (True, False)]  # fmt: skip
     try:
         assert twins[0]._sim.backend._api is not None and twins[1]._sim.backend._api is None
