@@ -208,19 +208,9 @@ class CoAssemblyEnv(ParallelEnv):
         }  # fmt: skip
         if reset:
             return {agent: {**common, **_NOTHING_INTEGRATED} for agent in AGENTS}
-        infos = {}  # the penalty: what the reward charges beyond the cost
-        for agent, at in zip(AGENTS, self._agent_at, strict=True):
-            reward, cost, tracking, velocity, robot_effort, human_effort = numbers[at : at + 6]
-            infos[agent] = {
-                **common,
-                "cost": cost,
-                "cost_tracking": tracking,
-                "cost_velocity": velocity,
-                "cost_robot_effort": robot_effort,
-                "cost_human_effort": human_effort,
-                "termination_penalty": -reward - cost,
-            }
-        return infos
+        robot_at, human_at = self._agent_at  # (no loop: a zip cost the step ~0.3 us)
+        return {"robot": _agent_infos(common, numbers, robot_at),
+                "human": _agent_infos(common, numbers, human_at)}  # fmt: skip
 
     def state(self) -> np.ndarray:
         """The global state (layout: :mod:`hri_games.envs.spaces`), float32, a copy."""
@@ -269,3 +259,19 @@ class CoAssemblyEnv(ParallelEnv):
         if self._window is not None:
             self._window.close()
             self._window = None
+
+
+def _agent_infos(common: dict, numbers: tuple, at: int) -> dict:
+    """One agent's infos: the ``common`` entries, then its cost, cost terms and termination
+    penalty (what the reward charges beyond the cost) from its six ``numbers`` from ``at``
+    (reward, cost, then the terms in TERMS order)."""
+    reward, cost, tracking, velocity, robot_effort, human_effort = numbers[at : at + 6]
+    return {
+        **common,
+        "cost": cost,
+        "cost_tracking": tracking,
+        "cost_velocity": velocity,
+        "cost_robot_effort": robot_effort,
+        "cost_human_effort": human_effort,
+        "termination_penalty": -reward - cost,
+    }
