@@ -2,8 +2,15 @@
 
 Run ``python -m hri_games.benchmarks.perf`` (``--quick``: a smoke run of a few seconds, short
 timings and smaller batches, figures indicative only; ``--only`` selects cases by substring,
-``--list`` lists them; ``--strict`` exits 1 if a target is missed). Every figure is measured in
-the same run as its reference, so machine load cancels out of the ratio as far as it can.
+``--list`` lists them; ``--strict`` exits 1 if a target is missed; ``--rounds R``: the whole
+selection R times over, see below). Every figure is measured in the same run as its reference,
+so machine load cancels out of the ratio as far as it can.
+
+On a shared machine one round's ratio moves with the load of the moment (by up to 40 % on two
+busy vCPUs). ``--rounds R`` measures every selected case and its reference R times, interleaved
+(round after round, each ratio against the reference of its own round), and reports the medians
+of the values and of the ratios, the range of the ratios, and in how many rounds the target was
+met; the verdict is the median's.
 
 A case is a :class:`Case`: a callable ``measure(quick) -> float`` in ``unit``, and optionally a
 ``reference`` (another case's name) and a ``target`` (``"<= 6"``, ``">= 100"``) that applies to
@@ -593,44 +600,67 @@ def _peer_simple_spread(quick: bool) -> float:
 
 
 # -- runner -----------------------------------------------------------------------------------
-def run(names: list[str], quick: bool) -> list[dict]:
-    """Measure ``names`` (and their references), in registration order."""
+def run(names: list[str], quick: bool, rounds: int = 1, progress: bool = False) -> list[dict]:
+    """Measure ``names`` (and their references), in registration order, ``rounds`` times over
+    (module docstring); ``progress``: a progress bar on stderr. One row per case: ``value`` and
+    ``ratio`` the medians over the rounds, ``ratios`` every round's, ``met`` the rounds whose
+    ratio (or value, without a reference) meets the target, ``ok`` the median's verdict."""
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
+        raise ValueError(f"rounds must be an int >= 1, got {rounds!r}")
     wanted = set(names)
     for name in names:
         ref = CASES[name].reference
         while ref is not None:
             wanted.add(ref)
             ref = CASES[ref].reference
-    values: dict[str, float] = {}
-    rows = []
-    for name, c in CASES.items():
-        if name not in wanted:
-            continue
-        try:
-            values[name] = c.measure(quick)
-        except Exception as err:  # report and go on: one broken case must not hide the others
-            rows.append({"name": name, "error": f"{type(err).__name__}: {err}"})
-            continue
-        rows.append(_row(c, values))
-    return rows
+    selected = [c for name, c in CASES.items() if name in wanted]
+    values: dict[str, list[float]] = {c.name: [] for c in selected}
+    ratios: dict[str, list[float]] = {c.name: [] for c in selected}
+    errors: dict[str, str] = {}
+    from tqdm.auto import tqdm
+
+    with tqdm(total=rounds * len(selected), unit="case", desc="perf", disable=not progress,
+              file=sys.stderr) as bar:  # fmt: skip
+        for _ in range(rounds):
+            this_round: dict[str, float] = {}
+            for c in selected:
+                bar.update()
+                if c.name in errors:
+                    continue
+                try:
+                    this_round[c.name] = value = c.measure(quick)
+                except Exception as err:  # report, go on: one broken case must not hide others
+                    errors[c.name] = f"{type(err).__name__}: {err}"
+                    continue
+                values[c.name].append(value)
+                if c.reference in this_round:
+                    ratios[c.name].append(value / this_round[c.reference])
+    return [{"name": c.name, "error": errors[c.name]} if c.name in errors
+            else _row(c, values[c.name], ratios[c.name]) for c in selected]  # fmt: skip
 
 
-def _row(c: Case, values: dict[str, float]) -> dict:
-    value = values[c.name]
-    ratio = None
-    if c.reference is not None and c.reference in values:
-        ratio = value / values[c.reference]
-    ok = None
-    if c.target is not None and (ratio is not None or c.reference is None):
+def _row(c: Case, values: list[float], ratios: list[float]) -> dict:
+    """A case's row from its values and ratios over the rounds (medians; the target's verdict
+    on the median ratio, or value without a reference; ``met``: the rounds that meet it)."""
+    value = float(np.median(values))
+    ratio = float(np.median(ratios)) if ratios else None
+    ok, met = None, None
+    if c.target is not None and (ratios or c.reference is None):
         op, _, bound = c.target.partition(" ")
+        judged = ratios if c.reference is not None else values
         ok = bool(_OPS[op](value if ratio is None else ratio, float(bound)))
+        met = sum(bool(_OPS[op](x, float(bound))) for x in judged)
     return {"name": c.name, "value": value, "unit": c.unit, "reference": c.reference,
-            "ratio": ratio, "target": c.target, "ok": ok}  # fmt: skip
+            "ratio": ratio, "ratios": list(ratios), "rounds": len(values), "target": c.target,
+            "ok": ok, "met": met}  # fmt: skip
 
 
 def _format(rows: list[dict]) -> str:
-    lines = [f"{'case':32s} {'value':>14s} {'unit':12s} {'ratio':>9s}  {'target':9s} result",
-             "-" * 90]  # fmt: skip
+    """The table; with several rounds, medians, the ratios' range and the rounds that met."""
+    several = any(r.get("rounds", 1) > 1 for r in rows)
+    spread = f" {'range':>13s} {'met':>5s}" if several else ""
+    lines = [f"{'case':32s} {'value':>14s} {'unit':12s} {'ratio':>9s}{spread}  {'target':9s} "
+             "result", "-" * (90 + len(spread))]  # fmt: skip
     for r in rows:
         if "error" in r:
             lines.append(f"{r['name']:32s} ERROR {r['error']}")
@@ -638,6 +668,10 @@ def _format(rows: list[dict]) -> str:
         ratio = "" if r["ratio"] is None else f"{r['ratio']:.3g}x"
         verdict = {None: "", True: "ok", False: "MISSED"}[r["ok"]]
         ref = f"  (vs {r['reference']})" if r["reference"] else ""
+        if several:
+            low_high = f"{min(r['ratios']):.3g}-{max(r['ratios']):.3g}x" if r["ratios"] else ""
+            met = "" if r["met"] is None else f"{r['met']}/{r['rounds']}"
+            ratio += f" {low_high:>13s} {met:>5s}"
         lines.append(f"{r['name']:32s} {r['value']:14.4g} {r['unit']:12s} {ratio:>9s}  "
                      f"{r['target'] or '':9s} {verdict}{ref}")  # fmt: skip
     return "\n".join(lines)
@@ -668,6 +702,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", action="append", default=[], help="cases containing this")
     parser.add_argument("--list", action="store_true", help="list the cases and exit")
     parser.add_argument("--strict", action="store_true", help="exit 1 if a target is missed")
+    parser.add_argument(
+        "--rounds", type=_positive_int, default=1,
+        help="measure the selection this many times over, interleaved; report medians, the "
+             "ratios' range, the rounds that met (default 1)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.list:
         for c in CASES.values():
@@ -675,10 +714,20 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     names = [n for n in CASES if not args.only or any(s in n for s in args.only)]
     print(f"machine: {hardware()}")
-    rows = run(names, args.quick)
+    rows = run(names, args.quick, args.rounds, progress=True)
     print(_format(rows))
     failed = any(r.get("ok") is False or "error" in r for r in rows)
     return 1 if (args.strict and failed) else 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an int >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an int >= 1, got {text!r}")
+    return value
 
 
 if __name__ == "__main__":

@@ -40,6 +40,42 @@ def test_case_registry_validates_references_and_targets():
         perf.CASES.pop("smoke_ratio")
 
 
+def test_rounds_report_medians_ranges_and_the_rounds_that_met(capsys):
+    """Three interleaved rounds: each ratio against its own round's reference, the median of
+    the ratios judged, the range and the count of rounds that met printed; a broken case is
+    reported once; rounds must be a positive int (the CLI says so too)."""
+    reference, case = iter([2.0, 4.0, 1.0]), iter([3.0, 10.0, 2.0])  # ratios 1.5, 2.5, 2.0
+    calls = {"broken": 0}
+
+    def broken(quick):
+        calls["broken"] += 1
+        raise RuntimeError("no such device")
+
+    perf.register(perf.Case("smoke_reference", lambda quick: next(reference), "s"))
+    perf.register(perf.Case("smoke_ratio", lambda quick: next(case), "s", "smoke_reference",
+                            "<= 2"))  # fmt: skip
+    perf.register(perf.Case("smoke_broken", broken, "s"))
+    try:
+        rows = perf.run(["smoke_ratio", "smoke_broken"], quick=True, rounds=3)
+        ref, ratio, bad = rows
+        assert ref["value"] == 2.0 and ref["ratio"] is None  # the median value
+        assert ratio["ratios"] == [1.5, 2.5, 2.0] and ratio["ratio"] == 2.0
+        assert ratio["value"] == 3.0 and ratio["ok"] is True and ratio["met"] == 2
+        assert bad == {"name": "smoke_broken", "error": "RuntimeError: no such device"}
+        assert calls["broken"] == 1
+        table = perf._format(rows)
+        assert "1.5-2.5x" in table and "2/3" in table and "ERROR RuntimeError" in table
+        for rounds in (0, 1.5, True):
+            with pytest.raises(ValueError, match="rounds must be an int >= 1"):
+                perf.run(["smoke_ratio"], quick=True, rounds=rounds)
+        with pytest.raises(SystemExit):
+            perf.main(["--rounds", "0", "--only", "smoke_ratio"])
+        assert "must be an int >= 1, got '0'" in capsys.readouterr().err
+    finally:
+        for name in ("smoke_reference", "smoke_ratio", "smoke_broken"):
+            perf.CASES.pop(name)
+
+
 def test_api_floor_env_returns_what_the_point_env_returns():
     """The floor reference is only a floor if it builds the same outputs: the same agents,
     observation shapes and dtypes, info keys, and which info values are arrays."""
