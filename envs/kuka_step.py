@@ -26,14 +26,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from hri_games.envs.backends.kuka_law import SENSED, refresh_arrays, refresh_period
 from hri_games.envs.backends.kuka_law import readout as trace_rows
-from hri_games.envs.backends.kuka_law import refresh_arrays, refresh_period
 from hri_games.envs.backends.kuka_steps import DONE, REFRESH, dynamics, joint_angles, steps
 from hri_games.envs.stages import commands, finish
 
 __all__ = ["kuka_step"]
-
-_SENSED = slice(8, 10)  # the sensing columns of the readout (the refresh writes them)
 
 
 @njit(cache=True, error_model="numpy")
@@ -70,7 +68,7 @@ def kuka_step(actions, constants, episodes, command, window, start, limit, colum
     if why == REFRESH:  # after the last step, as the backend's loop: for the next call
         M, J = np.empty((7, 7)), np.empty((6, 7))
         if dynamics(api, buffers, M, J):
-            code = refresh_arrays(M, J, joint_angles(buffers), readout[:, _SENSED], table, Bt)
+            code = refresh_arrays(M, J, joint_angles(buffers), readout[:, SENSED], table, Bt)
             if code & 1:  # else an inertia cap acts: the caller's numpy path
                 return k, refresh_period(table), DONE, code & 2 != 0
     return k, countdown, why, armed

@@ -181,7 +181,6 @@ _STATE_OFFSET, _ROW_BYTES = 4 * 8, Z_SIZE * 8
 _COMMAND_SHAPE, _COMMAND_STRIDES = (6, 1, 2), (16, 16, 8)  # the env's (6, 1, 2), C order
 _X_D_ROW, _X_D_STRIDES = (1, 2), (16, 16, 8)  # x_d (n, 1, 2), C order
 _BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
-_OUT_SENSED = slice(8, 10)  # the sensed force's columns of the readout (_read)
 _T0, _T1, _T2, _T3, _T4 = ((slice(None), slice(None), i) for i in range(5))  # trace fields
 _FLOAT = np.dtype(np.float64)
 IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
@@ -466,7 +465,7 @@ class KukaBackend(Backend):
         lin, ang = self._jacobian(body, EE_LINK, self._com, q, self._zeros, self._zeros)
         # a new array each time: a running simulate() keeps the old one for its earlier steps
         readout = self._readout_template.copy()
-        S = readout[:, _OUT_SENSED]
+        S = readout[:, kuka_law.SENSED]
         args = (mass, lin, ang, q, S, self._refresh_table, self._Bt)
         if self._refresh_call is None:  # its types are fixed: the simulator's tuples, own arrays
             self._refresh_call = entry_point(kuka_law.refresh_from_tuples, args)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["CODE_HUMAN", "CODE_WALL", "Z_SIZE", "control", "readout", "refresh_arrays",
+__all__ = ["CODE_HUMAN", "CODE_WALL", "SENSED", "Z_SIZE", "control", "readout", "refresh_arrays",
            "refresh_from_tuples", "refresh_period", "refresh_table", "state_map"]  # fmt: skip
 
 # The step vector ``z`` (46 entries), one row of the call's buffer per physics step: written at
@@ -29,6 +29,7 @@ Z_U, Z_F, Z_X, Z_V = slice(0, 2), slice(2, 4), slice(4, 7), slice(7, 10)  # u_xy
 Z_QUAT, Z_W, Z_Q, Z_QD = slice(10, 14), slice(14, 17), slice(17, 24), slice(24, 31)
 Z_ONE, Z_GC, Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the step before
 Z_SIZE = 46
+SENSED = slice(8, 10)  # the sensed force's columns of the trace readout (the refresh writes them)
 CODE_WALL, CODE_HUMAN = 1, 2  # the bits of control()'s code: the reach wall acted, a human force
 
 

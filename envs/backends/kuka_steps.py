@@ -51,7 +51,7 @@ from hri_games.envs.backends.bullet_capi import (
 from hri_games.envs.backends.kuka_law import CODE_HUMAN, control
 
 __all__ = ["API_FUNCTIONS", "CLOSED", "DONE", "FAILED", "NEAR_WALL", "NON_FINITE", "REFRESH",
-           "api_table", "dynamics", "scratch", "steps"]  # fmt: skip
+           "api_table", "dynamics", "joint_angles", "scratch", "steps"]  # fmt: skip
 
 # Why steps() returned (its third value).
 DONE, REFRESH, NEAR_WALL, NON_FINITE, FAILED, CLOSED = 0, 1, 2, 3, 4, 5
