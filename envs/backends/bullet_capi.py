@@ -33,7 +33,8 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["CApi", "c_api", "call_int", "call_pointer", "call_void", "load_int32", "load_int64"]
+__all__ = ["CApi", "c_api", "call_int", "call_pointer", "call_void", "load_float64", "load_int32",
+           "load_int64"]  # fmt: skip
 
 # Values of PyBullet's C enums (SharedMemoryPublic.h): the statuses that the loops check, as
 # pybullet's own wrappers check them (EnumSharedMemoryServerStatus), a control mode and a frame.
@@ -169,8 +170,9 @@ call_int = _caller(types.int32)
 call_void = _caller(types.void)
 
 
-def _loader(bits: int):
-    """An intrinsic ``load(address)``: the ``bits``-bit integer at ``address``, as int64."""
+def _loader(value_type, numba_type):
+    """An intrinsic ``load(address)``: the value of LLVM type ``value_type`` at ``address``, as
+    ``numba_type`` (integers sign-extended to int64)."""
 
     @intrinsic
     def load(typingctx, address):
@@ -178,13 +180,16 @@ def _loader(bits: int):
             return None
 
         def codegen(context, builder, signature, llargs):
-            value = builder.load(builder.inttoptr(llargs[0], ir.IntType(bits).as_pointer()))
-            return value if bits == 64 else builder.sext(value, ir.IntType(64))
+            value = builder.load(builder.inttoptr(llargs[0], value_type.as_pointer()))
+            if isinstance(value_type, ir.IntType) and value_type.width < 64:
+                return builder.sext(value, ir.IntType(64))
+            return value
 
-        return types.int64(address), codegen
+        return numba_type(address), codegen
 
     return load
 
 
-load_int64 = _loader(64)  # a client table's slot: is the handle still there?
-load_int32 = _loader(32)  # an ``int`` that a C function wrote through a pointer
+load_int64 = _loader(ir.IntType(64), types.int64)  # a pointer, or a client table's slot
+load_int32 = _loader(ir.IntType(32), types.int64)  # an ``int`` a C function wrote
+load_float64 = _loader(ir.DoubleType(), types.float64)  # a ``double`` of a C API array

@@ -403,9 +403,11 @@ class KukaBackend(Backend):
             warnings.warn(f"{err}; the kuka backend calls pybullet's Python functions instead",
                           RuntimeWarning, stacklevel=3)  # fmt: skip
             return None
-        dofs = [client.getJointInfo(body, j)[4] for j in self._joints]  # the u index
+        info = [client.getJointInfo(body, j) for j in self._joints]
+        dofs, q_indices = [i[4] for i in info], [i[3] for i in info]  # the u and q indices
         addresses = [api.address(name) for name in kuka_steps.API_FUNCTIONS]
-        return kuka_steps.api_table(handle, api.slot(client_id), body, EE_LINK, dofs, addresses)
+        return kuka_steps.api_table(handle, api.slot(client_id), body, EE_LINK, dofs, q_indices,
+                                    addresses)  # fmt: skip
 
     def _reachable_annulus(self) -> tuple[float, float]:
         """Radii ``(r_min, r_max)`` of the plane's comfortably reachable annulus, tool down.

@@ -45,6 +45,7 @@ from hri_games.envs.backends.bullet_capi import (
     call_int,
     call_pointer,
     call_void,
+    load_float64,
     load_int32,
     load_int64,
 )
@@ -57,27 +58,28 @@ __all__ = ["API_FUNCTIONS", "CLOSED", "DONE", "FAILED", "NEAR_WALL", "NON_FINITE
 DONE, REFRESH, NEAR_WALL, NON_FINITE, FAILED, CLOSED = 0, 1, 2, 3, 4, 5
 
 # The table of steps()' int64 ``api`` argument: the handle and the address of its slot in
-# pybullet's client table, the body and link, the dof indices of joints 0-6, then the C
-# functions' addresses in this order.
+# pybullet's client table, the body and link, the u (velocity) and q (position) indices of
+# joints 0-6, then the C functions' addresses in this order.
 API_FUNCTIONS = (
     "b3SubmitClientCommandAndWaitStatus", "b3GetStatusType", "b3CanSubmitCommand",
     "b3ApplyExternalForceCommandInit", "b3ApplyExternalForce", "b3JointControlCommandInit2",
     "b3JointControlSetDesiredForceTorque", "b3InitStepSimulationCommand",
     "b3RequestActualStateCommandInit", "b3RequestActualStateCommandComputeLinkVelocity",
-    "b3RequestActualStateCommandComputeForwardKinematics", "b3GetJointState", "b3GetLinkState",
+    "b3RequestActualStateCommandComputeForwardKinematics", "b3GetStatusActualState",
+    "b3GetLinkState",
     "b3CalculateInverseDynamicsCommandInit2", "b3CalculateInverseDynamicsSetFlags",
     "b3GetStatusInverseDynamicsJointForces", "b3CalculateMassMatrixCommandInit",
     "b3CalculateMassMatrixSetFlags", "b3GetStatusMassMatrix", "b3CalculateJacobianCommandInit",
     "b3GetStatusJacobian",
 )  # fmt: skip
-_HANDLE, _BODY, _LINK, _DOFS, _SLOT = 0, 1, 2, 3, 17  # the dofs: 7 entries
+_HANDLE, _BODY, _LINK, _DOFS, _Q_AT, _SLOT = 0, 1, 2, 3, 10, 17  # dofs and q indices: 7 each
 (_SUBMIT, _STATUS_TYPE, _CAN_SUBMIT, _FORCE_INIT, _FORCE, _MOTORS_INIT, _TORQUE, _STEP_INIT,
- _STATE_INIT, _LINK_VELOCITY, _KINEMATICS, _JOINT_STATE, _LINK_STATE, _DYNAMICS_INIT,
+ _STATE_INIT, _LINK_VELOCITY, _KINEMATICS, _ACTUAL_STATE, _LINK_STATE, _DYNAMICS_INIT,
  _DYNAMICS_FLAGS, _DYNAMICS_FORCES, _MASS_INIT, _MASS_FLAGS, _MASS_MATRIX, _JACOBIAN_INIT,
  _JACOBIAN) = range(18, 18 + len(API_FUNCTIONS))  # fmt: skip
 
 # The float64 scratch: the C structs written by the API and the arrays it reads.
-_JOINTS = 0  # 7 b3JointSensorState: position, velocity, 6 reaction, motor torque (9 doubles)
+_STATE_ARRAYS = 0  # the addresses of the state's q and q' arrays (b3GetStatusActualState)
 # (the iiwa's 7 revolute joints: 7 dofs, so inverse dynamics writes 7 doubles)
 _LINK_STATE_AT = 64  # b3LinkState: 33 doubles (room for 40)
 _LINK_X, _LINK_QUAT, _LINK_V, _LINK_W = 0, 3, 21, 24  # its COM position, orientation, velocities
@@ -90,11 +92,13 @@ _WALL_MARGIN = 1e-9  # relative; math.hypot and libm's hypot differ by at most a
 _P_WALL = 4  # kuka_law's slot of the wall radii in ``law``
 
 
-def api_table(handle: int, slot: int, body: int, link: int, dofs, addresses) -> np.ndarray:
-    """The ``api`` argument of :func:`steps`: ``addresses`` in :data:`API_FUNCTIONS` order."""
+def api_table(handle: int, slot: int, body: int, link: int, dofs, q_indices,
+              addresses) -> np.ndarray:  # fmt: skip
+    """The ``api`` argument of :func:`steps`: the joints' ``dofs`` (u indices) and
+    ``q_indices`` (``getJointInfo``'s), ``addresses`` in :data:`API_FUNCTIONS` order."""
     table = np.zeros(18 + len(API_FUNCTIONS), np.int64)
     table[_HANDLE], table[_SLOT], table[_BODY], table[_LINK] = handle, slot, body, link
-    table[_DOFS : _DOFS + 7] = dofs
+    table[_DOFS : _DOFS + 7], table[_Q_AT : _Q_AT + 7] = dofs, q_indices
     table[18:] = addresses
     return table
 
@@ -122,7 +126,7 @@ def steps(Z, k, n, countdown, command, x_d, Bt, law, armed, carry, api, buffers)
     if countdown <= 0:  # overdue (the last refresh failed): the caller's, before any step
         return k, countdown, REFRESH
     memory = buffers.ctypes.data  # the scratch's address; the C API's structs and arrays in it
-    joints, link_state = memory + 8 * _JOINTS, memory + 8 * _LINK_STATE_AT
+    arrays, link_state = memory + 8 * _STATE_ARRAYS, memory + 8 * _LINK_STATE_AT
     q, qd, zeros = memory + 8 * _Q, memory + 8 * _QD, memory + 8 * _ZEROS
     gc, force, point = memory + 8 * _GC, memory + 8 * _HUMAN_FORCE, memory + 8 * _HUMAN_AT
     lo, hi = law[_P_WALL] * (1.0 + _WALL_MARGIN), law[_P_WALL + 1] * (1.0 - _WALL_MARGIN)
@@ -153,22 +157,23 @@ def steps(Z, k, n, countdown, command, x_d, Bt, law, armed, carry, api, buffers)
             call_pointer(submit, (h, call_pointer(api[_STEP_INIT], (h,))))
         # getJointStates(body, range(7)) and getLinkState(body, link, computeLinkVelocity=1,
         # computeForwardKinematics=1) from one state request: the joint states do not depend on
-        # the flags (the Python loop's two requests give the same numbers, tests)
+        # the flags (the Python loop's two requests give the same numbers, tests). The joint
+        # states as b3GetJointState reads them, entry q index of the state's q array, u index
+        # of its q' array, without its copy of the joint's info per joint (~1 us a step)
         cmd = call_pointer(api[_STATE_INIT], (h, body))
         call_int(api[_LINK_VELOCITY], (cmd, one))
         call_int(api[_KINEMATICS], (cmd, one))
         status = call_pointer(submit, (h, cmd))
         if call_int(api[_STATUS_TYPE], (status,)) != ACTUAL_STATE_COMPLETED:
             return k, countdown, FAILED
-        for j in range(7):  # joints 0-6
-            state_at = joints + 8 * 9 * j
-            if not call_int(api[_JOINT_STATE], (h, status, np.int32(j), state_at)):
-                return k, countdown, FAILED
+        if not call_int(api[_ACTUAL_STATE], (status, 0, 0, 0, 0, arrays, arrays + 8, 0)):
+            return k, countdown, FAILED
+        q_array, qd_array = load_int64(arrays), load_int64(arrays + 8)
+        for j in range(7):
+            buffers[_Q + j] = load_float64(q_array + 8 * api[_Q_AT + j])
+            buffers[_QD + j] = load_float64(qd_array + 8 * api[_DOFS + j])
         if not call_int(api[_LINK_STATE], (h, status, link, link_state)):
             return k, countdown, FAILED
-        for j in range(7):
-            buffers[_Q + j] = buffers[_JOINTS + 9 * j]
-            buffers[_QD + j] = buffers[_JOINTS + 9 * j + 1]
         # calculateInverseDynamics(body, q, q', 0, flags=0): g + c
         cmd = call_pointer(api[_DYNAMICS_INIT], (h, body, q, seven, qd, zeros, seven))
         call_void(api[_DYNAMICS_FLAGS], (cmd, np.int32(0)))
