@@ -19,11 +19,14 @@ Imported from a checkout (its root on ``sys.path``), ``hri_games.envs``, ``hri_g
 (:mod:`hri_games._source_tree`).
 """
 
-from hri_games import _source_tree
+from hri_games import _numba_cache, _source_tree
 
 __version__ = "0.1.0"
 
 _source_tree.install(__file__)
+# before any module of the package compiles: every cached compiled function is stamped with all
+# of the package's sources, so a change to a function it calls recompiles it (_numba_cache)
+_numba_cache.install(_source_tree.folders(__file__))
 
 PARALLEL_ID = "hri_games/CoAssembly-v1"
 ROBOT_VIEW_ID = "hri_games/CoAssemblyRobot-v1"

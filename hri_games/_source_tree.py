@@ -16,7 +16,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-__all__ = ["install"]
+__all__ = ["folders", "install"]
 
 PACKAGE = "hri_games"
 
@@ -50,6 +50,16 @@ class _SourceTreeFinder(importlib.abc.MetaPathFinder):
         return importlib.util.spec_from_file_location(
             fullname, folder / "__init__.py", submodule_search_locations=[str(folder)]
         )
+
+
+def folders(package_file: str) -> list[Path]:
+    """The folders of the package's sources: ``hri_games/`` (installed: all of it), and in a
+    checkout the mapped top-level folders too."""
+    here = Path(package_file).resolve().parent
+    root = here.parent
+    if not (root / "pyproject.toml").is_file():
+        return [here]
+    return [here, *_package_dirs(root).values()]
 
 
 def install(package_file: str) -> bool:
