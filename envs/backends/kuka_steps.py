@@ -8,8 +8,10 @@ the control law (:func:`~hri_games.envs.backends.kuka_law.control`), the human's
 state with its velocity and forward kinematics, and ``g + c`` (``calculateInverseDynamics``).
 The C functions are those pybullet's wrappers call, with the same arguments in the same order,
 but for one state request where the Python loop makes two (``getJointStates``, then
-``getLinkState``: the joint states do not depend on the link state's flags); the numbers are the
-Python loop's bit for bit (tests).
+``getLinkState``: the joint states do not depend on the link state's flags), and the joint
+states read from the state's arrays at the joints' indices, where ``b3GetJointState`` reads
+them, without its copy of the joint's info; the numbers are the Python loop's bit for bit
+(tests).
 
 It stops and leaves the rest to the caller's Python loop where that loop does something else:
 
