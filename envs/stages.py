@@ -40,6 +40,7 @@ import numpy as np
 from numba import njit
 
 from hri_games.envs.backends.point import axis_map, discretise_env, physics_sample
+from hri_games.envs.lanes import LANES, lanes_scratch, step_block
 from hri_games.trajectory import block_scratch, evaluate_window_block
 
 __all__ = [
@@ -402,9 +403,10 @@ def joint_columns(actions, first, out):
 def point_step(actions, constants, episodes, physics, window, start, limit, column, paths, noise,
                drift, state, results):  # fmt: skip
     """One control step of ``N`` envs on the point backend with a diagonal model, the four
-    stages per env. ``actions`` ``(N, width)``; ``physics``: the backend's records
-    (:func:`~hri_games.envs.backends.point.physics_dtype`); ``noise``, ``drift`` ``(N, m)``;
-    writes ``state`` ``(N, size)`` and ``results`` ``(N,)``.
+    stages in lockstep over blocks of :data:`~hri_games.envs.lanes.LANES` envs
+    (:func:`~hri_games.envs.lanes.step_block`). ``actions`` ``(N, width)``; ``physics``: the
+    backend's records (:func:`~hri_games.envs.backends.point.physics_dtype`); ``noise``,
+    ``drift`` ``(N, m)``; writes ``state`` ``(N, size)`` and ``results`` ``(N,)``.
 
     ``paths`` None: the window's tables hold every env's samples (a grid). Else a live window
     (:meth:`~hri_games.envs.references.References.step_window`): the tables hold one block of
@@ -414,47 +416,23 @@ def point_step(actions, constants, episodes, physics, window, start, limit, colu
     cost the one-env step a microsecond of argument checks.)
     """
     c, N, m = constants[0], episodes.shape[0], noise.shape[1]
-    n = c.substeps
-    command, trace, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
-    sums = np.empty((5, m, m))
-    if paths is None:  # a grid: one block, no evaluation
-        _step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift,
-                    state, results, 0, N, command, trace, last, sums)  # fmt: skip
+    lanes, rows, samples, sums = lanes_scratch(m, c.substeps, c.full)
+    if paths is None:  # a grid: no evaluation
+        for j0 in range(0, N, LANES):
+            step_block(actions, c, episodes, physics, window, start, limit, column, noise,
+                       drift, state, results, j0, min(j0 + LANES, N), lanes, rows, samples,
+                       sums)  # fmt: skip
         return
     # The window's scratch lives in this branch only: a variable that one branch leaves
     # undefined cost numba's loops a quarter of the vector env's step.
-    B = window[0].shape[1]  # envs per block
-    rows, k, scratch = np.empty(B, np.int64), np.empty(B, np.int64), block_scratch(B, m)
+    B = window[0].shape[1]  # envs per block (at most LANES)
+    k, at, scratch = np.empty(B, np.int64), np.empty(B, np.int64), block_scratch(B, m)
     for j0 in range(0, N, B):
         j1 = min(j0 + B, N)
-        _evaluate_block(paths, episodes, j0, j1, c.substeps, c.physics_dt, window, rows, k,
+        _evaluate_block(paths, episodes, j0, j1, c.substeps, c.physics_dt, window, at, k,
                         scratch)  # fmt: skip
-        _step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift,
-                    state, results, j0, j1, command, trace, last, sums)  # fmt: skip
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift, state,
-                results, j0, j1, command, trace, last, sums):  # fmt: skip
-    """The four stages for envs ``j0 .. j1`` (``c``: the constants' record), as
-    :func:`point_step` describes them; ``command``, ``trace``, ``last``, ``sums``: one env's
-    scratch (the stages' docstrings give their shapes).
-
-    Compiled without numba's reference counting (``_nrt=False``, as numba's own string and
-    sort kernels are): every array an inlined stage takes is a new variable to numba, counted
-    up and down per env with atomic operations that took 40% of the step at 1 kHz (55 of 100
-    ns per env, by perf). So nothing here allocates: the scratch comes from the caller."""
-    n = c.substeps
-    x_d, x_h = window[0], window[1]
-    for i in range(j0, j1):
-        episode, row, col = episodes[i], min(start[i], limit), column[i]
-        command_env(actions, i, c, episode, command)
-        discretise_env(physics[i], command, c.physics_dt)
-        advance_integrate_env(c, physics[i], episode, command, x_h, x_d, row, col, trace, sums,
-                              results[i])  # fmt: skip
-        _end_step(episode, trace, results[i])
-        _last_samples(c, episode, command, trace, last)
-        state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
+        step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift,
+                   state, results, j0, j1, lanes, rows, samples, sums)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)

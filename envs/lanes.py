@@ -1,0 +1,320 @@
+"""The point step's stages in lockstep: each stage runs for a block of envs at once.
+
+:func:`~hri_games.envs.stages.point_step` steps its envs block by block of :data:`LANES`; per
+block, :func:`step_block` runs the four stages of :mod:`hri_games.envs.stages` (command,
+physics, integration, outputs), each stage for every env of the block before the next stage.
+A stage's values live in *lanes*: one flat float64 scratch, per axis :data:`_AXIS_FIELDS` rows
+of :data:`LANES` values (a row per quantity, an entry per env), so that a stage's loop runs over
+the envs of a block with unit stride and no branch, and LLVM vectorises it (4 doubles a lane with
+AVX2). Why lockstep: written env after env, the physics steps of one env are one chain of
+dependent multiply-adds (each step starts from the last: some 12 cycles of latency per step
+and axis), which the processor cannot overlap with the next env's; across envs they are
+independent.
+
+The rows sit a constant multiple of :data:`LANES` apart in one array (module constants, which
+numba compiles in), so the compiler can prove that a row's stores do not overlap another row's
+loads; separate arrays, or rows a run-time distance apart, would need run-time overlap checks,
+and with a few dozen rows it gives up vectorising. For the same reason every quantity the
+physics loop reads is a row of the axis's own block (the force limit and the safety flags are
+repeated per axis).
+
+Bit for bit: each env's operations are the same IEEE operations in the same order as the
+per-env stages' (:mod:`~hri_games.envs.stages` and :mod:`~hri_games.envs.backends.point`
+documents them; no fastmath: numba never contracts or reorders without it); vector lanes compute
+exactly what scalar code does. Branches on a value (safety limits) become selects. What cannot
+vectorise stays scalar: the discretisation's cache check and recomputation (a call), the gather
+of each env's reference samples from its row of the window, and the writing of the records and
+state rows, whose env-major layout is the callers'.
+
+The stages' per-env definitions stay those of :mod:`~hri_games.envs.stages` (the kuka branch's
+:func:`~hri_games.envs.stages.commands` and :func:`~hri_games.envs.stages.finish` run them);
+tests compare both paths bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hri_games.envs.backends.point import _zoh_2x2
+from hri_games.trajectory import WINDOW_BLOCK
+
+__all__ = ["LANES", "lanes_scratch", "step_block"]
+
+# Envs per block: the live window's block (its tables hold one block of envs).
+LANES = WINDOW_BLOCK
+
+# The rows of an axis's block of lanes: the command (PhysicsCommand's fields in order, as
+# stages.command_env writes them), f0 = f_h + K_h p, the ZOH rows (physics_dtype's P, Q, B),
+# the state, the running sums of _add_sample (x - x_h, x', u, f, x - x_d squared, then u, f),
+# the last sample's forces, the workspace box and force limit, the safety flags (1.0: tripped),
+# and the current physics step's reference samples x_d, x_h.
+(_RF, _K, _HF, _PT, _KH, _DH, _F0, _P0, _Q0, _B0, _P1, _Q1, _B1, _X, _V, _S0, _S1, _S2, _S3,
+ _S4, _US, _FS, _UL, _FL, _LOW, _HIGH, _LIMIT, _FORCED, _OUTSIDE, _TD, _TH) = range(31)  # fmt: skip
+_AXIS_FIELDS = 31
+_SAMPLE_TERMS = 5  # full weights: x - x_h, x', u, f, x - x_d per physics step (_close_env)
+
+
+@njit(cache=True, error_model="numpy")
+def lanes_scratch(m, n, full):
+    """The scratch of :func:`step_block`: the lanes ``(m * _AXIS_FIELDS * LANES,)``, each env's
+    row of the window ``(LANES,)`` int64, with full weights every physics step's samples ``(m,
+    5, n, LANES)`` (else empty), and :func:`_close_env`'s ``(5, m, m)`` sums."""
+    samples = np.empty((m, _SAMPLE_TERMS, n if full else 0, LANES))
+    return np.empty(m * _AXIS_FIELDS * LANES), np.empty(LANES, np.int64), samples, np.empty(
+        (5, m, m)
+    )
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift, state,
+               results, j0, j1, lanes, rows, samples, sums):  # fmt: skip
+    """One control step of envs ``j0 .. j1`` (at most :data:`LANES`), stage after stage over
+    the block (module docstring); the arguments as :func:`~hri_games.envs.stages.point_step`'s
+    (``c``: the constants' record), the scratch from :func:`lanes_scratch`.
+
+    Compiled without numba's reference counting (``_nrt=False``, as numba's own string and
+    sort kernels are): every array an inlined stage takes is a new variable to numba, counted
+    up and down with atomic operations (40% of the per-env step at 1 kHz, by perf). So nothing
+    here allocates: the scratch comes from the caller."""
+    n, m, nb = c.substeps, noise.shape[1], j1 - j0
+    x_d, x_h = window[0], window[1]
+    G = x_d.shape[1]  # the window's columns
+    for b in range(nb):  # each env's first sample, as a row of the (T * G) columns
+        rows[b] = min(start[j0 + b], limit) * G + column[j0 + b]
+    for a in range(m):
+        L, o = lanes, a * _AXIS_FIELDS * LANES
+        _command_lanes(actions, c, episodes, j0, nb, a, m, L, o)
+        _discretise_lanes(physics, episodes, c.physics_dt, j0, nb, a, L, o)
+        for j in range(n):
+            for b in range(nb):  # the reference samples of physics step j
+                sample = (rows[b] + j * G) * m + a
+                L[o + _TD * LANES + b] = x_d.flat[sample]
+                L[o + _TH * LANES + b] = x_h.flat[sample]
+            if c.full:
+                _record_samples(L, o, samples, a, j, nb)
+            _physics_lanes(L, o, nb)
+    for b in range(nb):
+        _close_env(c, episodes, physics, window, rows, noise, drift, state, results, j0, b,
+                   lanes, samples, sums)  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _command_lanes(actions, c, episodes, j0, nb, a, m, L, o):
+    """Axis ``a``'s command rows for the block: :func:`~hri_games.envs.stages.command_env`'s
+    values (each action clipped to [-1, 1] then scaled), its branches on the action modes taken
+    once per block."""
+    scale, offset = c.scale[a], c.offset[a]
+    for b in range(nb):
+        L[o + _K * LANES + b] = min(max(actions[j0 + b, a], -1.0), 1.0) * scale + offset
+    if c.log_stiffness:  # a call: scalar
+        for b in range(nb):
+            L[o + _K * LANES + b] = math.exp(L[o + _K * LANES + b])
+    if c.robot_force:  # the robot's value is a force, no spring
+        for b in range(nb):
+            L[o + _RF * LANES + b] = L[o + _K * LANES + b]
+            L[o + _K * LANES + b] = 0.0
+    else:
+        for b in range(nb):
+            L[o + _RF * LANES + b] = 0.0
+    scale, offset = c.scale[m + a], c.offset[m + a]
+    if c.human_force:  # force mode has no arm: the point is x, spring and damper off
+        for b in range(nb):
+            human = min(max(actions[j0 + b, m + a], -1.0), 1.0) * scale + offset
+            L[o + _HF * LANES + b], L[o + _PT * LANES + b] = human, episodes[j0 + b].x[a]
+            L[o + _KH * LANES + b] = L[o + _DH * LANES + b] = 0.0
+        return
+    stiffness_scale, stiffness_offset = c.scale[2 * m + a], c.offset[2 * m + a]
+    damping_time = c.damping_time
+    for b in range(nb):
+        shift = min(max(actions[j0 + b, m + a], -1.0), 1.0) * scale + offset
+        stiffness = (min(max(actions[j0 + b, 2 * m + a], -1.0), 1.0) * stiffness_scale
+                     + stiffness_offset)  # fmt: skip
+        L[o + _HF * LANES + b], L[o + _PT * LANES + b] = 0.0, episodes[j0 + b].x[a] + shift
+        L[o + _KH * LANES + b], L[o + _DH * LANES + b] = stiffness, damping_time * stiffness
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _discretise_lanes(physics, episodes, h, j0, nb, a, L, o):
+    """:func:`~hri_games.envs.backends.point.discretise_env` for axis ``a`` of the block (the
+    ZOH recomputed where the total stiffness or the human damping changed), then the axis's
+    coefficients, state and limits into the lanes, the sums and flags cleared."""
+    for b in range(nb):
+        env = physics[j0 + b]
+        stiffness, D_h = L[o + _K * LANES + b] + L[o + _KH * LANES + b], L[o + _DH * LANES + b]
+        if not (stiffness == env.seen_k[a] and D_h == env.seen_d[a]):
+            env.seen_k[a], env.seen_d[a] = stiffness, D_h
+            a11, a12, a21, a22, b1, b2 = _zoh_2x2(env.mass[a], env.damping[a] + D_h, stiffness, h)
+            env.P[0, a], env.Q[0, a], env.B[0, a] = a11, a12, b1
+            env.P[1, a], env.Q[1, a], env.B[1, a] = a21, a22, b2
+        L[o + _P0 * LANES + b], L[o + _Q0 * LANES + b] = env.P[0, a], env.Q[0, a]
+        L[o + _B0 * LANES + b], L[o + _P1 * LANES + b] = env.B[0, a], env.P[1, a]
+        L[o + _Q1 * LANES + b], L[o + _B1 * LANES + b] = env.Q[1, a], env.B[1, a]
+        L[o + _X * LANES + b], L[o + _V * LANES + b] = env.x[a], env.v[a]
+        episode = episodes[j0 + b]
+        L[o + _LOW * LANES + b], L[o + _HIGH * LANES + b] = episode.low[a], episode.high[a]
+        L[o + _LIMIT * LANES + b] = episode.force_limit
+    for b in range(nb):
+        # f0 of axis_map: the human force is f0 - K_h x - D_h x'
+        L[o + _F0 * LANES + b] = L[o + _HF * LANES + b] + L[o + _KH * LANES + b] * L[o + _PT * LANES + b]
+        for row in range(_S0, _FS + 1):
+            L[o + row * LANES + b] = 0.0
+        L[o + _FORCED * LANES + b] = L[o + _OUTSIDE * LANES + b] = 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _physics_lanes(L, o, nb):
+    """One physics step of axis block ``o`` for the block's envs: per env
+    :func:`~hri_games.envs.backends.point.physics_sample` (the forces at the step's start, then
+    the exact map) and :func:`~hri_games.envs.stages._add_sample` (the sums), the limits
+    checked at the step's end, the operations in their order."""
+    for b in range(nb):
+        xe, ve, target = L[o + _X * LANES + b], L[o + _V * LANES + b], L[o + _TD * LANES + b]
+        K, robot_force, f0 = L[o + _K * LANES + b], L[o + _RF * LANES + b], L[o + _F0 * LANES + b]
+        u = (target - xe) * K + robot_force
+        f = f0 - (L[o + _KH * LANES + b] * xe + L[o + _DH * LANES + b] * ve)
+        r = K * target + (robot_force + f0)
+        x1 = L[o + _P0 * LANES + b] * xe + L[o + _Q0 * LANES + b] * ve + L[o + _B0 * LANES + b] * r
+        v1 = L[o + _P1 * LANES + b] * xe + L[o + _Q1 * LANES + b] * ve + L[o + _B1 * LANES + b] * r
+        eh, er = xe - L[o + _TH * LANES + b], xe - target
+        L[o + _S0 * LANES + b] += eh * eh
+        L[o + _S1 * LANES + b] += ve * ve
+        L[o + _S2 * LANES + b] += u * u
+        L[o + _S3 * LANES + b] += f * f
+        L[o + _S4 * LANES + b] += er * er
+        L[o + _US * LANES + b] += u
+        L[o + _FS * LANES + b] += f
+        # the flags as selects of loaded values (a load inside a branch would not vectorise)
+        forced = abs(f) > L[o + _LIMIT * LANES + b]
+        outside = (x1 < L[o + _LOW * LANES + b]) | (x1 > L[o + _HIGH * LANES + b])
+        L[o + _FORCED * LANES + b] = max(L[o + _FORCED * LANES + b], 1.0 if forced else 0.0)
+        L[o + _OUTSIDE * LANES + b] = max(L[o + _OUTSIDE * LANES + b], 1.0 if outside else 0.0)
+        L[o + _X * LANES + b], L[o + _V * LANES + b] = x1, v1
+        L[o + _UL * LANES + b], L[o + _FL * LANES + b] = u, f
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _record_samples(L, o, samples, a, j, nb):
+    """Full weights: the samples of physics step ``j`` (before it), as
+    :func:`~hri_games.envs.stages._samples` gives them, for the cross products."""
+    for b in range(nb):
+        xe, ve, target = L[o + _X * LANES + b], L[o + _V * LANES + b], L[o + _TD * LANES + b]
+        K, robot_force, f0 = L[o + _K * LANES + b], L[o + _RF * LANES + b], L[o + _F0 * LANES + b]
+        samples[a, 0, j, b] = xe - L[o + _TH * LANES + b]
+        samples[a, 1, j, b] = ve
+        samples[a, 2, j, b] = (target - xe) * K + robot_force
+        samples[a, 3, j, b] = f0 - (L[o + _KH * LANES + b] * xe + L[o + _DH * LANES + b] * ve)
+        samples[a, 4, j, b] = xe - target
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _close_env(c, episodes, physics, window, rows, noise, drift, state, results, j0, b, L,
+               samples, sums):  # fmt: skip
+    """Env ``j0 + b``'s step from the lanes: its terms, costs, safety code and rewards (as
+    :func:`~hri_games.envs.stages._add_axis` and :func:`~hri_games.envs.stages._close_step`),
+    its episode and physics state (:func:`~hri_games.envs.stages._end_step`) and its state row
+    (:func:`~hri_games.envs.stages.state_row` with :func:`~hri_games.envs.stages._last_samples`'s
+    values), in their order of operations."""
+    i, n, m = j0 + b, c.substeps, noise.shape[1]
+    episode, out, env = episodes[i], results[i], physics[i]
+    w = c.weights
+    r0 = r1 = r2 = r3 = h0 = h1 = h2 = h3 = 0.0
+    outside = forced = False
+    for a in range(m):
+        o = a * _AXIS_FIELDS * LANES
+        s0, s1, s2 = L[o + _S0 * LANES + b], L[o + _S1 * LANES + b], L[o + _S2 * LANES + b]
+        s3, s4 = L[o + _S3 * LANES + b], L[o + _S4 * LANES + b]
+        out.u_mean[a] = L[o + _US * LANES + b] / n
+        out.f_mean[a] = L[o + _FS * LANES + b] / n
+        outside |= L[o + _OUTSIDE * LANES + b] != 0.0
+        forced |= L[o + _FORCED * LANES + b] != 0.0
+        if c.full:
+            sums[0, a, a], sums[1, a, a], sums[2, a, a] = s0, s1, s2
+            sums[3, a, a], sums[4, a, a] = s3, s4
+        else:  # axis after axis: the order of a sum over the weights' diagonal
+            r0, r1, r2, r3 = (r0 + w[0, 0, a, a] * s4, r1 + w[0, 1, a, a] * s1,
+                              r2 + w[0, 2, a, a] * s2, r3 + w[0, 3, a, a] * s3)  # fmt: skip
+            h0, h1, h2, h3 = (h0 + w[1, 0, a, a] * s0, h1 + w[1, 1, a, a] * s1,
+                              h2 + w[1, 2, a, a] * s2, h3 + w[1, 3, a, a] * s3)  # fmt: skip
+    if c.full:
+        _full_terms(c, samples, b, sums, out)
+    else:
+        out.terms[0, 0], out.terms[0, 1], out.terms[0, 2], out.terms[0, 3] = r0, r1, r2, r3
+        out.terms[1, 0], out.terms[1, 1], out.terms[1, 2], out.terms[1, 3] = h0, h1, h2, h3
+    if not c.general:  # coordination: the robot bears the human's cost
+        for t in range(4):
+            out.terms[0, t] = out.terms[1, t]
+    for agent in range(2):
+        total = 0.0
+        for t in range(4):
+            total += out.terms[agent, t]
+        out.cost[agent] = total
+    codes = c.codes
+    safety = codes[1] if outside else (codes[2] if forced else codes[0])
+    out.safety = safety
+    stopped = safety != codes[0]
+    out.terminated = 1.0 if stopped else 0.0
+    for agent in range(2):  # a safety stop costs the agent its penalty on top
+        stop = episode.penalty[agent] if stopped else 0.0
+        out.reward[agent] = -(out.cost[agent] + stop)
+    # the episode after the step
+    for a in range(m):
+        o = a * _AXIS_FIELDS * LANES
+        x, v = L[o + _X * LANES + b], L[o + _V * LANES + b]
+        env.x[a], env.v[a] = x, v
+        episode.x[a], episode.v[a] = x, v
+    episode.k += n
+    episode.steps += 1
+    out.truncated = 1.0 if episode.steps >= episode.horizon else 0.0
+    # the state row, in the order of hri_games.envs.spaces, at the window's end instant
+    x_d, x_h, x_d_dot, x_h_dot, engaged = window
+    G = x_d.shape[1]
+    end = rows[b] + n * G  # the end instant's column of the (T * G) columns
+    base = 7 * m + 1  # the first column after engaged
+    for a in range(m):
+        o = a * _AXIS_FIELDS * LANES
+        f_last = L[o + _FL * LANES + b]
+        measured = f_last + noise[i, a] if c.noisy else f_last  # the point senses the true f
+        state[i, a], state[i, m + a] = episode.x[a], episode.v[a]
+        state[i, 2 * m + a] = x_d.flat[end * m + a]
+        state[i, 3 * m + a] = x_d_dot.flat[end * m + a]
+        state[i, 4 * m + a], state[i, 5 * m + a] = measured, x_h.flat[end * m + a]
+        state[i, 6 * m + a] = x_h_dot.flat[end * m + a]
+        state[i, base + a], state[i, base + m + a] = f_last, L[o + _UL * LANES + b]
+        state[i, base + 2 * m + a] = L[o + _K * LANES + b]  # robot stiffness
+        state[i, base + 3 * m + a] = L[o + _KH * LANES + b]  # arm stiffness
+        # the arm's point (x in force mode: no arm)
+        state[i, base + 4 * m + a] = episode.x[a] if c.human_force else L[o + _PT * LANES + b]
+        state[i, base + 5 * m + a] = drift[i, a]
+    state[i, 7 * m] = engaged.flat[end]
+    state[i, base + 6 * m] = episode.steps * c.control_dt
+    state[i, base + 6 * m + 1] = (episode.horizon - episode.steps) * c.control_dt
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _full_terms(c, samples, b, sums, out):
+    """Full weights: :func:`~hri_games.envs.stages._close_step`'s terms, the cross products
+    of env ``b``'s samples summed in time order into ``sums`` (whose diagonal holds the axes'
+    sums), then weighted in index order."""
+    n, m = samples.shape[2], samples.shape[0]
+    for t in range(5):
+        for a in range(m):
+            for e in range(m):
+                if a != e:
+                    sums[t, a, e] = 0.0
+    for j in range(n):
+        for a in range(m):
+            for e in range(m):
+                if a != e:
+                    for t in range(5):
+                        sums[t, a, e] += samples[a, t, j, b] * samples[e, t, j, b]
+    for agent in range(2):
+        for t in range(4):
+            source = 4 if (agent == 0 and t == 0) else t  # the robot tracks x_d
+            term = 0.0
+            for a in range(m):
+                for e in range(m):
+                    term += c.weights[agent, t, a, e] * sums[source, a, e]
+            out.terms[agent, t] = term
