@@ -46,14 +46,14 @@ __all__ = ["LANES", "lanes_scratch", "step_block"]
 # Envs per block: the live window's block (its tables hold one block of envs).
 LANES = WINDOW_BLOCK
 
-# The rows of an axis's block of lanes: the command (PhysicsCommand's fields in order, as
-# stages.command_env writes them), f0 = f_h + K_h p, the ZOH rows (physics_dtype's P, Q, B),
-# the state, the running sums of _add_sample (x - x_h, x', u, f, x - x_d squared, then u, f),
-# the last sample's forces, the workspace box and force limit, the safety flags (1.0: tripped),
-# and the current physics step's reference samples x_d, x_h.
-(_RF, _K, _HF, _PT, _KH, _DH, _F0, _P0, _Q0, _B0, _P1, _Q1, _B1, _X, _V, _S0, _S1, _S2, _S3,
- _S4, _US, _FS, _UL, _FL, _LOW, _HIGH, _LIMIT, _FORCED, _OUTSIDE, _TD, _TH) = range(31)  # fmt: skip
-_AXIS_FIELDS = 31
+# The rows of an axis's block of lanes: the command (the robot force, K, the arm's point, K_h,
+# D_h: PhysicsCommand's fields but the human force, which enters as f0 = f_h + K_h p), the ZOH
+# rows (physics_dtype's P, Q, B), the state, the running sums of stages._add_sample (x - x_h,
+# x', u, f, x - x_d squared, then u, f), the last sample's forces, the workspace box and force
+# limit, the safety flags (1.0: tripped), and the current physics step's reference samples.
+(_RF, _K, _PT, _KH, _DH, _F0, _P0, _Q0, _B0, _P1, _Q1, _B1, _X, _V, _S0, _S1, _S2, _S3, _S4,
+ _US, _FS, _UL, _FL, _LOW, _HIGH, _LIMIT, _FORCED, _OUTSIDE, _TD, _TH) = range(30)  # fmt: skip
+_AXIS_FIELDS = 30
 _SAMPLE_TERMS = 5  # full weights: x - x_h, x', u, f, x - x_d per physics step (_close_env)
 
 
@@ -82,12 +82,12 @@ def step_block(actions, c, episodes, physics, window, start, limit, column, nois
     n, m, nb = c.substeps, noise.shape[1], j1 - j0
     x_d, x_h = window[0], window[1]
     G = x_d.shape[1]  # the window's columns
-    for b in range(nb):  # each env's first sample, as a row of the (T * G) columns
+    for b in range(nb):
+        _load_env(actions, c, episodes, physics, j0 + b, b, lanes)
+        # the env's first sample, as a row of the window's (T * G) columns
         rows[b] = min(start[j0 + b], limit) * G + column[j0 + b]
     for a in range(m):
         L, o = lanes, a * _AXIS_FIELDS * LANES
-        _command_lanes(actions, c, episodes, j0, nb, a, m, L, o)
-        _discretise_lanes(physics, episodes, c.physics_dt, j0, nb, a, L, o)
         for j in range(n):
             for b in range(nb):  # the reference samples of physics step j
                 sample = (rows[b] + j * G) * m + a
@@ -95,104 +95,116 @@ def step_block(actions, c, episodes, physics, window, start, limit, column, nois
                 L[o + _TH * LANES + b] = x_h.flat[sample]
             if c.full:
                 _record_samples(L, o, samples, a, j, nb)
-            _physics_lanes(L, o, nb)
+            _physics_lanes(L, o, nb, j == 0)
     for b in range(nb):
         _close_env(c, episodes, physics, window, rows, noise, drift, state, results, j0, b,
                    lanes, samples, sums)  # fmt: skip
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _command_lanes(actions, c, episodes, j0, nb, a, m, L, o):
-    """Axis ``a``'s command rows for the block: :func:`~hri_games.envs.stages.command_env`'s
-    values (each action clipped to [-1, 1] then scaled), its branches on the action modes taken
-    once per block."""
-    scale, offset = c.scale[a], c.offset[a]
-    for b in range(nb):
-        L[o + _K * LANES + b] = min(max(actions[j0 + b, a], -1.0), 1.0) * scale + offset
-    if c.log_stiffness:  # a call: scalar
-        for b in range(nb):
-            L[o + _K * LANES + b] = math.exp(L[o + _K * LANES + b])
-    if c.robot_force:  # the robot's value is a force, no spring
-        for b in range(nb):
-            L[o + _RF * LANES + b] = L[o + _K * LANES + b]
-            L[o + _K * LANES + b] = 0.0
-    else:
-        for b in range(nb):
-            L[o + _RF * LANES + b] = 0.0
-    scale, offset = c.scale[m + a], c.offset[m + a]
-    if c.human_force:  # force mode has no arm: the point is x, spring and damper off
-        for b in range(nb):
-            human = min(max(actions[j0 + b, m + a], -1.0), 1.0) * scale + offset
-            L[o + _HF * LANES + b], L[o + _PT * LANES + b] = human, episodes[j0 + b].x[a]
-            L[o + _KH * LANES + b] = L[o + _DH * LANES + b] = 0.0
-        return
-    stiffness_scale, stiffness_offset = c.scale[2 * m + a], c.offset[2 * m + a]
-    damping_time = c.damping_time
-    for b in range(nb):
-        shift = min(max(actions[j0 + b, m + a], -1.0), 1.0) * scale + offset
-        stiffness = (min(max(actions[j0 + b, 2 * m + a], -1.0), 1.0) * stiffness_scale
-                     + stiffness_offset)  # fmt: skip
-        L[o + _HF * LANES + b], L[o + _PT * LANES + b] = 0.0, episodes[j0 + b].x[a] + shift
-        L[o + _KH * LANES + b], L[o + _DH * LANES + b] = stiffness, damping_time * stiffness
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _discretise_lanes(physics, episodes, h, j0, nb, a, L, o):
-    """:func:`~hri_games.envs.backends.point.discretise_env` for axis ``a`` of the block (the
-    ZOH recomputed where the total stiffness or the human damping changed), then the axis's
-    coefficients, state and limits into the lanes, the sums and flags cleared."""
-    for b in range(nb):
-        env = physics[j0 + b]
-        stiffness, D_h = L[o + _K * LANES + b] + L[o + _KH * LANES + b], L[o + _DH * LANES + b]
-        if not (stiffness == env.seen_k[a] and D_h == env.seen_d[a]):
+def _load_env(actions, c, episodes, physics, i, b, L):
+    """Env ``i``'s inputs into column ``b`` of the lanes, every axis: its command
+    (:func:`~hri_games.envs.stages.command_env`: each action clipped to [-1, 1] then scaled),
+    its ZOH (:func:`~hri_games.envs.backends.point.discretise_env`: recomputed where the total
+    stiffness or the human damping changed), its state and limits (the sums and flags start
+    with the first physics step: :func:`_physics_lanes`). Env after env (scalar): the records are env-major, and each is read once. (Per axis, every
+    value is read before the first store: the compiler must assume that a store to the lanes
+    may change any record, and would read again what it read before.)"""
+    m = episodes[i].x.shape[0]
+    episode, env = episodes[i], physics[i]
+    log_stiffness, robot_mode, human_mode = c.log_stiffness, c.robot_force, c.human_force
+    force_limit, damping_time, h = episode.force_limit, c.damping_time, c.physics_dt
+    for a in range(m):
+        robot = _scaled(actions, i, c, a)
+        second = _scaled(actions, i, c, m + a)
+        third = second if human_mode else _scaled(actions, i, c, 2 * m + a)
+        x, v, low, high = env.x[a], env.v[a], episode.low[a], episode.high[a]
+        x0, seen_k, seen_d = episode.x[a], env.seen_k[a], env.seen_d[a]
+        if log_stiffness:
+            robot = math.exp(robot)
+        robot_force, K = (robot, 0.0) if robot_mode else (0.0, robot)
+        if human_mode:  # force mode has no arm: the point is x, spring and damper off
+            human, point, K_h, D_h = second, x0, 0.0, 0.0
+        else:
+            human, point, K_h = 0.0, x0 + second, third
+            D_h = damping_time * K_h
+        stiffness = K + K_h
+        if not (stiffness == seen_k and D_h == seen_d):
             env.seen_k[a], env.seen_d[a] = stiffness, D_h
             a11, a12, a21, a22, b1, b2 = _zoh_2x2(env.mass[a], env.damping[a] + D_h, stiffness, h)
             env.P[0, a], env.Q[0, a], env.B[0, a] = a11, a12, b1
             env.P[1, a], env.Q[1, a], env.B[1, a] = a21, a22, b2
-        L[o + _P0 * LANES + b], L[o + _Q0 * LANES + b] = env.P[0, a], env.Q[0, a]
-        L[o + _B0 * LANES + b], L[o + _P1 * LANES + b] = env.B[0, a], env.P[1, a]
-        L[o + _Q1 * LANES + b], L[o + _B1 * LANES + b] = env.Q[1, a], env.B[1, a]
-        L[o + _X * LANES + b], L[o + _V * LANES + b] = env.x[a], env.v[a]
-        episode = episodes[j0 + b]
-        L[o + _LOW * LANES + b], L[o + _HIGH * LANES + b] = episode.low[a], episode.high[a]
-        L[o + _LIMIT * LANES + b] = episode.force_limit
-    for b in range(nb):
-        # f0 of axis_map: the human force is f0 - K_h x - D_h x'
-        L[o + _F0 * LANES + b] = L[o + _HF * LANES + b] + L[o + _KH * LANES + b] * L[o + _PT * LANES + b]
-        for row in range(_S0, _FS + 1):
-            L[o + row * LANES + b] = 0.0
-        L[o + _FORCED * LANES + b] = L[o + _OUTSIDE * LANES + b] = 0.0
+        p0, q0, b0 = env.P[0, a], env.Q[0, a], env.B[0, a]
+        p1, q1, b1 = env.P[1, a], env.Q[1, a], env.B[1, a]
+        o = a * _AXIS_FIELDS * LANES + b
+        L[o + _RF * LANES], L[o + _K * LANES] = robot_force, K
+        L[o + _PT * LANES], L[o + _KH * LANES], L[o + _DH * LANES] = point, K_h, D_h
+        # axis_map's f0: the human force is f0 - K_h x - D_h x'
+        L[o + _F0 * LANES] = human + K_h * point
+        L[o + _P0 * LANES], L[o + _Q0 * LANES], L[o + _B0 * LANES] = p0, q0, b0
+        L[o + _P1 * LANES], L[o + _Q1 * LANES], L[o + _B1 * LANES] = p1, q1, b1
+        L[o + _X * LANES], L[o + _V * LANES] = x, v
+        L[o + _LOW * LANES], L[o + _HIGH * LANES], L[o + _LIMIT * LANES] = low, high, force_limit
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _physics_lanes(L, o, nb):
+def _scaled(actions, i, c, column):
+    value = min(max(actions[i, column], -1.0), 1.0)  # the documented clipping
+    return value * c.scale[column] + c.offset[column]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _physics_lanes(L, o, nb, first):
     """One physics step of axis block ``o`` for the block's envs: per env
     :func:`~hri_games.envs.backends.point.physics_sample` (the forces at the step's start, then
-    the exact map) and :func:`~hri_games.envs.stages._add_sample` (the sums), the limits
-    checked at the step's end, the operations in their order."""
+    the exact map), the sums of :func:`~hri_games.envs.stages._add_sample` and the limits
+    checked at the step's end, the operations in their order. ``first``: the control step's
+    first physics step, whose sums are ``0.0 + sample`` (what adding to the zero sums computes,
+    without the stores that would clear them) and whose flags are set, not updated."""
+    if first:
+        for b in range(nb):
+            x1, v1, u, f, e0, e1, e2, e3, e4, forced, outside = _sample_lanes(L, o, b)
+            L[o + _S0 * LANES + b], L[o + _S1 * LANES + b] = 0.0 + e0, 0.0 + e1
+            L[o + _S2 * LANES + b], L[o + _S3 * LANES + b] = 0.0 + e2, 0.0 + e3
+            L[o + _S4 * LANES + b], L[o + _US * LANES + b] = 0.0 + e4, 0.0 + u
+            L[o + _FS * LANES + b] = 0.0 + f
+            L[o + _FORCED * LANES + b] = 1.0 if forced else 0.0
+            L[o + _OUTSIDE * LANES + b] = 1.0 if outside else 0.0
+            L[o + _X * LANES + b], L[o + _V * LANES + b] = x1, v1
+            L[o + _UL * LANES + b], L[o + _FL * LANES + b] = u, f
+        return
     for b in range(nb):
-        xe, ve, target = L[o + _X * LANES + b], L[o + _V * LANES + b], L[o + _TD * LANES + b]
-        K, robot_force, f0 = L[o + _K * LANES + b], L[o + _RF * LANES + b], L[o + _F0 * LANES + b]
-        u = (target - xe) * K + robot_force
-        f = f0 - (L[o + _KH * LANES + b] * xe + L[o + _DH * LANES + b] * ve)
-        r = K * target + (robot_force + f0)
-        x1 = L[o + _P0 * LANES + b] * xe + L[o + _Q0 * LANES + b] * ve + L[o + _B0 * LANES + b] * r
-        v1 = L[o + _P1 * LANES + b] * xe + L[o + _Q1 * LANES + b] * ve + L[o + _B1 * LANES + b] * r
-        eh, er = xe - L[o + _TH * LANES + b], xe - target
-        L[o + _S0 * LANES + b] += eh * eh
-        L[o + _S1 * LANES + b] += ve * ve
-        L[o + _S2 * LANES + b] += u * u
-        L[o + _S3 * LANES + b] += f * f
-        L[o + _S4 * LANES + b] += er * er
+        x1, v1, u, f, e0, e1, e2, e3, e4, forced, outside = _sample_lanes(L, o, b)
+        L[o + _S0 * LANES + b] += e0
+        L[o + _S1 * LANES + b] += e1
+        L[o + _S2 * LANES + b] += e2
+        L[o + _S3 * LANES + b] += e3
+        L[o + _S4 * LANES + b] += e4
         L[o + _US * LANES + b] += u
         L[o + _FS * LANES + b] += f
         # the flags as selects of loaded values (a load inside a branch would not vectorise)
-        forced = abs(f) > L[o + _LIMIT * LANES + b]
-        outside = (x1 < L[o + _LOW * LANES + b]) | (x1 > L[o + _HIGH * LANES + b])
         L[o + _FORCED * LANES + b] = max(L[o + _FORCED * LANES + b], 1.0 if forced else 0.0)
         L[o + _OUTSIDE * LANES + b] = max(L[o + _OUTSIDE * LANES + b], 1.0 if outside else 0.0)
         L[o + _X * LANES + b], L[o + _V * LANES + b] = x1, v1
         L[o + _UL * LANES + b], L[o + _FL * LANES + b] = u, f
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _sample_lanes(L, o, b):
+    """Env ``b``'s physics sample on axis block ``o``: the state at the step's end, the forces
+    ``u``, ``f`` at its start, the squares the sums add (x - x_h, x', u, f, x - x_d) and whether
+    the force or the end state breaks a limit."""
+    xe, ve, target = L[o + _X * LANES + b], L[o + _V * LANES + b], L[o + _TD * LANES + b]
+    K, robot_force, f0 = L[o + _K * LANES + b], L[o + _RF * LANES + b], L[o + _F0 * LANES + b]
+    u = (target - xe) * K + robot_force
+    f = f0 - (L[o + _KH * LANES + b] * xe + L[o + _DH * LANES + b] * ve)
+    r = K * target + (robot_force + f0)
+    x1 = L[o + _P0 * LANES + b] * xe + L[o + _Q0 * LANES + b] * ve + L[o + _B0 * LANES + b] * r
+    v1 = L[o + _P1 * LANES + b] * xe + L[o + _Q1 * LANES + b] * ve + L[o + _B1 * LANES + b] * r
+    eh, er = xe - L[o + _TH * LANES + b], xe - target
+    forced = abs(f) > L[o + _LIMIT * LANES + b]
+    outside = (x1 < L[o + _LOW * LANES + b]) | (x1 > L[o + _HIGH * LANES + b])
+    return x1, v1, u, f, eh * eh, ve * ve, u * u, f * f, er * er, forced, outside
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -240,25 +252,26 @@ def _close_env(c, episodes, physics, window, rows, noise, drift, state, results,
                               h2 + w[1, 2, a, a] * s2, h3 + w[1, 3, a, a] * s3)  # fmt: skip
     if c.full:
         _full_terms(c, samples, b, sums, out)
-    else:
-        out.terms[0, 0], out.terms[0, 1], out.terms[0, 2], out.terms[0, 3] = r0, r1, r2, r3
-        out.terms[1, 0], out.terms[1, 1], out.terms[1, 2], out.terms[1, 3] = h0, h1, h2, h3
-    if not c.general:  # coordination: the robot bears the human's cost
-        for t in range(4):
-            out.terms[0, t] = out.terms[1, t]
-    for agent in range(2):
-        total = 0.0
-        for t in range(4):
-            total += out.terms[agent, t]
-        out.cost[agent] = total
+        if not c.general:  # coordination: the robot bears the human's cost
+            for t in range(4):
+                out.terms[0, t] = out.terms[1, t]
+        r0, r1, r2, r3 = out.terms[0, 0], out.terms[0, 1], out.terms[0, 2], out.terms[0, 3]
+        h0, h1, h2, h3 = out.terms[1, 0], out.terms[1, 1], out.terms[1, 2], out.terms[1, 3]
+    elif not c.general:
+        r0, r1, r2, r3 = h0, h1, h2, h3
+    out.terms[0, 0], out.terms[0, 1], out.terms[0, 2], out.terms[0, 3] = r0, r1, r2, r3
+    out.terms[1, 0], out.terms[1, 1], out.terms[1, 2], out.terms[1, 3] = h0, h1, h2, h3
+    # each cost summed from zero in TERMS order
+    robot_cost, human_cost = 0.0 + r0 + r1 + r2 + r3, 0.0 + h0 + h1 + h2 + h3
+    out.cost[0], out.cost[1] = robot_cost, human_cost
     codes = c.codes
     safety = codes[1] if outside else (codes[2] if forced else codes[0])
     out.safety = safety
     stopped = safety != codes[0]
     out.terminated = 1.0 if stopped else 0.0
-    for agent in range(2):  # a safety stop costs the agent its penalty on top
-        stop = episode.penalty[agent] if stopped else 0.0
-        out.reward[agent] = -(out.cost[agent] + stop)
+    # a safety stop costs the agent its penalty on top
+    robot_stop, human_stop = (episode.penalty[0], episode.penalty[1]) if stopped else (0.0, 0.0)
+    out.reward[0], out.reward[1] = -(robot_cost + robot_stop), -(human_cost + human_stop)
     # the episode after the step
     for a in range(m):
         o = a * _AXIS_FIELDS * LANES
