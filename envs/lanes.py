@@ -59,18 +59,20 @@ _SAMPLE_TERMS = 5  # full weights: x - x_h, x', u, f, x - x_d per physics step (
 
 @njit(cache=True, error_model="numpy")
 def lanes_scratch(m, n, full):
-    """The scratch of :func:`step_block`: the lanes ``(m * _AXIS_FIELDS * LANES,)``, each env's
-    row of the window ``(LANES,)`` int64, with full weights every physics step's samples ``(m,
-    5, n, LANES)`` (else empty), and :func:`_close_env`'s ``(5, m, m)`` sums."""
-    samples = np.empty((m, _SAMPLE_TERMS, n if full else 0, LANES))
-    return np.empty(m * _AXIS_FIELDS * LANES), np.empty(LANES, np.int64), samples, np.empty(
-        (5, m, m)
-    )
+    """The scratch of :func:`step_block`: the lanes, and each env's row of the window
+    ``(LANES,)`` int64. The lanes are ``m * _AXIS_FIELDS * LANES`` values, then with full
+    weights every physics step's samples (:func:`_record_samples`) and the ``(5, m, m)`` sums
+    of :func:`_full_terms`. (Two arrays: an allocation costs the one-env step more than the
+    arithmetic of its env.)"""
+    size = m * _AXIS_FIELDS * LANES
+    if full:
+        size += m * _SAMPLE_TERMS * n * LANES + _SAMPLE_TERMS * m * m
+    return np.empty(size), np.empty(LANES, np.int64)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift, state,
-               results, j0, j1, lanes, rows, samples, sums):  # fmt: skip
+               results, j0, j1, lanes, rows):  # fmt: skip
     """One control step of envs ``j0 .. j1`` (at most :data:`LANES`), stage after stage over
     the block (module docstring); the arguments as :func:`~hri_games.envs.stages.point_step`'s
     (``c``: the constants' record), the scratch from :func:`lanes_scratch`.
@@ -94,11 +96,11 @@ def step_block(actions, c, episodes, physics, window, start, limit, column, nois
                 L[o + _TD * LANES + b] = x_d.flat[sample]
                 L[o + _TH * LANES + b] = x_h.flat[sample]
             if c.full:
-                _record_samples(L, o, samples, a, j, nb)
+                _record_samples(L, o, a, j, n, m, nb)
             _physics_lanes(L, o, nb, j == 0)
     for b in range(nb):
         _close_env(c, episodes, physics, window, rows, noise, drift, state, results, j0, b,
-                   lanes, samples, sums)  # fmt: skip
+                   lanes)  # fmt: skip
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -208,22 +210,24 @@ def _sample_lanes(L, o, b):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _record_samples(L, o, samples, a, j, nb):
+def _record_samples(L, o, a, j, n, m, nb):
     """Full weights: the samples of physics step ``j`` (before it), as
-    :func:`~hri_games.envs.stages._samples` gives them, for the cross products."""
+    :func:`~hri_games.envs.stages._samples` gives them, for the cross products: sample ``t``
+    of axis ``a`` at ``(a, t, j)`` of the ``(m, 5, n)`` rows after the axes' lanes."""
+    first = m * _AXIS_FIELDS * LANES + ((a * _SAMPLE_TERMS) * n + j) * LANES
     for b in range(nb):
         xe, ve, target = L[o + _X * LANES + b], L[o + _V * LANES + b], L[o + _TD * LANES + b]
         K, robot_force, f0 = L[o + _K * LANES + b], L[o + _RF * LANES + b], L[o + _F0 * LANES + b]
-        samples[a, 0, j, b] = xe - L[o + _TH * LANES + b]
-        samples[a, 1, j, b] = ve
-        samples[a, 2, j, b] = (target - xe) * K + robot_force
-        samples[a, 3, j, b] = f0 - (L[o + _KH * LANES + b] * xe + L[o + _DH * LANES + b] * ve)
-        samples[a, 4, j, b] = xe - target
+        L[first + b] = xe - L[o + _TH * LANES + b]
+        L[first + n * LANES + b] = ve
+        L[first + 2 * n * LANES + b] = (target - xe) * K + robot_force
+        L[first + 3 * n * LANES + b] = f0 - (L[o + _KH * LANES + b] * xe
+                                             + L[o + _DH * LANES + b] * ve)  # fmt: skip
+        L[first + 4 * n * LANES + b] = xe - target
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _close_env(c, episodes, physics, window, rows, noise, drift, state, results, j0, b, L,
-               samples, sums):  # fmt: skip
+def _close_env(c, episodes, physics, window, rows, noise, drift, state, results, j0, b, L):
     """Env ``j0 + b``'s step from the lanes: its terms, costs, safety code and rewards (as
     :func:`~hri_games.envs.stages._add_axis` and :func:`~hri_games.envs.stages._close_step`),
     its episode and physics state (:func:`~hri_games.envs.stages._end_step`) and its state row
@@ -232,6 +236,7 @@ def _close_env(c, episodes, physics, window, rows, noise, drift, state, results,
     i, n, m = j0 + b, c.substeps, noise.shape[1]
     episode, out, env = episodes[i], results[i], physics[i]
     w = c.weights
+    sums = m * _AXIS_FIELDS * LANES + m * _SAMPLE_TERMS * n * LANES  # full weights: (5, m, m)
     r0 = r1 = r2 = r3 = h0 = h1 = h2 = h3 = 0.0
     outside = forced = False
     for a in range(m):
@@ -243,15 +248,16 @@ def _close_env(c, episodes, physics, window, rows, noise, drift, state, results,
         outside |= L[o + _OUTSIDE * LANES + b] != 0.0
         forced |= L[o + _FORCED * LANES + b] != 0.0
         if c.full:
-            sums[0, a, a], sums[1, a, a], sums[2, a, a] = s0, s1, s2
-            sums[3, a, a], sums[4, a, a] = s3, s4
+            diagonal = sums + a * m + a  # entry (t, a, a) at diagonal + t m m
+            L[diagonal], L[diagonal + m * m], L[diagonal + 2 * m * m] = s0, s1, s2
+            L[diagonal + 3 * m * m], L[diagonal + 4 * m * m] = s3, s4
         else:  # axis after axis: the order of a sum over the weights' diagonal
             r0, r1, r2, r3 = (r0 + w[0, 0, a, a] * s4, r1 + w[0, 1, a, a] * s1,
                               r2 + w[0, 2, a, a] * s2, r3 + w[0, 3, a, a] * s3)  # fmt: skip
             h0, h1, h2, h3 = (h0 + w[1, 0, a, a] * s0, h1 + w[1, 1, a, a] * s1,
                               h2 + w[1, 2, a, a] * s2, h3 + w[1, 3, a, a] * s3)  # fmt: skip
     if c.full:
-        _full_terms(c, samples, b, sums, out)
+        _full_terms(c, L, b, n, m, out)
         if not c.general:  # coordination: the robot bears the human's cost
             for t in range(4):
                 out.terms[0, t] = out.terms[1, t]
@@ -307,27 +313,30 @@ def _close_env(c, episodes, physics, window, rows, noise, drift, state, results,
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _full_terms(c, samples, b, sums, out):
+def _full_terms(c, L, b, n, m, out):
     """Full weights: :func:`~hri_games.envs.stages._close_step`'s terms, the cross products
-    of env ``b``'s samples summed in time order into ``sums`` (whose diagonal holds the axes'
-    sums), then weighted in index order."""
-    n, m = samples.shape[2], samples.shape[0]
+    of env ``b``'s samples (:func:`_record_samples`) summed in time order into the ``(5, m,
+    m)`` sums (whose diagonal holds the axes' sums), then weighted in index order."""
+    first = m * _AXIS_FIELDS * LANES
+    sums = first + m * _SAMPLE_TERMS * n * LANES
     for t in range(5):
         for a in range(m):
             for e in range(m):
                 if a != e:
-                    sums[t, a, e] = 0.0
+                    L[sums + (t * m + a) * m + e] = 0.0
     for j in range(n):
         for a in range(m):
             for e in range(m):
                 if a != e:
                     for t in range(5):
-                        sums[t, a, e] += samples[a, t, j, b] * samples[e, t, j, b]
+                        sa = L[first + ((a * _SAMPLE_TERMS + t) * n + j) * LANES + b]
+                        se = L[first + ((e * _SAMPLE_TERMS + t) * n + j) * LANES + b]
+                        L[sums + (t * m + a) * m + e] += sa * se
     for agent in range(2):
         for t in range(4):
             source = 4 if (agent == 0 and t == 0) else t  # the robot tracks x_d
             term = 0.0
             for a in range(m):
                 for e in range(m):
-                    term += c.weights[agent, t, a, e] * sums[source, a, e]
+                    term += c.weights[agent, t, a, e] * L[sums + (source * m + a) * m + e]
             out.terms[agent, t] = term

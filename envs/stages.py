@@ -416,12 +416,11 @@ def point_step(actions, constants, episodes, physics, window, start, limit, colu
     cost the one-env step a microsecond of argument checks.)
     """
     c, N, m = constants[0], episodes.shape[0], noise.shape[1]
-    lanes, rows, samples, sums = lanes_scratch(m, c.substeps, c.full)
+    lanes, rows = lanes_scratch(m, c.substeps, c.full)
     if paths is None:  # a grid: no evaluation
         for j0 in range(0, N, LANES):
             step_block(actions, c, episodes, physics, window, start, limit, column, noise,
-                       drift, state, results, j0, min(j0 + LANES, N), lanes, rows, samples,
-                       sums)  # fmt: skip
+                       drift, state, results, j0, min(j0 + LANES, N), lanes, rows)  # fmt: skip
         return
     # The window's scratch lives in this branch only: a variable that one branch leaves
     # undefined cost numba's loops a quarter of the vector env's step.
@@ -432,7 +431,7 @@ def point_step(actions, constants, episodes, physics, window, start, limit, colu
         _evaluate_block(paths, episodes, j0, j1, c.substeps, c.physics_dt, window, at, k,
                         scratch)  # fmt: skip
         step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift,
-                   state, results, j0, j1, lanes, rows, samples, sums)  # fmt: skip
+                   state, results, j0, j1, lanes, rows)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
