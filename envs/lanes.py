@@ -39,12 +39,14 @@ import numpy as np
 from numba import njit
 
 from hri_games.envs.backends.point import _zoh_2x2
-from hri_games.trajectory import WINDOW_BLOCK
 
 __all__ = ["LANES", "lanes_scratch", "step_block"]
 
-# Envs per block: the live window's block (its tables hold one block of envs).
-LANES = WINDOW_BLOCK
+# Envs per block. Small enough that a block's lanes and records stay in the L1 cache while its
+# stages run (16 to 32 were fastest, kernel A/B at 1 kHz and on case 2: at 64 the lanes alone
+# are 30 kB and 1 kHz took 10% longer); a live window's block of WINDOW_BLOCK envs is stepped
+# in blocks of LANES.
+LANES = 24
 
 # The rows of an axis's block of lanes: the command (the robot force, K, the arm's point, K_h,
 # D_h: PhysicsCommand's fields but the human force, which enters as f0 = f_h + K_h p), the ZOH

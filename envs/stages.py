@@ -1,4 +1,4 @@
-"""The compiled stages of one control step, written for one env; two drivers loop them over envs.
+"""The compiled stages of one control step, written for one env, and the drivers over ``N`` envs.
 
 A control step of :class:`~hri_games.envs.simulation.Simulation` is four stages per env:
 
@@ -15,16 +15,18 @@ A control step of :class:`~hri_games.envs.simulation.Simulation` is four stages 
 
 Two drivers run them for ``N`` envs:
 
-- :func:`point_step`: all four in one compiled call, env by env (the point backend with a
-  diagonal model, whose physics is compiled too), stages 2 and 3 fused per axis
-  (:func:`advance_integrate_env`: each physics sample summed as it is made). Each env's physics
-  trace is ``n x m`` scratch, so nothing ``N``-sized is written between the stages, and one call
-  per control step leaves the shell of a single env little to do. Its loops are compiled
-  without numba's reference counting (:func:`_step_block`);
+- :func:`point_step`: all four in one compiled call (the point backend with a diagonal model,
+  whose physics is compiled too), in lockstep over blocks of envs
+  (:mod:`hri_games.envs.lanes`: each stage for a block of envs before the next stage, over
+  per-quantity rows, so that the loops over envs vectorise), stages 2 and 3 fused per physics
+  step (each sample summed as it is made). Nothing ``N``-sized is written between the stages,
+  and one call per control step leaves the shell of a single env (``N = 1``: a block of one)
+  little to do;
 - :func:`commands` then the backend's ``simulate_packed`` then :func:`finish`: any other backend
   (kuka, a full impedance model), the packed trace in between.
 
-Both compute the same numbers, bit for bit (tested). The per-env records are numpy structured
+Both compute the same numbers, bit for bit (tested), and so does the stages' per-env form here
+(the lockstep form does each env's operations in the same order). The per-env records are numpy structured
 arrays (:func:`constants_dtype`, :func:`episode_dtype`, :func:`result_dtype`): one argument each,
 fields read by name (the constants are a one-record array). Costs use the rectangle rule on the
 samples each physics step starts from (the samples the zero-order hold holds):
@@ -39,7 +41,6 @@ import math
 import numpy as np
 from numba import njit
 
-from hri_games.envs.backends.point import axis_map, discretise_env, physics_sample
 from hri_games.envs.lanes import LANES, lanes_scratch, step_block
 from hri_games.trajectory import block_scratch, evaluate_window_block
 
@@ -168,8 +169,8 @@ def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
     ``[row + j, column, a]``; ``sums``: ``(5, m, m)`` scratch (full weights only). Per axis, the
     samples of each term (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) are summed over the
     physics steps in time order (:func:`_add_sample`), then weighted (:func:`_add_axis`);
-    :func:`_close_step` finishes. :func:`advance_integrate_env` is the same with the physics
-    inline.
+    :func:`_close_step` finishes. (:mod:`~hri_games.envs.lanes` is the same fused with the
+    point physics, in lockstep.)
     """
     n, m = trace.shape[1], trace.shape[2]
     outside = forced = False
@@ -186,35 +187,6 @@ def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
             forced |= abs(f) > force_limit
             xa, va = trace[0, j, a], trace[1, j, a]  # the limits hold at every sample
             outside |= (xa < low) | (xa > high)
-        terms = _add_axis(c, a, sample, n, terms, sums, out)
-    _close_step(c, episode, trace, x_h, x_d, row, column, terms, outside, forced, sums, out)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def advance_integrate_env(c, env, episode, command, x_h, x_d, row, column, trace, sums, out):
-    """:func:`~hri_games.envs.backends.point.advance_env` then :func:`integrate_env`, one axis
-    at a time with each physics sample summed as it is made (the samples stay in registers);
-    the same numbers, bit for bit. ``env``: the env's physics record (discretised); ``trace``
-    ``(4, n, m)`` is written as ``advance_env`` writes it."""
-    n, m = trace.shape[1], trace.shape[2]
-    outside = forced = False
-    force_limit = episode.force_limit
-    terms = _NO_TERMS
-    x, v = env.x, env.v
-    for a in range(m):
-        low, high = episode.low[a], episode.high[a]
-        axis = axis_map(env, command, a)
-        sample = _NO_SUMS
-        xe, ve = x[a], v[a]
-        for j in range(n):
-            target = x_d[row + j, column, a]
-            u, f, x1, v1 = physics_sample(axis, xe, ve, target)
-            sample = _add_sample(sample, xe, ve, u, f, x_h[row + j, column, a], target)
-            forced |= abs(f) > force_limit
-            xe, ve = x1, v1
-            trace[0, j, a], trace[1, j, a], trace[2, j, a], trace[3, j, a] = xe, ve, u, f
-            outside |= (xe < low) | (xe > high)
-        x[a], v[a] = xe, ve
         terms = _add_axis(c, a, sample, n, terms, sums, out)
     _close_step(c, episode, trace, x_h, x_d, row, column, terms, outside, forced, sums, out)
 
@@ -424,14 +396,15 @@ def point_step(actions, constants, episodes, physics, window, start, limit, colu
         return
     # The window's scratch lives in this branch only: a variable that one branch leaves
     # undefined cost numba's loops a quarter of the vector env's step.
-    B = window[0].shape[1]  # envs per block (at most LANES)
+    B = window[0].shape[1]  # envs per window block
     k, at, scratch = np.empty(B, np.int64), np.empty(B, np.int64), block_scratch(B, m)
     for j0 in range(0, N, B):
         j1 = min(j0 + B, N)
         _evaluate_block(paths, episodes, j0, j1, c.substeps, c.physics_dt, window, at, k,
                         scratch)  # fmt: skip
-        step_block(actions, c, episodes, physics, window, start, limit, column, noise, drift,
-                   state, results, j0, j1, lanes, rows)  # fmt: skip
+        for k0 in range(j0, j1, LANES):  # env i's samples at column column[i] = i % B
+            step_block(actions, c, episodes, physics, window, start, limit, column, noise,
+                       drift, state, results, k0, min(k0 + LANES, j1), lanes, rows)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -439,8 +412,8 @@ def _evaluate_block(paths, episodes, j0, j1, n, dt, window, rows, k, scratch):
     """The live window of envs ``j0 .. j1`` at their physics indices into the one-block
     ``window`` (env ``j0 + b`` at column ``b``), as the window of every env
     (:meth:`~hri_games.scenarios.ScenarioBatch.window`) computes it. (Without reference
-    counting, as :func:`_step_block`: the two dozen arrays it passes on were counted per
-    block.)"""
+    counting, as :func:`~hri_games.envs.lanes.step_block`: the two dozen arrays it passes on
+    were counted per block.)"""
     reference, intent, start, release = paths
     x_d, x_h, x_d_dot, x_h_dot, engaged = window
     for b in range(j1 - j0):
