@@ -111,9 +111,10 @@ def _load_env(actions, c, episodes, physics, i, b, L):
     (:func:`~hri_games.envs.stages.command_env`: each action clipped to [-1, 1] then scaled),
     its ZOH (:func:`~hri_games.envs.backends.point.discretise_env`: recomputed where the total
     stiffness or the human damping changed), its state and limits (the sums and flags start
-    with the first physics step: :func:`_physics_lanes`). Env after env (scalar): the records are env-major, and each is read once. (Per axis, every
-    value is read before the first store: the compiler must assume that a store to the lanes
-    may change any record, and would read again what it read before.)"""
+    with the first physics step: :func:`_physics_lanes`). Env after env (scalar): the records
+    are env-major, and each is read once. (Per axis, every value is read before the first
+    store: the compiler must assume that a store to the lanes may change any record, and would
+    read again what it read before.)"""
     m = episodes[i].x.shape[0]
     episode, env = episodes[i], physics[i]
     log_stiffness, robot_mode, human_mode = c.log_stiffness, c.robot_force, c.human_force

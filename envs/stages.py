@@ -25,8 +25,8 @@ Two drivers run them for ``N`` envs:
 - :func:`commands` then the backend's ``simulate_packed`` then :func:`finish`: any other backend
   (kuka, a full impedance model), the packed trace in between.
 
-Both compute the same numbers, bit for bit (tested), and so does the stages' per-env form here
-(the lockstep form does each env's operations in the same order). The per-env records are numpy structured
+Both compute the same numbers, bit for bit (tested): the lockstep form does each env's
+operations in the order of the per-env stages here. The per-env records are numpy structured
 arrays (:func:`constants_dtype`, :func:`episode_dtype`, :func:`result_dtype`): one argument each,
 fields read by name (the constants are a one-record array). Costs use the rectangle rule on the
 samples each physics step starts from (the samples the zero-order hold holds):

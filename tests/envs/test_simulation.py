@@ -5,9 +5,14 @@ import pickle
 import numpy as np
 import pytest
 
+from hri_games.cost import QuadraticCost
 from hri_games.envs.backends.point import PointBackend
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.simulation import AGENTS, Simulation, StepResult
+
+# Weights with off-diagonal entries (the compiled step's cross products of the samples)
+_FULL_COST = QuadraticCost(Q1=[[50.0, 10.0], [10.0, 20.0]], Q2=[[2.0, 0.5], [0.5, 1.0]],
+                           R1=[1e-4, 2e-4], R2=[1e-3, 5e-4])  # fmt: skip
 
 
 def _snapshot(result: StepResult) -> dict:
@@ -152,6 +157,43 @@ def test_compiled_step_equals_the_backend_trace_path_bit_for_bit(kwargs):
     for i in range(3):  # and the episodes that follow a reset
         rows = [sim.reset_env(i, seed=99) for sim in sims]
         np.testing.assert_array_equal(*rows)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"control_dt": 1e-3, "randomize": False},
+        {"randomize": True, "game": "general_sum", "robot_cost": _FULL_COST},
+        {"human_action": "force", "human_cost": _FULL_COST, "force_noise_std": 0.2},
+    ],
+    ids=["1khz-grid", "random-full-weights", "force-human-full-weights"],
+)
+def test_lockstep_blocks_equal_the_backend_trace_path_bit_for_bit(kwargs):
+    """The compiled step runs its stages in lockstep over blocks of envs (envs/lanes.py): with
+    two full blocks and a partial one (and a live window's block split into them), every env
+    gives the per-env stages' numbers through the backend's trace, exactly; full weights (the
+    cross products of the samples) and safety stops included."""
+    from hri_games.envs.lanes import LANES
+
+    config = config_from_kwargs(kwargs)
+    N = 2 * LANES + 5
+    sims = [Simulation(config, num_envs=N, compiled_step=flag) for flag in (True, False)]
+    rng = np.random.default_rng(11)
+    width = sims[0].robot_dim + sims[0].human_dim
+    for sim in sims:
+        for i in range(N):
+            sim.reset_env(i, seed=i)
+    stops = 0
+    for _ in range(40):
+        actions = rng.uniform(-1.5, 1.5, (N, width))
+        results = [sim.step(actions) for sim in sims]
+        for name in StepResult._fields:
+            np.testing.assert_array_equal(*(getattr(r, name) for r in results), err_msg=name)
+        stops += int(results[0].terminated.sum())
+        for i in np.flatnonzero(results[0].terminated | results[0].truncated):
+            for sim in sims:
+                sim.reset_env(int(i))
+    assert stops > 0  # the safety codes were exercised
 
 
 @pytest.mark.parametrize("num_envs", [1, 3])
