@@ -33,12 +33,21 @@ tests compare both paths bit for bit.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
-from hri_games.envs.backends.point import _zoh_2x2
+from hri_games.envs.backends.point import discretise_axis, physics_sample
+from hri_games.envs.stage_ops import (
+    NO_SUMS,
+    NO_TERMS,
+    add_sample,
+    close_costs,
+    command_axis,
+    state_axis,
+    state_clock,
+    weigh_axis,
+    weigh_full,
+)
 
 __all__ = ["LANES", "lanes_scratch", "step_block"]
 
@@ -108,8 +117,8 @@ def step_block(actions, c, episodes, physics, window, start, limit, column, nois
 @njit(cache=True, inline="always", error_model="numpy")
 def _load_env(actions, c, episodes, physics, i, b, L):
     """Env ``i``'s inputs into column ``b`` of the lanes, every axis: its command
-    (:func:`~hri_games.envs.stages.command_env`: each action clipped to [-1, 1] then scaled),
-    its ZOH (:func:`~hri_games.envs.backends.point.discretise_env`: recomputed where the total
+    (:func:`~hri_games.envs.stage_ops.command_axis`), its ZOH
+    (:func:`~hri_games.envs.backends.point.discretise_axis`: recomputed where the total
     stiffness or the human damping changed), its state and limits (the sums and flags start
     with the first physics step: :func:`_physics_lanes`). Env after env (scalar): the records
     are env-major, and each is read once. (Per axis, every value is read before the first
@@ -117,28 +126,11 @@ def _load_env(actions, c, episodes, physics, i, b, L):
     read again what it read before.)"""
     m = episodes[i].x.shape[0]
     episode, env = episodes[i], physics[i]
-    log_stiffness, robot_mode, human_mode = c.log_stiffness, c.robot_force, c.human_force
-    force_limit, damping_time, h = episode.force_limit, c.damping_time, c.physics_dt
+    force_limit, h = episode.force_limit, c.physics_dt
     for a in range(m):
-        robot = _scaled(actions, i, c, a)
-        second = _scaled(actions, i, c, m + a)
-        third = second if human_mode else _scaled(actions, i, c, 2 * m + a)
         x, v, low, high = env.x[a], env.v[a], episode.low[a], episode.high[a]
-        x0, seen_k, seen_d = episode.x[a], env.seen_k[a], env.seen_d[a]
-        if log_stiffness:
-            robot = math.exp(robot)
-        robot_force, K = (robot, 0.0) if robot_mode else (0.0, robot)
-        if human_mode:  # force mode has no arm: the point is x, spring and damper off
-            human, point, K_h, D_h = second, x0, 0.0, 0.0
-        else:
-            human, point, K_h = 0.0, x0 + second, third
-            D_h = damping_time * K_h
-        stiffness = K + K_h
-        if not (stiffness == seen_k and D_h == seen_d):
-            env.seen_k[a], env.seen_d[a] = stiffness, D_h
-            a11, a12, a21, a22, b1, b2 = _zoh_2x2(env.mass[a], env.damping[a] + D_h, stiffness, h)
-            env.P[0, a], env.Q[0, a], env.B[0, a] = a11, a12, b1
-            env.P[1, a], env.Q[1, a], env.B[1, a] = a21, a22, b2
+        robot_force, K, human, point, K_h, D_h = command_axis(actions, i, c, a, m, episode.x[a])
+        discretise_axis(env, a, K + K_h, D_h, h)
         p0, q0, b0 = env.P[0, a], env.Q[0, a], env.B[0, a]
         p1, q1, b1 = env.P[1, a], env.Q[1, a], env.B[1, a]
         o = a * _AXIS_FIELDS * LANES + b
@@ -153,40 +145,25 @@ def _load_env(actions, c, episodes, physics, i, b, L):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _scaled(actions, i, c, column):
-    value = min(max(actions[i, column], -1.0), 1.0)  # the documented clipping
-    return value * c.scale[column] + c.offset[column]
-
-
-@njit(cache=True, inline="always", error_model="numpy")
 def _physics_lanes(L, o, nb, first):
     """One physics step of axis block ``o`` for the block's envs: per env
     :func:`~hri_games.envs.backends.point.physics_sample` (the forces at the step's start, then
-    the exact map), the sums of :func:`~hri_games.envs.stages._add_sample` and the limits
-    checked at the step's end, the operations in their order. ``first``: the control step's
-    first physics step, whose sums are ``0.0 + sample`` (what adding to the zero sums computes,
-    without the stores that would clear them) and whose flags are set, not updated."""
+    the exact map) and :func:`~hri_games.envs.stage_ops.add_sample` (the sums), the limits
+    checked at the step's end. ``first``: the control step's first physics step, whose sums
+    start from :data:`~hri_games.envs.stage_ops.NO_SUMS` (not from stores that would clear
+    them) and whose flags are set, not updated."""
     if first:
         for b in range(nb):
-            x1, v1, u, f, e0, e1, e2, e3, e4, forced, outside = _sample_lanes(L, o, b)
-            L[o + _S0 * LANES + b], L[o + _S1 * LANES + b] = 0.0 + e0, 0.0 + e1
-            L[o + _S2 * LANES + b], L[o + _S3 * LANES + b] = 0.0 + e2, 0.0 + e3
-            L[o + _S4 * LANES + b], L[o + _US * LANES + b] = 0.0 + e4, 0.0 + u
-            L[o + _FS * LANES + b] = 0.0 + f
+            x1, v1, u, f, sums, forced, outside = _sample_lanes(L, o, b, NO_SUMS)
+            _store_sums(L, o, b, sums)
             L[o + _FORCED * LANES + b] = 1.0 if forced else 0.0
             L[o + _OUTSIDE * LANES + b] = 1.0 if outside else 0.0
             L[o + _X * LANES + b], L[o + _V * LANES + b] = x1, v1
             L[o + _UL * LANES + b], L[o + _FL * LANES + b] = u, f
         return
     for b in range(nb):
-        x1, v1, u, f, e0, e1, e2, e3, e4, forced, outside = _sample_lanes(L, o, b)
-        L[o + _S0 * LANES + b] += e0
-        L[o + _S1 * LANES + b] += e1
-        L[o + _S2 * LANES + b] += e2
-        L[o + _S3 * LANES + b] += e3
-        L[o + _S4 * LANES + b] += e4
-        L[o + _US * LANES + b] += u
-        L[o + _FS * LANES + b] += f
+        x1, v1, u, f, sums, forced, outside = _sample_lanes(L, o, b, _sums(L, o, b))
+        _store_sums(L, o, b, sums)
         # the flags as selects of loaded values (a load inside a branch would not vectorise)
         L[o + _FORCED * LANES + b] = max(L[o + _FORCED * LANES + b], 1.0 if forced else 0.0)
         L[o + _OUTSIDE * LANES + b] = max(L[o + _OUTSIDE * LANES + b], 1.0 if outside else 0.0)
@@ -195,21 +172,43 @@ def _physics_lanes(L, o, nb, first):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _sample_lanes(L, o, b):
+def _sample_lanes(L, o, b, sums):
     """Env ``b``'s physics sample on axis block ``o``: the state at the step's end, the forces
-    ``u``, ``f`` at its start, the squares the sums add (x - x_h, x', u, f, x - x_d) and whether
-    the force or the end state breaks a limit."""
+    ``u``, ``f`` at its start, the ``sums`` with the sample added, and whether the force or the
+    end state breaks a limit."""
     xe, ve, target = L[o + _X * LANES + b], L[o + _V * LANES + b], L[o + _TD * LANES + b]
-    K, robot_force, f0 = L[o + _K * LANES + b], L[o + _RF * LANES + b], L[o + _F0 * LANES + b]
-    u = (target - xe) * K + robot_force
-    f = f0 - (L[o + _KH * LANES + b] * xe + L[o + _DH * LANES + b] * ve)
-    r = K * target + (robot_force + f0)
-    x1 = L[o + _P0 * LANES + b] * xe + L[o + _Q0 * LANES + b] * ve + L[o + _B0 * LANES + b] * r
-    v1 = L[o + _P1 * LANES + b] * xe + L[o + _Q1 * LANES + b] * ve + L[o + _B1 * LANES + b] * r
-    eh, er = xe - L[o + _TH * LANES + b], xe - target
+    u, f, x1, v1 = physics_sample(_axis(L, o, b), xe, ve, target)
+    sums = add_sample(sums, xe, ve, u, f, L[o + _TH * LANES + b], target)
     forced = abs(f) > L[o + _LIMIT * LANES + b]
     outside = (x1 < L[o + _LOW * LANES + b]) | (x1 > L[o + _HIGH * LANES + b])
-    return x1, v1, u, f, eh * eh, ve * ve, u * u, f * f, er * er, forced, outside
+    return x1, v1, u, f, sums, forced, outside
+
+
+@njit(cache=True, inline="always")
+def _axis(L, o, b):
+    """Env ``b``'s axis constants as :func:`~hri_games.envs.backends.point.axis_map` gives
+    them: ``(p0, q0, b0, p1, q1, b1, K, robot force, f0, K_h, D_h)``."""
+    return (L[o + _P0 * LANES + b], L[o + _Q0 * LANES + b], L[o + _B0 * LANES + b],
+            L[o + _P1 * LANES + b], L[o + _Q1 * LANES + b], L[o + _B1 * LANES + b],
+            L[o + _K * LANES + b], L[o + _RF * LANES + b], L[o + _F0 * LANES + b],
+            L[o + _KH * LANES + b], L[o + _DH * LANES + b])  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _sums(L, o, b):
+    """Env ``b``'s running sums on axis block ``o`` (:data:`~hri_games.envs.stage_ops.
+    NO_SUMS`' order)."""
+    return (L[o + _S0 * LANES + b], L[o + _S1 * LANES + b], L[o + _S2 * LANES + b],
+            L[o + _S3 * LANES + b], L[o + _S4 * LANES + b], L[o + _US * LANES + b],
+            L[o + _FS * LANES + b])  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _store_sums(L, o, b, sums):
+    s0, s1, s2, s3, s4, u_sum, f_sum = sums
+    L[o + _S0 * LANES + b], L[o + _S1 * LANES + b], L[o + _S2 * LANES + b] = s0, s1, s2
+    L[o + _S3 * LANES + b], L[o + _S4 * LANES + b] = s3, s4
+    L[o + _US * LANES + b], L[o + _FS * LANES + b] = u_sum, f_sum
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -220,67 +219,42 @@ def _record_samples(L, o, a, j, n, m, nb):
     first = m * _AXIS_FIELDS * LANES + ((a * _SAMPLE_TERMS) * n + j) * LANES
     for b in range(nb):
         xe, ve, target = L[o + _X * LANES + b], L[o + _V * LANES + b], L[o + _TD * LANES + b]
-        K, robot_force, f0 = L[o + _K * LANES + b], L[o + _RF * LANES + b], L[o + _F0 * LANES + b]
+        u, f, _, _ = physics_sample(_axis(L, o, b), xe, ve, target)
         L[first + b] = xe - L[o + _TH * LANES + b]
         L[first + n * LANES + b] = ve
-        L[first + 2 * n * LANES + b] = (target - xe) * K + robot_force
-        L[first + 3 * n * LANES + b] = f0 - (L[o + _KH * LANES + b] * xe
-                                             + L[o + _DH * LANES + b] * ve)  # fmt: skip
+        L[first + 2 * n * LANES + b] = u
+        L[first + 3 * n * LANES + b] = f
         L[first + 4 * n * LANES + b] = xe - target
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _close_env(c, episodes, physics, window, rows, noise, drift, state, results, j0, b, L):
-    """Env ``j0 + b``'s step from the lanes: its terms, costs, safety code and rewards (as
-    :func:`~hri_games.envs.stages._add_axis` and :func:`~hri_games.envs.stages._close_step`),
-    its episode and physics state (:func:`~hri_games.envs.stages._end_step`) and its state row
-    (:func:`~hri_games.envs.stages.state_row` with :func:`~hri_games.envs.stages._last_samples`'s
-    values), in their order of operations."""
+    """Env ``j0 + b``'s step from the lanes: its terms (:func:`~hri_games.envs.stage_ops.
+    weigh_axis`, :func:`~hri_games.envs.stage_ops.weigh_full`), mean forces, costs, safety code
+    and rewards (:func:`~hri_games.envs.stage_ops.close_costs`), its episode and physics state
+    (as :func:`~hri_games.envs.stages._end_step`) and its state row
+    (:func:`~hri_games.envs.stage_ops.state_axis`), as the per-env stages compute them."""
     i, n, m = j0 + b, c.substeps, noise.shape[1]
     episode, out, env = episodes[i], results[i], physics[i]
-    w = c.weights
     sums = m * _AXIS_FIELDS * LANES + m * _SAMPLE_TERMS * n * LANES  # full weights: (5, m, m)
-    r0 = r1 = r2 = r3 = h0 = h1 = h2 = h3 = 0.0
+    terms = NO_TERMS
     outside = forced = False
     for a in range(m):
         o = a * _AXIS_FIELDS * LANES
-        s0, s1, s2 = L[o + _S0 * LANES + b], L[o + _S1 * LANES + b], L[o + _S2 * LANES + b]
-        s3, s4 = L[o + _S3 * LANES + b], L[o + _S4 * LANES + b]
-        out.u_mean[a] = L[o + _US * LANES + b] / n
-        out.f_mean[a] = L[o + _FS * LANES + b] / n
+        sample = _sums(L, o, b)
+        out.u_mean[a] = sample[5] / n
+        out.f_mean[a] = sample[6] / n
         outside |= L[o + _OUTSIDE * LANES + b] != 0.0
         forced |= L[o + _FORCED * LANES + b] != 0.0
-        if c.full:
-            diagonal = sums + a * m + a  # entry (t, a, a) at diagonal + t m m
-            L[diagonal], L[diagonal + m * m], L[diagonal + 2 * m * m] = s0, s1, s2
-            L[diagonal + 3 * m * m], L[diagonal + 4 * m * m] = s3, s4
-        else:  # axis after axis: the order of a sum over the weights' diagonal
-            r0, r1, r2, r3 = (r0 + w[0, 0, a, a] * s4, r1 + w[0, 1, a, a] * s1,
-                              r2 + w[0, 2, a, a] * s2, r3 + w[0, 3, a, a] * s3)  # fmt: skip
-            h0, h1, h2, h3 = (h0 + w[1, 0, a, a] * s0, h1 + w[1, 1, a, a] * s1,
-                              h2 + w[1, 2, a, a] * s2, h3 + w[1, 3, a, a] * s3)  # fmt: skip
+        if c.full:  # the diagonal of the sums: the axes' own
+            for t in range(5):
+                L[sums + (t * m + a) * m + a] = sample[t]
+        else:
+            terms = weigh_axis(c, a, sample, terms)
     if c.full:
-        _full_terms(c, L, b, n, m, out)
-        if not c.general:  # coordination: the robot bears the human's cost
-            for t in range(4):
-                out.terms[0, t] = out.terms[1, t]
-        r0, r1, r2, r3 = out.terms[0, 0], out.terms[0, 1], out.terms[0, 2], out.terms[0, 3]
-        h0, h1, h2, h3 = out.terms[1, 0], out.terms[1, 1], out.terms[1, 2], out.terms[1, 3]
-    elif not c.general:
-        r0, r1, r2, r3 = h0, h1, h2, h3
-    out.terms[0, 0], out.terms[0, 1], out.terms[0, 2], out.terms[0, 3] = r0, r1, r2, r3
-    out.terms[1, 0], out.terms[1, 1], out.terms[1, 2], out.terms[1, 3] = h0, h1, h2, h3
-    # each cost summed from zero in TERMS order
-    robot_cost, human_cost = 0.0 + r0 + r1 + r2 + r3, 0.0 + h0 + h1 + h2 + h3
-    out.cost[0], out.cost[1] = robot_cost, human_cost
-    codes = c.codes
-    safety = codes[1] if outside else (codes[2] if forced else codes[0])
-    out.safety = safety
-    stopped = safety != codes[0]
-    out.terminated = 1.0 if stopped else 0.0
-    # a safety stop costs the agent its penalty on top
-    robot_stop, human_stop = (episode.penalty[0], episode.penalty[1]) if stopped else (0.0, 0.0)
-    out.reward[0], out.reward[1] = -(robot_cost + robot_stop), -(human_cost + human_stop)
+        _cross_sums(L, b, n, m)
+        terms = weigh_full(c, L[sums : sums + 5 * m * m].reshape(5, m, m))
+    close_costs(c, episode, terms, outside, forced, out)
     # the episode after the step
     for a in range(m):
         o = a * _AXIS_FIELDS * LANES
@@ -290,36 +264,25 @@ def _close_env(c, episodes, physics, window, rows, noise, drift, state, results,
     episode.k += n
     episode.steps += 1
     out.truncated = 1.0 if episode.steps >= episode.horizon else 0.0
-    # the state row, in the order of hri_games.envs.spaces, at the window's end instant
+    # the state row at the window's end instant (the point senses the true force)
     x_d, x_h, x_d_dot, x_h_dot, engaged = window
-    G = x_d.shape[1]
-    end = rows[b] + n * G  # the end instant's column of the (T * G) columns
-    base = 7 * m + 1  # the first column after engaged
+    end = rows[b] + n * x_d.shape[1]  # the end instant's column of the window's (T * G)
     for a in range(m):
-        o = a * _AXIS_FIELDS * LANES
+        o, at = a * _AXIS_FIELDS * LANES, end * m + a
+        reference = (x_d.flat[at], x_d_dot.flat[at], x_h.flat[at], x_h_dot.flat[at])
         f_last = L[o + _FL * LANES + b]
-        measured = f_last + noise[i, a] if c.noisy else f_last  # the point senses the true f
-        state[i, a], state[i, m + a] = episode.x[a], episode.v[a]
-        state[i, 2 * m + a] = x_d.flat[end * m + a]
-        state[i, 3 * m + a] = x_d_dot.flat[end * m + a]
-        state[i, 4 * m + a], state[i, 5 * m + a] = measured, x_h.flat[end * m + a]
-        state[i, 6 * m + a] = x_h_dot.flat[end * m + a]
-        state[i, base + a], state[i, base + m + a] = f_last, L[o + _UL * LANES + b]
-        state[i, base + 2 * m + a] = L[o + _K * LANES + b]  # robot stiffness
-        state[i, base + 3 * m + a] = L[o + _KH * LANES + b]  # arm stiffness
-        # the arm's point (x in force mode: no arm)
-        state[i, base + 4 * m + a] = episode.x[a] if c.human_force else L[o + _PT * LANES + b]
-        state[i, base + 5 * m + a] = drift[i, a]
-    state[i, 7 * m] = engaged.flat[end]
-    state[i, base + 6 * m] = episode.steps * c.control_dt
-    state[i, base + 6 * m + 1] = (episode.horizon - episode.steps) * c.control_dt
+        point = episode.x[a] if c.human_force else L[o + _PT * LANES + b]  # no arm: x
+        command = (L[o + _K * LANES + b], L[o + _KH * LANES + b], point)
+        state_axis(state, i, c, m, a, episode.x[a], episode.v[a], reference, f_last, f_last,
+                   L[o + _UL * LANES + b], command, noise, drift)  # fmt: skip
+    state_clock(state, i, c, m, engaged.flat[end], episode)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _full_terms(c, L, b, n, m, out):
-    """Full weights: :func:`~hri_games.envs.stages._close_step`'s terms, the cross products
-    of env ``b``'s samples (:func:`_record_samples`) summed in time order into the ``(5, m,
-    m)`` sums (whose diagonal holds the axes' sums), then weighted in index order."""
+def _cross_sums(L, b, n, m):
+    """Full weights: the cross products of env ``b``'s samples (:func:`_record_samples`), per
+    pair of axes summed in time order, into the off-diagonal of the ``(5, m, m)`` sums after the
+    samples (as :func:`~hri_games.envs.stages._close_step` sums them)."""
     first = m * _AXIS_FIELDS * LANES
     sums = first + m * _SAMPLE_TERMS * n * LANES
     for t in range(5):
@@ -335,11 +298,3 @@ def _full_terms(c, L, b, n, m, out):
                         sa = L[first + ((a * _SAMPLE_TERMS + t) * n + j) * LANES + b]
                         se = L[first + ((e * _SAMPLE_TERMS + t) * n + j) * LANES + b]
                         L[sums + (t * m + a) * m + e] += sa * se
-    for agent in range(2):
-        for t in range(4):
-            source = 4 if (agent == 0 and t == 0) else t  # the robot tracks x_d
-            term = 0.0
-            for a in range(m):
-                for e in range(m):
-                    term += c.weights[agent, t, a, e] * L[sums + (source * m + a) * m + e]
-            out.terms[agent, t] = term

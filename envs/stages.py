@@ -42,6 +42,17 @@ import numpy as np
 from numba import njit
 
 from hri_games.envs.lanes import LANES, lanes_scratch, step_block
+from hri_games.envs.stage_ops import (
+    NO_SUMS,
+    NO_TERMS,
+    add_sample,
+    close_costs,
+    command_axis,
+    state_axis,
+    state_clock,
+    weigh_axis,
+    weigh_full,
+)
 from hri_games.trajectory import block_scratch, evaluate_window_block
 
 __all__ = [
@@ -139,24 +150,9 @@ def command_env(actions, i, c, episode, out):
     spring and damper are off."""
     m = out.shape[1]
     for a in range(m):
-        robot = _scaled(actions, i, c, a)
-        if c.log_stiffness:
-            robot = math.exp(robot)
-        out[0, a] = robot if c.robot_force else 0.0
-        out[1, a] = 0.0 if c.robot_force else robot
-        if c.human_force:
-            out[2, a], out[3, a] = _scaled(actions, i, c, m + a), episode.x[a]
-            out[4, a] = out[5, a] = 0.0
-        else:
-            stiffness = _scaled(actions, i, c, 2 * m + a)
-            out[2, a], out[3, a] = 0.0, episode.x[a] + _scaled(actions, i, c, m + a)
-            out[4, a], out[5, a] = stiffness, c.damping_time * stiffness
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _scaled(actions, i, c, column):
-    value = min(max(actions[i, column], -1.0), 1.0)  # the documented clipping
-    return value * c.scale[column] + c.offset[column]
+        fields = command_axis(actions, i, c, a, m, episode.x[a])
+        for field in range(6):
+            out[field, a] = fields[field]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -168,43 +164,28 @@ def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
     ``x_h``, ``x_d``: the window's tables, sample ``j`` (the start of physics step ``j``) at
     ``[row + j, column, a]``; ``sums``: ``(5, m, m)`` scratch (full weights only). Per axis, the
     samples of each term (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) are summed over the
-    physics steps in time order (:func:`_add_sample`), then weighted (:func:`_add_axis`);
+    physics steps in time order (:func:`~hri_games.envs.stage_ops.add_sample`), then weighted
+    (:func:`_add_axis`);
     :func:`_close_step` finishes. (:mod:`~hri_games.envs.lanes` is the same fused with the
     point physics, in lockstep.)
     """
     n, m = trace.shape[1], trace.shape[2]
     outside = forced = False
     force_limit = episode.force_limit
-    terms = _NO_TERMS
+    terms = NO_TERMS
     for a in range(m):
         low, high = episode.low[a], episode.high[a]
-        sample = _NO_SUMS
+        sample = NO_SUMS
         xa, va = episode.x[a], episode.v[a]  # the sample physics step j starts at
         for j in range(n):
             u, f = trace[2, j, a], trace[3, j, a]
             target = x_d[row + j, column, a]
-            sample = _add_sample(sample, xa, va, u, f, x_h[row + j, column, a], target)
+            sample = add_sample(sample, xa, va, u, f, x_h[row + j, column, a], target)
             forced |= abs(f) > force_limit
             xa, va = trace[0, j, a], trace[1, j, a]  # the limits hold at every sample
             outside |= (xa < low) | (xa > high)
         terms = _add_axis(c, a, sample, n, terms, sums, out)
     _close_step(c, episode, trace, x_h, x_d, row, column, terms, outside, forced, sums, out)
-
-
-# An axis's running sums (x - x_h, x', u, f, x - x_d squared, then u, f), and the weighted terms
-# (robot's four, human's four, in TERMS order) before the first axis.
-_NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-_NO_TERMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _add_sample(sample, xa, va, u, f, human_target, target):
-    """An axis's sums after one more physics sample (position ``xa``, velocity ``va``, forces
-    ``u``, ``f`` at its start; the window's ``x_h`` and ``x_d`` there)."""
-    s0, s1, s2, s3, s4, u_sum, f_sum = sample
-    eh, er = xa - human_target, xa - target
-    return (s0 + eh * eh, s1 + va * va, s2 + u * u, s3 + f * f, s4 + er * er, u_sum + u,
-            f_sum + f)  # fmt: skip
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -220,11 +201,7 @@ def _add_axis(c, a, sample, n, terms, sums, out):
         sums[0, a, a], sums[1, a, a], sums[2, a, a] = s0, s1, s2
         sums[3, a, a], sums[4, a, a] = s3, s4
         return terms
-    w = c.weights
-    r0, r1, r2, r3, h0, h1, h2, h3 = terms
-    return (r0 + w[ROBOT, 0, a, a] * s4, r1 + w[ROBOT, 1, a, a] * s1, r2 + w[ROBOT, 2, a, a] * s2,
-            r3 + w[ROBOT, 3, a, a] * s3, h0 + w[HUMAN, 0, a, a] * s0, h1 + w[HUMAN, 1, a, a] * s1,
-            h2 + w[HUMAN, 2, a, a] * s2, h3 + w[HUMAN, 3, a, a] * s3)  # fmt: skip
+    return weigh_axis(c, a, sample, terms)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -248,36 +225,8 @@ def _close_step(c, episode, trace, x_h, x_d, row, column, terms, outside, forced
                         sb = _samples(episode, trace, x_h, x_d, row + j, column, j, b)
                         for t in range(5):
                             sums[t, a, b] += sa[t] * sb[t]
-        for agent in range(2):
-            for t in range(4):
-                source = 4 if (agent == ROBOT and t == 0) else t  # the robot tracks x_d
-                term = 0.0
-                for a in range(m):
-                    for b in range(m):
-                        term += c.weights[agent, t, a, b] * sums[source, a, b]
-                out.terms[agent, t] = term
-    else:
-        r0, r1, r2, r3, h0, h1, h2, h3 = terms
-        out.terms[ROBOT, 0], out.terms[ROBOT, 1] = r0, r1
-        out.terms[ROBOT, 2], out.terms[ROBOT, 3] = r2, r3
-        out.terms[HUMAN, 0], out.terms[HUMAN, 1] = h0, h1
-        out.terms[HUMAN, 2], out.terms[HUMAN, 3] = h2, h3
-    if not c.general:  # coordination: the robot bears the human's cost
-        for t in range(4):
-            out.terms[ROBOT, t] = out.terms[HUMAN, t]
-    for agent in range(2):
-        total = 0.0
-        for t in range(4):
-            total += out.terms[agent, t]
-        out.cost[agent] = total
-    codes = c.codes
-    safety = codes[1] if outside else (codes[2] if forced else codes[0])
-    out.safety = safety
-    stopped = safety != codes[0]
-    out.terminated = 1.0 if stopped else 0.0
-    for agent in range(2):  # a safety stop costs the agent its penalty on top
-        stop = episode.penalty[agent] if stopped else 0.0
-        out.reward[agent] = -(out.cost[agent] + stop)
+        terms = weigh_full(c, sums)
+    close_costs(c, episode, terms, outside, forced, out)
 
 
 @njit(cache=True, inline="always")
@@ -299,21 +248,14 @@ def state_row(state, i, c, episode, window, end, column, last, noise, drift):
     ``(N, m)``.
     """
     x_d, x_h, x_d_dot, x_h_dot, engaged = window
-    m, base = last.shape[1], 7 * last.shape[1] + 1  # base: the first column after engaged
+    m = last.shape[1]
     for a in range(m):
-        measured = last[0, a] + noise[i, a] if c.noisy else last[0, a]
-        state[i, a], state[i, m + a] = episode.x[a], episode.v[a]
-        state[i, 2 * m + a] = x_d[end, column, a]
-        state[i, 3 * m + a] = x_d_dot[end, column, a]
-        state[i, 4 * m + a], state[i, 5 * m + a] = measured, x_h[end, column, a]
-        state[i, 6 * m + a] = x_h_dot[end, column, a]
-        state[i, base + a], state[i, base + m + a] = last[1, a], last[2, a]  # f, u
-        for field in range(3):  # robot stiffness, arm stiffness, arm point
-            state[i, base + (2 + field) * m + a] = last[3 + field, a]
-        state[i, base + 5 * m + a] = drift[i, a]
-    state[i, 7 * m] = engaged[end, column]
-    state[i, base + 6 * m] = episode.steps * c.control_dt
-    state[i, base + 6 * m + 1] = (episode.horizon - episode.steps) * c.control_dt
+        reference = (x_d[end, column, a], x_d_dot[end, column, a], x_h[end, column, a],
+                     x_h_dot[end, column, a])  # fmt: skip
+        state_axis(state, i, c, m, a, episode.x[a], episode.v[a], reference, last[0, a],
+                   last[1, a], last[2, a], (last[3, a], last[4, a], last[5, a]), noise,
+                   drift)  # fmt: skip
+    state_clock(state, i, c, m, engaged[end, column], episode)
 
 
 @njit(cache=True, inline="always")

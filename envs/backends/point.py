@@ -40,6 +40,7 @@ __all__ = [
     "advance_env",
     "axis_map",
     "diagonal_zoh",
+    "discretise_axis",
     "discretise_env",
     "physics_dtype",
     "physics_sample",
@@ -153,13 +154,20 @@ def discretise_env(env, command, h):
     stiffness ``K + K_h`` or human damping ``D_h`` changed since the last call; ``command``
     ``(6, m)`` holds the env's :class:`PhysicsCommand` fields in order."""
     for a in range(command.shape[1]):
-        stiffness, D_h = command[1, a] + command[4, a], command[5, a]
-        if stiffness == env.seen_k[a] and D_h == env.seen_d[a]:
-            continue
-        env.seen_k[a], env.seen_d[a] = stiffness, D_h
-        a11, a12, a21, a22, b1, b2 = _zoh_2x2(env.mass[a], env.damping[a] + D_h, stiffness, h)
-        env.P[0, a], env.Q[0, a], env.B[0, a] = a11, a12, b1
-        env.P[1, a], env.Q[1, a], env.B[1, a] = a21, a22, b2
+        discretise_axis(env, a, command[1, a] + command[4, a], command[5, a], h)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def discretise_axis(env, a, stiffness, D_h, h):
+    """:func:`discretise_env` for axis ``a``: its ZOH recomputed if the total ``stiffness``
+    ``K + K_h`` or the human damping ``D_h`` changed since the last call (the compiled control
+    step's lockstep form calls it too: :mod:`hri_games.envs.lanes`)."""
+    if stiffness == env.seen_k[a] and D_h == env.seen_d[a]:
+        return
+    env.seen_k[a], env.seen_d[a] = stiffness, D_h
+    a11, a12, a21, a22, b1, b2 = _zoh_2x2(env.mass[a], env.damping[a] + D_h, stiffness, h)
+    env.P[0, a], env.Q[0, a], env.B[0, a] = a11, a12, b1
+    env.P[1, a], env.Q[1, a], env.B[1, a] = a21, a22, b2
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -164,9 +164,9 @@ def test_compiled_step_equals_the_backend_trace_path_bit_for_bit(kwargs):
     [
         {"control_dt": 1e-3, "randomize": False},
         {"randomize": True, "game": "general_sum", "robot_cost": _FULL_COST},
-        {"human_action": "force", "human_cost": _FULL_COST, "force_noise_std": 0.2},
+        {"robot_action": "log_stiffness", "human_cost": _FULL_COST, "force_noise_std": 0.2},
     ],
-    ids=["1khz-grid", "random-full-weights", "force-human-full-weights"],
+    ids=["1khz-grid", "random-full-weights", "log-stiffness-noisy-full-weights"],
 )
 def test_lockstep_blocks_equal_the_backend_trace_path_bit_for_bit(kwargs):
     """The compiled step runs its stages in lockstep over blocks of envs (envs/lanes.py): with

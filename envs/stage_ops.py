@@ -1,0 +1,172 @@
+"""The arithmetic of the control step's stages, per env and axis: one implementation, two forms.
+
+The stages (:mod:`hri_games.envs.stages`) run in two forms: env after env (the kuka branch's
+:func:`~hri_games.envs.stages.commands` and :func:`~hri_games.envs.stages.finish`, and the point
+backend through its trace) and in lockstep over blocks of envs (the compiled point step,
+:mod:`hri_games.envs.lanes`). Both call the functions here for every number they compute, so
+the two forms agree bit for bit by construction: the per-axis command (:func:`command_axis`),
+the sums of a physics sample (:func:`add_sample`; the physics sample itself is
+:func:`~hri_games.envs.backends.point.physics_sample`), the weighted terms
+(:func:`weigh_axis`, :func:`weigh_full`), the costs, safety code and rewards
+(:func:`close_costs`) and the state row (:func:`state_axis`, :func:`state_clock`). Each is
+inlined where it is called (a tuple in, a tuple out: the compiler keeps the values in
+registers, and vectorises a loop over envs that calls it).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+__all__ = [
+    "NO_SUMS",
+    "NO_TERMS",
+    "add_sample",
+    "close_costs",
+    "command_axis",
+    "state_axis",
+    "state_clock",
+    "weigh_axis",
+    "weigh_full",
+]
+
+# An axis's running sums (x - x_h, x', u, f, x - x_d squared, then u, f), and the weighted terms
+# (robot's four, human's four, in TERMS order) before the first sample and axis.
+NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+NO_TERMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def command_axis(actions, i, c, a, m, x):
+    """Stage 1 for env ``i``, axis ``a`` (at position ``x``): ``(robot force, K, human force,
+    arm point, K_h, D_h)``, the :class:`~hri_games.envs.backends.base.PhysicsCommand` fields,
+    from the joint action clipped to [-1, 1] then scaled (``c``: the constants' record).
+    Columns are ``[robot | human]`` blocks of ``m``: the robot's force or (log) stiffness, then
+    the human's force, or arm offset and stiffness; the arm's damping is ``damping_time`` times
+    its stiffness. Force mode has no arm: the point is ``x`` and the spring and damper are
+    off."""
+    robot = _scaled(actions, i, c, a)
+    if c.log_stiffness:
+        robot = math.exp(robot)
+    robot_force, K = (robot, 0.0) if c.robot_force else (0.0, robot)
+    if c.human_force:
+        return robot_force, K, _scaled(actions, i, c, m + a), x, 0.0, 0.0
+    stiffness, offset = _scaled(actions, i, c, 2 * m + a), _scaled(actions, i, c, m + a)
+    return robot_force, K, 0.0, x + offset, stiffness, c.damping_time * stiffness
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _scaled(actions, i, c, column):
+    value = min(max(actions[i, column], -1.0), 1.0)  # the documented clipping
+    return value * c.scale[column] + c.offset[column]
+
+
+@njit(cache=True, inline="always")
+def add_sample(sample, xa, va, u, f, human_target, target):
+    """An axis's sums after one more physics sample (position ``xa``, velocity ``va``, forces
+    ``u``, ``f`` at its start; the window's ``x_h`` and ``x_d`` there), in time order from
+    :data:`NO_SUMS`."""
+    s0, s1, s2, s3, s4, u_sum, f_sum = sample
+    eh, er = xa - human_target, xa - target
+    return (s0 + eh * eh, s1 + va * va, s2 + u * u, s3 + f * f, s4 + er * er, u_sum + u,
+            f_sum + f)  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def weigh_axis(c, a, sample, terms):
+    """Diagonal weights: axis ``a``'s weighted squares added to the ``terms`` (axis after axis
+    from :data:`NO_TERMS`: the order of a sum over the weights' diagonal). The robot's tracking
+    term is on ``x - x_d`` (the fifth sum)."""
+    s0, s1, s2, s3, s4, _, _ = sample
+    w = c.weights
+    r0, r1, r2, r3, h0, h1, h2, h3 = terms
+    return (r0 + w[0, 0, a, a] * s4, r1 + w[0, 1, a, a] * s1, r2 + w[0, 2, a, a] * s2,
+            r3 + w[0, 3, a, a] * s3, h0 + w[1, 0, a, a] * s0, h1 + w[1, 1, a, a] * s1,
+            h2 + w[1, 2, a, a] * s2, h3 + w[1, 3, a, a] * s3)  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def weigh_full(c, sums):
+    """Full weights: the eight terms (TERMS order, robot first) from the ``(5, m, m)`` sums of
+    the samples' products (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``), each weighted in
+    index order from zero; the robot's tracking term on ``x - x_d``."""
+    m, w = sums.shape[1], c.weights
+    r0 = r1 = r2 = r3 = h0 = h1 = h2 = h3 = 0.0
+    for a in range(m):
+        for e in range(m):
+            r0 += w[0, 0, a, e] * sums[4, a, e]
+    for a in range(m):
+        for e in range(m):
+            r1 += w[0, 1, a, e] * sums[1, a, e]
+    for a in range(m):
+        for e in range(m):
+            r2 += w[0, 2, a, e] * sums[2, a, e]
+    for a in range(m):
+        for e in range(m):
+            r3 += w[0, 3, a, e] * sums[3, a, e]
+    for a in range(m):
+        for e in range(m):
+            h0 += w[1, 0, a, e] * sums[0, a, e]
+    for a in range(m):
+        for e in range(m):
+            h1 += w[1, 1, a, e] * sums[1, a, e]
+    for a in range(m):
+        for e in range(m):
+            h2 += w[1, 2, a, e] * sums[2, a, e]
+    for a in range(m):
+        for e in range(m):
+            h3 += w[1, 3, a, e] * sums[3, a, e]
+    return r0, r1, r2, r3, h0, h1, h2, h3
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def close_costs(c, episode, terms, outside, forced, out):
+    """The end of stage 3 into the result record ``out``: the agents' ``terms`` (TERMS order,
+    robot first; in coordination the robot bears the human's), each cost summed from zero in
+    that order, the safety code (``outside``: a sample left the workspace box, ``forced``: a
+    force exceeded the limit) and the rewards ``-(cost + the penalty on a safety stop)``."""
+    r0, r1, r2, r3, h0, h1, h2, h3 = terms
+    if not c.general:  # coordination: the robot bears the human's cost
+        r0, r1, r2, r3 = h0, h1, h2, h3
+    out.terms[0, 0], out.terms[0, 1], out.terms[0, 2], out.terms[0, 3] = r0, r1, r2, r3
+    out.terms[1, 0], out.terms[1, 1], out.terms[1, 2], out.terms[1, 3] = h0, h1, h2, h3
+    robot_cost, human_cost = 0.0 + r0 + r1 + r2 + r3, 0.0 + h0 + h1 + h2 + h3
+    out.cost[0], out.cost[1] = robot_cost, human_cost
+    codes = c.codes
+    safety = codes[1] if outside else (codes[2] if forced else codes[0])
+    out.safety = safety
+    stopped = safety != codes[0]
+    out.terminated = 1.0 if stopped else 0.0
+    # a safety stop costs the agent its penalty on top
+    robot_stop, human_stop = (episode.penalty[0], episode.penalty[1]) if stopped else (0.0, 0.0)
+    out.reward[0], out.reward[1] = -(robot_cost + robot_stop), -(human_cost + human_stop)
+
+
+@njit(cache=True, inline="always")
+def state_axis(state, i, c, m, a, x, v, reference, sensed, f, u, command, noise, drift):
+    """Axis ``a``'s entries of env ``i``'s global state row, in the order of
+    :mod:`hri_games.envs.spaces`: position ``x``, velocity ``v``; ``reference``: the window's
+    ``(x_d, x_d', x_h, x_h')`` at the step's end; the ``sensed`` force (plus the sensor noise),
+    the last sample's ``f`` and ``u``; ``command``: the robot stiffness, the arm's stiffness and
+    point; the drift."""
+    x_d, x_d_dot, x_h, x_h_dot = reference
+    base = 7 * m + 1  # the first column after engaged
+    state[i, a], state[i, m + a] = x, v
+    state[i, 2 * m + a], state[i, 3 * m + a] = x_d, x_d_dot
+    state[i, 4 * m + a] = sensed + noise[i, a] if c.noisy else sensed
+    state[i, 5 * m + a], state[i, 6 * m + a] = x_h, x_h_dot
+    state[i, base + a], state[i, base + m + a] = f, u
+    for field in range(3):  # robot stiffness, arm stiffness, arm point
+        state[i, base + (2 + field) * m + a] = command[field]
+    state[i, base + 5 * m + a] = drift[i, a]
+
+
+@njit(cache=True, inline="always")
+def state_clock(state, i, c, m, engaged, episode):
+    """The state row's entries after the axes' (:func:`state_axis`): ``engaged`` at the step's
+    end, then the time and the time remaining."""
+    base = 7 * m + 1
+    state[i, 7 * m] = engaged
+    state[i, base + 6 * m] = episode.steps * c.control_dt
+    state[i, base + 6 * m + 1] = (episode.horizon - episode.steps) * c.control_dt
