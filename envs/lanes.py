@@ -51,11 +51,11 @@ from hri_games.envs.stage_ops import (
 
 __all__ = ["LANES", "lanes_scratch", "step_block"]
 
-# Envs per block. Small enough that a block's lanes and records stay in the L1 cache while its
-# stages run (16 to 32 were fastest, kernel A/B at 1 kHz and on case 2: at 64 the lanes alone
-# are 30 kB and 1 kHz took 10% longer); a live window's block of WINDOW_BLOCK envs is stepped
-# in blocks of LANES.
-LANES = 24
+# Envs per block: small enough that a block's lanes and records stay in the L1 cache while its
+# stages run. 16 to 32 were fastest (kernel A/B at 1 kHz and on case 2, 16 by a hair at 1 kHz);
+# at 64 the lanes alone are 30 kB and 1 kHz took 10% longer. A live window's block of
+# WINDOW_BLOCK envs is stepped in blocks of LANES.
+LANES = 16
 
 # The rows of an axis's block of lanes: the command (the robot force, K, the arm's point, K_h,
 # D_h: PhysicsCommand's fields but the human force, which enters as f0 = f_h + K_h p), the ZOH
