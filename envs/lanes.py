@@ -26,9 +26,16 @@ vectorise stays scalar: the discretisation's cache check and recomputation (a ca
 of each env's reference samples from its row of the window, and the writing of the records and
 state rows, whose env-major layout is the callers'.
 
-The stages' per-env definitions stay those of :mod:`~hri_games.envs.stages` (the kuka branch's
-:func:`~hri_games.envs.stages.commands` and :func:`~hri_games.envs.stages.finish` run them);
-tests compare both paths bit for bit.
+Every number comes from the functions the per-env stages call too (:mod:`~hri_games.envs.
+stage_ops`, and the point backend's :func:`~hri_games.envs.backends.point.physics_sample` and
+:func:`~hri_games.envs.backends.point.discretise_axis`): one implementation per stage, in two
+forms (the kuka branch's :func:`~hri_games.envs.stages.commands` and
+:func:`~hri_games.envs.stages.finish` are the per-env form); tests compare them bit for bit.
+
+Measured (kernel alone, 4096 envs, side by side with the per-env kernel it replaced, medians):
+case 2 (10 physics steps a control step) 146 -> 101 ns per env, random variants (live window)
+225 -> 180, 1 kHz (one physics step) 62 -> 63-65: with one physics step there is little to
+vectorise, and the inputs' copies into the lanes cost what the vector physics saves.
 """
 
 from __future__ import annotations
@@ -59,7 +66,7 @@ LANES = 16
 
 # The rows of an axis's block of lanes: the command (the robot force, K, the arm's point, K_h,
 # D_h: PhysicsCommand's fields but the human force, which enters as f0 = f_h + K_h p), the ZOH
-# rows (physics_dtype's P, Q, B), the state, the running sums of stages._add_sample (x - x_h,
+# rows (physics_dtype's P, Q, B), the state, the running sums of stage_ops.add_sample (x - x_h,
 # x', u, f, x - x_d squared, then u, f), the last sample's forces, the workspace box and force
 # limit, the safety flags (1.0: tripped), and the current physics step's reference samples.
 (_RF, _K, _PT, _KH, _DH, _F0, _P0, _Q0, _B0, _P1, _Q1, _B1, _X, _V, _S0, _S1, _S2, _S3, _S4,
@@ -73,7 +80,7 @@ def lanes_scratch(m, n, full):
     """The scratch of :func:`step_block`: the lanes, and each env's row of the window
     ``(LANES,)`` int64. The lanes are ``m * _AXIS_FIELDS * LANES`` values, then with full
     weights every physics step's samples (:func:`_record_samples`) and the ``(5, m, m)`` sums
-    of :func:`_full_terms`. (Two arrays: an allocation costs the one-env step more than the
+    of :func:`_cross_sums`. (Two arrays: an allocation costs the one-env step more than the
     arithmetic of its env.)"""
     size = m * _AXIS_FIELDS * LANES
     if full:
