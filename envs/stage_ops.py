@@ -91,33 +91,22 @@ def weigh_full(c, sums):
     """Full weights: the eight terms (TERMS order, robot first) from the ``(5, m, m)`` sums of
     the samples' products (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``), each weighted in
     index order from zero; the robot's tracking term on ``x - x_d``."""
-    m, w = sums.shape[1], c.weights
-    r0 = r1 = r2 = r3 = h0 = h1 = h2 = h3 = 0.0
+    w = c.weights  # (agent, term, sample): robot x - x_d, x', u, f; human x - x_h, x', u, f
+    return (_weighted(w, sums, 0, 0, 4), _weighted(w, sums, 0, 1, 1), _weighted(w, sums, 0, 2, 2),
+            _weighted(w, sums, 0, 3, 3), _weighted(w, sums, 1, 0, 0), _weighted(w, sums, 1, 1, 1),
+            _weighted(w, sums, 1, 2, 2), _weighted(w, sums, 1, 3, 3))  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _weighted(w, sums, agent, term, sample):
+    """One full-weight term: ``sum_ae w[agent, term, a, e] sums[sample, a, e]``, in index
+    order from zero."""
+    m = sums.shape[1]
+    total = 0.0
     for a in range(m):
         for e in range(m):
-            r0 += w[0, 0, a, e] * sums[4, a, e]
-    for a in range(m):
-        for e in range(m):
-            r1 += w[0, 1, a, e] * sums[1, a, e]
-    for a in range(m):
-        for e in range(m):
-            r2 += w[0, 2, a, e] * sums[2, a, e]
-    for a in range(m):
-        for e in range(m):
-            r3 += w[0, 3, a, e] * sums[3, a, e]
-    for a in range(m):
-        for e in range(m):
-            h0 += w[1, 0, a, e] * sums[0, a, e]
-    for a in range(m):
-        for e in range(m):
-            h1 += w[1, 1, a, e] * sums[1, a, e]
-    for a in range(m):
-        for e in range(m):
-            h2 += w[1, 2, a, e] * sums[2, a, e]
-    for a in range(m):
-        for e in range(m):
-            h3 += w[1, 3, a, e] * sums[3, a, e]
-    return r0, r1, r2, r3, h0, h1, h2, h3
+            total += w[agent, term, a, e] * sums[sample, a, e]
+    return total
 
 
 @njit(cache=True, inline="always", error_model="numpy")
