@@ -82,14 +82,15 @@ _HANDLE, _BODY, _LINK, _DOFS, _Q_AT, _SLOT = 0, 1, 2, 3, 10, 17  # dofs and q in
 
 # The float64 scratch: the C structs written by the API and the arrays it reads.
 _STATE_ARRAYS = 0  # the addresses of the state's q and q' arrays (b3GetStatusActualState)
-# (the iiwa's 7 revolute joints: 7 dofs, so inverse dynamics writes 7 doubles)
-_LINK_STATE_AT = 64  # b3LinkState: 33 doubles (room for 40)
+_LINK_STATE_AT = 8  # b3LinkState: 33 doubles (room for 40)
 _LINK_X, _LINK_QUAT, _LINK_V, _LINK_W = 0, 3, 21, 24  # its COM position, orientation, velocities
-_Q, _QD, _ZEROS, _GC, _HUMAN_FORCE, _HUMAN_AT = 104, 111, 118, 125, 132, 135  # 7, 7, 7, 7, 3, 3
+# q, q', zero accelerations, g + c (the iiwa's 7 revolute joints: 7 dofs, so inverse dynamics
+# writes 7 doubles), the human force and its point
+_Q, _QD, _ZEROS, _GC, _HUMAN_FORCE, _HUMAN_AT = 48, 55, 62, 69, 76, 79  # 7, 7, 7, 7, 3, 3
 # the refresh's: the mass matrix (7 x 7), the Jacobian's halves (3 x 7 each), the Jacobian's
 # point in the link frame (3), and an int that the API writes through a pointer
-_MASS, _LINEAR, _ANGULAR, _POINT, _COUNT = 144, 193, 214, 235, 238
-_SCRATCH = 240
+_MASS, _LINEAR, _ANGULAR, _POINT, _COUNT = 82, 131, 152, 173, 176  # 49, 21, 21, 3, 1
+_SCRATCH = 177
 _WALL_MARGIN = 1e-9  # relative; math.hypot and libm's hypot differ by at most an ulp
 _P_WALL = 4  # kuka_law's slot of the wall radii in ``law``
 
