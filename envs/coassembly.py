@@ -16,7 +16,7 @@ from pettingzoo import ParallelEnv
 
 from hri_games._validation import check_seed
 from hri_games.envs.config import config_from_kwargs
-from hri_games.envs.simulation import AGENTS, COST_TERM_KEYS, TERMS, Simulation
+from hri_games.envs.simulation import AGENTS, TERMS, Simulation
 from hri_games.envs.spaces import (
     action_space,
     check_action_shape,
@@ -34,8 +34,17 @@ __all__ = ["CoAssemblyEnv"]
 
 RENDER_SIZE = (480, 480)  # (width, height) of rgb_array frames
 _HUMAN_FPS = 30.0  # refresh cap of the human-mode window (wall clock)
-# The per-agent infos of a reset: no cost yet, no penalty charged.
-_NOTHING_INTEGRATED = dict.fromkeys(("cost", *COST_TERM_KEYS, "termination_penalty"), 0.0)
+# What CoAssemblyEnv._step_numbers takes from a step's result row, in order (the names of
+# _infos' unpacking): the flags and the code, then each agent's reward, cost and cost terms.
+_STEP_NUMBERS = (
+    "terminated",
+    "truncated",
+    "safety",
+    *(f"{agent}_{name}" for agent in AGENTS for name in ("reward", "cost", *TERMS)),
+)
+_ROBOT_REWARD, _HUMAN_REWARD = (_STEP_NUMBERS.index(f"{agent}_reward") for agent in AGENTS)
+# A reset's numbers: no step, no cost, no penalty (a reward of -0.0 makes the penalty +0.0).
+_RESET_NUMBERS = tuple(-0.0 if name.endswith("_reward") else 0.0 for name in _STEP_NUMBERS)
 
 
 class CoAssemblyEnv(ParallelEnv):
@@ -75,13 +84,14 @@ class CoAssemblyEnv(ParallelEnv):
         self._t, self._engaged = sl["t"].start, sl["engaged"].start
         columns = result_columns(config.m)
         self._u_mean, self._f_mean = columns["u_mean"], columns["f_mean"]
+        # _step_numbers' tuple: terminated, truncated, the safety code, then per agent (robot,
+        # human) its reward, cost and cost terms in TERMS order (_STEP_NUMBERS names them).
         terms = columns["terms"].start
         picked = [columns[name].start for name in ("terminated", "truncated", "safety")]
-        self._agent_at = []  # where each agent's reward, cost and terms (TERMS order) start
         for j in range(len(AGENTS)):
-            self._agent_at.append(len(picked))
             picked += [columns["reward"].start + j, columns["cost"].start + j]
             picked += range(terms + j * len(TERMS), terms + (j + 1) * len(TERMS))
+        assert len(picked) == len(_STEP_NUMBERS)
         self._step_numbers = operator.itemgetter(*picked)
         self._obs_size = {a: self._observation_spaces[a].shape[0] for a in AGENTS}
         robot_dim = self._action_spaces["robot"].shape[0]
@@ -131,7 +141,9 @@ class CoAssemblyEnv(ParallelEnv):
         row = self._sim.reset_env(0, seed, options)
         self._view = None
         self.agents = list(AGENTS)
-        observations, infos = self._observations(row), self._infos(row)  # row: a copy
+        m = self.config.m  # no step yet: zero forces, nothing integrated
+        infos = self._infos(row, np.zeros(m), np.zeros(m), _RESET_NUMBERS)  # row: a copy
+        observations = self._observations(row)
         if self.render_mode == "human":
             self.render()
         return observations, infos
@@ -147,8 +159,7 @@ class CoAssemblyEnv(ParallelEnv):
         row = state[0]
         numbers = self._step_numbers(flat.tolist())
         terminated, truncated = numbers[0] != 0.0, numbers[1] != 0.0
-        robot_at, human_at = self._agent_at
-        rewards = {"robot": numbers[robot_at], "human": numbers[human_at]}
+        rewards = {"robot": numbers[_ROBOT_REWARD], "human": numbers[_HUMAN_REWARD]}
         terminations = {"robot": terminated, "human": terminated}
         truncations = {"robot": truncated, "human": truncated}
         # The infos' arrays: views of a copy of the row (a caller who writes them leaves state()
@@ -190,27 +201,32 @@ class CoAssemblyEnv(ParallelEnv):
         human = row[: self._obs_size["human"]].astype(np.float32)
         return {"robot": human[: self._obs_size["robot"]].copy(), "human": human}
 
-    def _infos(self, row: np.ndarray, u=None, f=None, numbers=None) -> dict[str, dict]:
+    def _infos(self, row: np.ndarray, u: np.ndarray, f: np.ndarray, numbers: tuple) -> dict:
         """The spec page's infos from the state ``row`` (the caller's copy: they hold views), the
-        step's mean forces ``u``, ``f`` and its numbers (the ``_step_numbers`` tuple); None after
-        a reset: nothing integrated yet. Numbers and numeric arrays only (shared between the two
-        agents' dicts); the cost terms are flat keys ``cost_<term>``."""
+        step's mean forces ``u``, ``f`` and its ``numbers`` (:data:`_STEP_NUMBERS`). Numbers and
+        numeric arrays only; the arrays and the state's numbers are shared by the two agents'
+        dicts, the cost terms are flat keys ``cost_<term>``.
+
+        Written out key by key, the robot's dict then a copy with the human's own entries: a
+        dict per agent merged from a common one cost the 1 kHz step 0.65 us (a tenth)."""
         x, x_dot, x_d, x_d_dot, x_h, f_measured, robot_k, human_k = self._info_slices
-        reset = numbers is None
-        if reset:
-            u, f = np.zeros(self.config.m), np.zeros(self.config.m)
-        safety = 0 if reset else int(numbers[2])  # after the terminated and truncated flags
-        common = {
+        (_, _, safety, reward, cost, tracking, velocity, robot_effort, human_effort,
+         human_reward, human_cost, *human_terms) = numbers  # fmt: skip
+        robot = {
             "x": row[x], "x_dot": row[x_dot], "x_d": row[x_d], "x_d_dot": row[x_d_dot],
-            "x_h": row[x_h], "t": float(row[self._t]), "engaged": float(row[self._engaged]),
+            "x_h": row[x_h], "t": row.item(self._t), "engaged": row.item(self._engaged),
             "u": u, "f": f, "f_measured": row[f_measured], "robot_stiffness": row[robot_k],
-            "human_stiffness": row[human_k], "safety": safety,
+            "human_stiffness": row[human_k], "safety": int(safety),
+            "cost": cost, "cost_tracking": tracking, "cost_velocity": velocity,
+            "cost_robot_effort": robot_effort, "cost_human_effort": human_effort,
+            "termination_penalty": -reward - cost,  # what the reward charges beyond the cost
         }  # fmt: skip
-        if reset:
-            return {agent: {**common, **_NOTHING_INTEGRATED} for agent in AGENTS}
-        robot_at, human_at = self._agent_at  # (no loop: a zip cost the step ~0.3 us)
-        return {"robot": _agent_infos(common, numbers, robot_at),
-                "human": _agent_infos(common, numbers, human_at)}  # fmt: skip
+        human = robot.copy()
+        human["cost"] = human_cost
+        human["cost_tracking"], human["cost_velocity"] = human_terms[0], human_terms[1]
+        human["cost_robot_effort"], human["cost_human_effort"] = human_terms[2], human_terms[3]
+        human["termination_penalty"] = -human_reward - human_cost
+        return {"robot": robot, "human": human}
 
     def state(self) -> np.ndarray:
         """The global state (layout: :mod:`hri_games.envs.spaces`), float32, a copy."""
@@ -259,19 +275,3 @@ class CoAssemblyEnv(ParallelEnv):
         if self._window is not None:
             self._window.close()
             self._window = None
-
-
-def _agent_infos(common: dict, numbers: tuple, at: int) -> dict:
-    """One agent's infos: the ``common`` entries, then its cost, cost terms and termination
-    penalty (what the reward charges beyond the cost) from its six ``numbers`` from ``at``
-    (reward, cost, then the terms in TERMS order)."""
-    reward, cost, tracking, velocity, robot_effort, human_effort = numbers[at : at + 6]
-    return {
-        **common,
-        "cost": cost,
-        "cost_tracking": tracking,
-        "cost_velocity": velocity,
-        "cost_robot_effort": robot_effort,
-        "cost_human_effort": human_effort,
-        "termination_penalty": -reward - cost,
-    }

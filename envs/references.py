@@ -164,6 +164,12 @@ class References:
         return Window(grid.x_d, grid.x_h, grid.x_d_dot, grid.x_h_dot, grid.engaged, k, limit,
                       column)  # fmt: skip
 
+    @property
+    def grid_window(self) -> Window | None:
+        """The grid window :meth:`step_window` returned last, while it holds (None once a grid
+        changes, and while the envs are not all on one grid)."""
+        return self._grid_window
+
     def step_window(self, k: np.ndarray) -> tuple[Window, bool]:
         """The window of the compiled point step (:func:`~hri_games.envs.stages.point_step`)
         for every env at physics indices ``k``, and whether it is live: the grid window

@@ -319,20 +319,23 @@ class Simulation:
     def _compiled_step(self, actions, noise, state, results) -> None:
         """The point backend's whole step in one compiled call (:func:`~hri_games.envs.stages.
         point_step`); a live window is evaluated inside it, block by block."""
+        point = self._point
+        if point is not None and point.window is self.references.grid_window:  # as it was
+            point.call(actions, *point.fixed, noise, self.noise.drift, state, results)
+            return
         win, live = self.references.step_window(self._k)
         if live:  # many envs: the dispatcher's type resolution is nothing next to the step
             stages.point_step(actions, self.constants, self.episodes, self.backend.envs,
                               win.tables, win.start, win.limit, win.column,
                               self.references.path_tables, noise, self.noise.drift, state,
                               results)  # fmt: skip
-        else:  # a grid: the same arguments but the action, the noise and the outputs
-            point = self._point
-            if point is None or point.window is not win:  # until a reset changes the grid
-                fixed = (self.constants, self.episodes, self.backend.envs, win.tables,
-                         win.start, win.limit, win.column, None)  # fmt: skip
-                args = (actions, *fixed, noise, self.noise.drift, state, results)
-                point = self._point = _WindowCall(win, fixed, entry_point(stages.point_step, args))
-            point.call(actions, *point.fixed, noise, self.noise.drift, state, results)
+        else:  # a grid: the same arguments but the action, the noise and the outputs, kept
+            # with the entry point of their types until a reset changes the grid
+            fixed = (self.constants, self.episodes, self.backend.envs, win.tables, win.start,
+                     win.limit, win.column, None)  # fmt: skip
+            args = (actions, *fixed, noise, self.noise.drift, state, results)
+            point = self._point = _WindowCall(win, fixed, entry_point(stages.point_step, args))
+            point.call(*args)
 
     def _backend_step(self, actions, noise, state, results) -> None:
         """Any other backend (kuka): the commands, the backend's ``simulate_packed``, then the
