@@ -78,21 +78,13 @@ class CoAssemblyEnv(ParallelEnv):
         self.state_space = state_space(config.m)
         self._slices = sl = state_slices(config.m)
         # The infos' state fields (_infos), and the result row's numbers each step reads, in the
-        # order of _step_numbers' tuple: one C call takes them all from the row's list.
+        # order of _STEP_NUMBERS: one C call takes them all from the row's list.
         self._info_slices = tuple(sl[name] for name in ("x", "x_dot", "x_d", "x_d_dot", "x_h",
                                   "f_measured", "robot_stiffness", "human_stiffness"))  # fmt: skip
         self._t, self._engaged = sl["t"].start, sl["engaged"].start
         columns = result_columns(config.m)
         self._u_mean, self._f_mean = columns["u_mean"], columns["f_mean"]
-        # _step_numbers' tuple: terminated, truncated, the safety code, then per agent (robot,
-        # human) its reward, cost and cost terms in TERMS order (_STEP_NUMBERS names them).
-        terms = columns["terms"].start
-        picked = [columns[name].start for name in ("terminated", "truncated", "safety")]
-        for j in range(len(AGENTS)):
-            picked += [columns["reward"].start + j, columns["cost"].start + j]
-            picked += range(terms + j * len(TERMS), terms + (j + 1) * len(TERMS))
-        assert len(picked) == len(_STEP_NUMBERS)
-        self._step_numbers = operator.itemgetter(*picked)
+        self._step_numbers = operator.itemgetter(*map(_result_column(columns), _STEP_NUMBERS))
         self._obs_size = {a: self._observation_spaces[a].shape[0] for a in AGENTS}
         robot_dim = self._action_spaces["robot"].shape[0]
         self._robot_shape = self._action_spaces["robot"].shape
@@ -275,3 +267,19 @@ class CoAssemblyEnv(ParallelEnv):
         if self._window is not None:
             self._window.close()
             self._window = None
+
+
+def _result_column(columns: dict[str, slice]):
+    """The column of a :data:`_STEP_NUMBERS` name in a result row read as flat float64
+    (``columns``: :func:`~hri_games.envs.stages.result_columns`)."""
+
+    def column(name: str) -> int:
+        if name in columns:  # terminated, truncated, safety
+            return columns[name].start
+        agent, _, field = name.partition("_")  # "human_robot_effort": the human's term
+        j = AGENTS.index(agent)
+        if field in ("reward", "cost"):
+            return columns[field].start + j
+        return columns["terms"].start + j * len(TERMS) + TERMS.index(field)
+
+    return column
