@@ -41,9 +41,9 @@ def kuka_step(actions, constants, episodes, command, window, start, limit, colum
     """One control step of the one env on a grid window: ``commands`` into ``command``
     ``(6, 1, 2)``, the physics steps on the window's ``x_d`` rows (``Z`` .. ``buffers``: as
     :func:`~hri_games.envs.backends.kuka_steps.steps` takes them), the trace ``(n, 1, 5, 2)``
-    (row ``k`` is ``[Z[k], Z[k + 1]] @ readout``, the backend's ``_read``), then ``finish``
-    (the other arguments: as :func:`~hri_games.envs.stages.finish` takes them), then the
-    refresh if the call's last step made one due (``J``, ``M`` from
+    (row ``k`` is ``[Z[k], Z[k + 1]] @ readout``, as the backend's ``kuka_law.read_trace``),
+    then ``finish`` (the other arguments: as :func:`~hri_games.envs.stages.finish` takes them),
+    then the refresh if the call's last step made one due (``J``, ``M`` from
     :func:`~hri_games.envs.backends.kuka_steps.dynamics`, the maps into ``Bt`` and the
     readout's sensing columns, the constants in ``table``: the backend's ``_refresh``).
     Returns ``(k, countdown, why, armed)``: ``steps``' three (``DONE`` after a refresh made
@@ -58,7 +58,7 @@ def kuka_step(actions, constants, episodes, command, window, start, limit, colum
     if k < n:
         return k, countdown, why, armed
     rows = np.empty((n, 10))
-    trace_rows(Z, 0, n, readout, rows)  # as the backend's _read (one readout: no refresh inside)
+    trace_rows(Z, 0, n, readout, rows)  # as kuka_law.read_trace (one readout: no refresh inside)
     for j in range(n):
         for t in range(5):
             for a in range(2):

@@ -4,7 +4,7 @@
 headless :class:`~hri_games.envs.backends.bullet.BulletSim` per backend. The end-effector point is
 the centre of mass of ``lbr_iiwa_link_7`` (PyBullet's "link world position"); it moves in the
 horizontal plane ``z = plane_height`` (0.55 m) with the tool held pointing down. Plane coordinates
-are the world X, Y in m.
+are the world X, Y in m. Options: :class:`~hri_games.envs.backends.kuka_options.KukaOptions`.
 
 Control law, every physics step (joint-torque Cartesian impedance, operational-space form; task
 rows ``[x, y | z, rot]``, the first two force-driven, the other four held)::
@@ -20,136 +20,60 @@ then clipped to the LBR iiwa 14 torque limits. So the plane sees model (1)'s for
 damping ``C_d``, but the arm's own inertia (``Lam_xy``, 3 to 9 kg here, not ``M_d = 3 g``): **this
 mismatch is intended** (model (1) is the designer's model, not the plant). With ``C_d = 10 N s/m``
 the arm is lightly damped (damping ratio ~0.1 at 300 N/m), unlike model (1) (ratio ~5);
-``added_damping`` can add more. Multi-rate, as on real arms: ``J``, ``M`` and the maps are refreshed
-every ``inertia_refresh_steps`` (10 ms), the state and ``g + c`` every step (the refresh changes a
-minimum-jerk path by 0.06 mm, see the tests). Not compensated: the ``(dJ/dt) q'`` term (small at
-hand speeds). Near the limits of the arm two guards act, neither part of ``u``: a radial *reach
-wall* (spring-damper) keeps the point inside the comfortably reachable annulus ``reach_limits``
-(``r`` in [0.36, 0.74] m from the base axis at this height), and a joint-space barrier keeps each
-joint ``joint_limit_margin`` inside its limits; near a singularity ``Lam`` is capped.
+``added_damping`` can add more. Not compensated: the ``(dJ/dt) q'`` term (small at hand speeds).
+Multi-rate, as on real arms: ``J``, ``M`` and the maps every ``inertia_refresh_steps`` (10 ms),
+the state and ``g + c`` every step.
 
-PyBullet calls per physics step: ``setJointMotorControlArray`` (torques), ``applyExternalForce``
-(with a human force), ``stepSimulation``, ``getJointStates`` (``q``, ``q'``), ``getLinkState``
-with ``computeLinkVelocity=1, computeForwardKinematics=1`` (the point's true pose and velocity,
-from the simulator's forward kinematics: never integrated from ``J q'``) and
-``calculateInverseDynamics`` (``g + c``); ``calculateJacobian`` and ``calculateMassMatrix`` only
-at a refresh (the per-step calls with positional arguments: no keyword dict, ~0.5 us of
-the motors' call).
-The loop calls the ``pybullet`` functions with the client id (no
-``BulletClient`` partial: ~0.3 us a step). Both ``getLinkState`` flags are needed: without
-forward kinematics, after ``stepSimulation`` the call returns the link pose of the previous
-forward kinematics (measured: exactly the last step's, 0.4 mm off at 0.4 m/s, the linear
-velocity 4e-4 m/s off), a step of delay for ~0.3 us. The per-step ``g + c`` is
-kept on measurement: held from one refresh to the next instead, it would save one call (~1.3 us,
-6 % of a step) but raise the sensing error in a human arm's pull from 1.0 % to 2.7 % of the
-force and the refresh's effect on a minimum-jerk path from 0.06 to 0.63 mm (in that pull, at up
-to 0.7 m/s, ``g + c`` moves by up to 0.42 N m between refreshes). The human force stays a force
-on the link, not folded into the joint torques as ``J_xy' f`` (which would save ~0.4 us a step
-with a human force). Measured in a human arm's 50 N pull (1 s): folded with the ``J`` of every
-step, the motion is the same to 3e-15 m (the same generalized force); with the refresh's ``J``
-(10 steps) it is 0.31 mm off, five times the refresh's own effect. And the joint-torque sensing
-would no longer see the force through the dynamics but as a term of the commanded torque.
-
-Through PyBullet's C API (option ``c_api``, on where it is found: Linux builds of pybullet, see
-:mod:`~hri_games.envs.backends.bullet_capi`), the physics steps go by runs in one compiled call
-(:func:`kuka_steps.steps <hri_games.envs.backends.kuka_steps.steps>`): the C functions that the
-Python calls below wrap, with the same arguments in the same order (one state request for the
-joint and link states), so the same numbers bit for bit (tests); in the env, the whole control
-step is one compiled call (:mod:`hri_games.envs.kuka_step`). Measured in one process, a physics
-step in calls of 10 from ~20 to ~13 us (``hri-games perf --only kuka_backend``). The Python loop
-takes the steps near the reach wall (the law's ``r`` is Python's ``math.hypot``) and the
-refreshes, but for those that fall after the last step of the env's one-call step (all of them
-in the env's default set-ups: a refresh every 10 physics steps, calls of 1 or 10), which that
-call makes in C too; without the C API, every step.
-
-Per physics step, one compiled call (:func:`kuka_law.control
-<hri_games.envs.backends.kuka_law.control>`) between the PyBullet calls: it completes
-the step vector ``z`` (46 floats: the force slots, ``x``, ``x'``, the quaternion with its sign
-chosen, ``omega``, ``q``, ``q'``, 1, ``g + c`` and the last step's ``tau``), whose state slots
-the loop packs from the simulator's tuples into a row of the ``(n + 1, 46)`` buffer as raw
-float64 bytes (``struct``, one C call: numba's dispatch of the eight tuples cost ~2 us a step,
-and it takes arrays and scalars only, through its entry point); every term of the law is
-linear in it once the quaternion's sign is chosen, so one ``(46,) @ (46, 7)`` product gives
-``tau`` (the refresh folds the damping, the hold gains and the rotation error into the map), then
-the guards and the clip.
-It replaced ~25 Python statements and seven numpy calls a step with the same operations in the
-same order (and the same BLAS product), so the traces are the same bit for bit (tests); measured
-in one process, 22.4 -> 20.8 us a physics step in calls of 10. Per call, the stacked vectors
-times one ``(92, 10)`` readout map give the whole trace, the sensed force included (``_read``).
-A refresh is one compiled (numba) call on the simulator's tuples for the task maps and the
-torque and sensing maps (the numpy path of :func:`task_maps` where an inertia cap acts): ~3.5 us
-of its ~13 us, the rest the two PyBullet calls. Compiled once per install (~6 s, then cached).
-The traces equal those of the earlier pure-numpy implementation to rounding (1.5e-11 N, 3e-14 m;
-tests).
-
-Batched contract (:class:`~hri_games.envs.backends.base.Backend`) with ``N = num_envs = 1``: one
-arm per PyBullet client; commands and states ``(1, 2)``, ``x_d`` and the trace ``(n, 1, 2)``.
+Near the limits of the arm two guards act, neither part of ``u``: a radial *reach wall*
+(spring-damper) keeps the point inside the comfortably reachable annulus ``reach_limits`` (``r``
+in [0.36, 0.74] m from the base axis at this height), and a joint-space barrier keeps each joint
+``joint_limit_margin`` inside its limits; near a singularity ``Lam`` is capped.
 
 Human force, every physics step: ``f = human_force + human_stiffness (human_point - x) -
 human_damping x'`` on link 7 at the point (``applyExternalForce``, WORLD_FRAME).
 
 Sensed force (``StepTrace.sensed_force``): a joint-torque estimate, as the iiwa's torque sensors
-give. For step ``k``, ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k - tau_k)``: the dynamics
-residual of the step is ``J' w_ext``, mapped to the plane with the dynamically consistent inverse
-``G = Jbar'_xy``. With the simulator's own model the error is rounding (1e-12 N) at rest or with
-``inertia_refresh_steps=1``; at the default refresh it is 0.2 % of a force step and 1 % of a
-human arm's fast pull in transients (tests). Forces of the simulator's joint limits would count as
-external (the barrier keeps the joints off them). No sensor noise here: the env adds it.
+give: step ``k``'s dynamics residual ``M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k - tau_k`` (that
+is ``J' w_ext``) mapped to the plane by ``G = Jbar'_xy``. Rounding at rest; in transients 0.2 % of
+a force step, 1 % of a human arm's fast pull. No sensor noise here: the env adds it.
 
-Options (``**options``, fields of :class:`KukaOptions`):
+Batched contract (:class:`~hri_games.envs.backends.base.Backend`) with ``N = num_envs = 1``: one
+arm per PyBullet client; commands and states ``(1, 2)``, ``x_d`` and the trace ``(n, 1, 2)``. The
+physics steps go through PyBullet's C API where it is found (option ``c_api``,
+:mod:`~hri_games.envs.backends.kuka_steps`), else through pybullet's Python functions: the same
+numbers bit for bit.
 
-=====================  ==========  ==============================================================
-name                   default     meaning
-=====================  ==========  ==============================================================
-plane_height           0.55        height ``h`` of the point above the base (m)
-home_position          (0.5, 0)    planar point before the first reset (m)
-rest_posture           see code    nullspace posture ``q_rest`` (rad); also the IK seed
-orientation            (0,1,0,0)   held tool orientation, quaternion (x, y, z, w): pointing down
-hold_frequency         150         ``w_c`` of the height and orientation hold (rad/s)
-hold_damping_ratio     1.0         ``zeta`` of the hold
-posture_stiffness      10          ``K_q`` (N m/rad)
-posture_damping        2           ``D_q`` (N m s/rad)
-added_damping          0           planar damping added to ``C_d`` (N s/m)
-torque_limits          iiwa 14     320, 320, 176, 176, 110, 40, 40 N m (datasheet), clipped
-joint_damping          0           viscous joint friction ``D_j`` (N m s/rad); URDF's 0.5 is off
-max_task_inertia       100         cap on the eigenvalues of ``Lam`` (kg, kg m^2)
-joint_limit_margin     0.1         width of the joint barrier band (rad)
-joint_limit_stiffness  1000        barrier stiffness (N m/rad)
-joint_limit_damping    50          barrier damping (N m s/rad)
-reach_limits           None        ``(r_min, r_max)`` of the reach wall (m); None: computed
-wall_stiffness         2e4         reach wall stiffness (N/m)
-wall_damping           600         reach wall damping (N s/m)
-inertia_refresh_steps  10          physics steps between refreshes of ``J``, ``M``, maps
-ik_tolerance           1e-9        reset accuracy in position (m) and orientation (rad)
-state_cache_size       32          reset states kept (``saveState``), least recently used out
-ground_plane           True        load ``plane.urdf`` (visual only: nothing touches it)
-c_api                  True        step through PyBullet's C API where found (same numbers)
-=====================  ==========  ==============================================================
+Limitation: the workspace box x in [0.15, 0.8], y in [-0.5, 0.5] is not all reachable with the
+tool pointing down (its corners are 0.94 m out, and r < 0.34 m needs the elbow beyond its limit):
+the reach wall stops the point at the annulus, inside the box.
 
-Plane height 0.55 m: the scenario points P0, P1, P2, P1' (0.45 to 0.60 m from the base axis, 0.38
-to 0.72 m in randomised variants) keep every joint 0.2 rad or more inside its limits, with the
-translational Jacobian's smallest singular value 0.19 m/rad or more. Limitation: the workspace
-box x in [0.15, 0.8], y in [-0.5, 0.5] is not all reachable with the tool pointing down (its
-corners are 0.94 m out, and r < 0.34 m needs the elbow beyond its limit): the reach wall stops
-the point at the annulus, inside the box.
+Design notes and measurements (the PyBullet calls per step and why, the compiled law, the C API
+path, the sensed force's accuracy, timings): ``docs/kuka_backend.md``.
 """
 
 from __future__ import annotations
 
 import warnings
 from collections import OrderedDict
-from dataclasses import dataclass, fields
-from math import hypot, isfinite
+from dataclasses import fields
+from math import hypot
 from struct import Struct
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hri_games._validation import as_numbers, as_vector, check_positive_scalar
+from hri_games._validation import check_positive_scalar
 from hri_games.envs.backends import kuka_law, kuka_steps
-from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
+from hri_games.envs.backends.base import Backend, PhysicsCommand, StepTrace
 from hri_games.envs.backends.bullet import BulletSim, task_maps
 from hri_games.envs.backends.bullet_capi import c_api
+from hri_games.envs.backends.kuka_inputs import (
+    one_row,
+    raise_non_finite,
+    unpack_command,
+    unpack_packed,
+    unpack_x_d,
+)
 from hri_games.envs.backends.kuka_law import (
     CODE_HUMAN,
     CODE_WALL,
@@ -162,8 +86,8 @@ from hri_games.envs.backends.kuka_law import (
     Z_V,
     Z_X,
 )
+from hri_games.envs.backends.kuka_options import IIWA14_TORQUE_LIMITS, KukaOptions
 from hri_games.envs.entry_points import entry_point
-from hri_games.errors import NonFiniteError
 from hri_games.model import ImpedanceModel
 
 if TYPE_CHECKING:
@@ -183,76 +107,7 @@ _X_D_ROW, _X_D_STRIDES = (1, 2), (16, 16, 8)  # x_d (n, 1, 2), C order
 _BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
 _T0, _T1, _T2, _T3, _T4 = ((slice(None), slice(None), i) for i in range(5))  # trace fields
 _FLOAT = np.dtype(np.float64)
-IIWA14_TORQUE_LIMITS = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N m, LBR iiwa 14 R820
-POINTING_DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about world Y: the tool axis along -Z
-REST_POSTURE = (0.0, 0.28, 0.0, -1.576, 0.0, 1.285, 0.0)  # IK at (0.5, 0, 0.55), elbow up
-_NONNEGATIVE = ("posture_stiffness", "posture_damping", "added_damping", "joint_damping",
-                "joint_limit_margin", "joint_limit_stiffness", "joint_limit_damping",
-                "wall_stiffness", "wall_damping")  # fmt: skip
-_POSITIVE = ("plane_height", "hold_frequency", "hold_damping_ratio", "max_task_inertia",
-             "ik_tolerance")  # fmt: skip
-_SWITCHES = ("ground_plane", "c_api")
 _ANNULUS_CACHE: dict[tuple, tuple[float, float]] = {}
-
-
-@dataclass(frozen=True)
-class KukaOptions:
-    """Options of :class:`KukaBackend`, validated; see the module docstring's table."""
-
-    plane_height: float = 0.55
-    home_position: tuple[float, float] = (0.5, 0.0)
-    rest_posture: tuple[float, ...] = REST_POSTURE
-    orientation: tuple[float, float, float, float] = POINTING_DOWN
-    hold_frequency: float = 150.0
-    hold_damping_ratio: float = 1.0
-    posture_stiffness: float = 10.0
-    posture_damping: float = 2.0
-    added_damping: float = 0.0
-    torque_limits: tuple[float, ...] = IIWA14_TORQUE_LIMITS
-    joint_damping: float = 0.0
-    max_task_inertia: float = 100.0
-    joint_limit_margin: float = 0.1
-    joint_limit_stiffness: float = 1000.0
-    joint_limit_damping: float = 50.0
-    reach_limits: tuple[float, float] | None = None
-    wall_stiffness: float = 20000.0
-    wall_damping: float = 600.0
-    inertia_refresh_steps: int = 10
-    ik_tolerance: float = 1e-9
-    state_cache_size: int = 32
-    ground_plane: bool = True
-    c_api: bool = True
-
-    def __post_init__(self) -> None:
-        vec = {
-            name: as_vector(getattr(self, name), name, size)
-            for name, size in (("home_position", 2), ("rest_posture", 7), ("torque_limits", 7))
-        }
-        vec["orientation"] = quat = as_vector(self.orientation, "orientation", 4)
-        if not abs(np.linalg.norm(quat) - 1.0) < 1e-6:
-            raise ValueError(f"orientation must be a unit quaternion (x, y, z, w), got {quat}")
-        if np.any(vec["torque_limits"] <= 0.0):
-            raise ValueError(f"torque_limits must be > 0, got {vec['torque_limits']}")
-        for name in _POSITIVE:
-            check_positive_scalar(getattr(self, name), name)
-        for name in _NONNEGATIVE:
-            if not float(getattr(self, name)) >= 0.0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in _SWITCHES:
-            if not isinstance(getattr(self, name), bool | np.bool_):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        for name, low in (("state_cache_size", 0), ("inertia_refresh_steps", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value < low:
-                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-        if self.reach_limits is not None:
-            vec["reach_limits"] = lo_hi = as_vector(self.reach_limits, "reach_limits", 2)
-            if not 0.0 <= lo_hi[0] < lo_hi[1]:
-                raise ValueError(f"reach_limits must satisfy 0 <= r_min < r_max, got {lo_hi}")
-        for name, arr in vec.items():
-            object.__setattr__(self, name, tuple(float(a) for a in arr))
-        for name in ("state_cache_size", "inertia_refresh_steps"):  # 10.0 is 10: a count
-            object.__setattr__(self, name, int(getattr(self, name)))
 
 
 class KukaBackend(Backend):
@@ -354,7 +209,7 @@ class KukaBackend(Backend):
         self._Bt = np.zeros((Z_SIZE, 7))  # torque map (rows: the Z_* slots of z)
         self._Z = np.zeros((2, Z_SIZE))  # simulate()'s step vectors, reused between calls
         self._Bt[Z_GC] = np.eye(7)
-        # the trace from [z_k, z_{k+1}] (see _read): the state after the step,
+        # the trace from [z_k, z_{k+1}] (kuka_law.read_trace): the state after the step,
         # the forces at its start, copied by unit entries; the sensing columns per refresh
         x1, v1 = Z_SIZE + Z_X.start, Z_SIZE + Z_V.start  # x, x' of z_{k+1}
         self._readout_template = np.zeros((2 * Z_SIZE, 10))
@@ -374,9 +229,6 @@ class KukaBackend(Backend):
         self._jacobian = client.calculateJacobian
         self._inverse_dynamics = client.calculateInverseDynamics
         self._mass_matrix = client.calculateMassMatrix
-        self._motors = client.setJointMotorControlArray
-        self._external_force = client.applyExternalForce
-        self._step = client.stepSimulation
         self._torque_mode, self._world_frame = pb.TORQUE_CONTROL, pb.WORLD_FRAME
         sim.reset_joints("arm", self._joints, opt.rest_posture)
         self._home_state = sim.save_state()
@@ -528,29 +380,26 @@ class KukaBackend(Backend):
     def simulate(self, command: PhysicsCommand, x_d: np.ndarray) -> StepTrace:
         """Run ``len(x_d)`` physics steps under ``command`` (base.py force law).
 
-        ``command`` fields ``(1, 2)``, ``x_d`` ``(n, 1, 2)``; the trace fields are ``(n, 1, 2)``.
-        The control law of the module docstring, written out in one loop over plain floats:
-        at this size a numpy call costs more than the arithmetic it does, so numpy serves only
-        the step vector ``z`` and its one product with the torque map; the trace and the
-        sensing are read from the stacked step vectors once per call.
+        ``command`` fields ``(1, 2)``, ``x_d`` ``(n, 1, 2)``; the trace fields are ``(n, 1, 2)``
+        (views of :meth:`_run`'s one array).
         """
-        packed = np.array(_unpack(command), _FLOAT).reshape(6, 1, self.m)
-        o = self._run(packed, _unpack_x_d(x_d))
+        packed = np.array(unpack_command(command), _FLOAT).reshape(6, 1, self.m)
+        o = self._run(packed, unpack_x_d(x_d))
         return StepTrace(o[_T0], o[_T1], o[_T2], o[_T3], o[_T4])  # (n, 1, 2) views
 
     def simulate_packed(self, command: np.ndarray, x_d: np.ndarray) -> np.ndarray:
         """:meth:`simulate` on packed arrays (base.py): ``command`` ``(6, 1, 2)``, the trace
-        ``(n, 1, 5, 2)``; no named tuple or field views either way (~2 us of a 1 kHz step).
+        ``(n, 1, 5, 2)``; no named tuple or field views either way.
 
         The env's own C-ordered float64 arrays go to the loop as they are (their finiteness is
         checked by the first compiled step, before anything moves); anything else is checked
         and converted first, with the errors of :meth:`simulate`."""
         if not (type(command) is np.ndarray and command.strides == _COMMAND_STRIDES
                 and command.shape == _COMMAND_SHAPE and command.dtype == _FLOAT):  # fmt: skip
-            command = _unpack_packed(command)
+            command = unpack_packed(command)
         if not (type(x_d) is np.ndarray and x_d.strides == _X_D_STRIDES and len(x_d)
                 and x_d.shape[1:] == _X_D_ROW and x_d.dtype == _FLOAT):  # fmt: skip
-            x_d = _unpack_x_d(x_d)
+            x_d = unpack_x_d(x_d)
         return self._run(command, x_d)
 
     def compiled_physics(self, n: int) -> tuple | None:
@@ -587,8 +436,8 @@ class KukaBackend(Backend):
 
     def _sync_state(self) -> None:
         """The state tuples (``_x`` .. ``_tau``) from the step vector that holds the state,
-        where a compiled call left it there: read once, when something asks (it cost a 1 kHz
-        env step ~1.5 us, which the next compiled call does not need: it carries ``Z[n]``)."""
+        where a compiled call left it there: read once, when something asks (the next compiled
+        call does not need them: it carries ``Z[n]``)."""
         if self._state_row >= 0:
             (self._x, self._v, self._quat, self._w, self._q, self._qd, self._cg,
              self._tau) = _state_tuples(self._Z, self._state_row)  # fmt: skip
@@ -615,14 +464,12 @@ class KukaBackend(Backend):
         """The loop of :meth:`simulate` on the command ``(6, 1, 2)`` and ``x_d`` ``(n, 1, 2)``,
         both C-ordered float64; returns the trace ``(n, 1, 5, 2)``.
 
-        Per physics step ``k``: one compiled call
-        (:func:`~hri_games.envs.backends.kuka_law.control`, array and scalar arguments
-        only: numba's dispatch of the eight state tuples cost ~2 us a step) on the step vector
-        ``Z[k]``, which the simulator's tuples were packed into as raw bytes (``struct``, one C
-        call) after the step before. With PyBullet's C API (:attr:`_api`) the steps go by runs
-        in one compiled call (:func:`~hri_games.envs.backends.kuka_steps.steps`, the same calls
-        in C), and this loop takes the steps that it leaves: those near the reach wall, and the
-        refreshes. ``start``: ``(k, why)`` where :meth:`end_compiled` continues a call."""
+        Per physics step ``k``: the control law (:func:`~hri_games.envs.backends.kuka_law.control`)
+        on the step vector ``Z[k]``, the PyBullet calls, and the simulator's state packed into
+        ``Z[k + 1]``. With PyBullet's C API (:attr:`_api`) the steps go by runs in one compiled
+        call (:func:`~hri_games.envs.backends.kuka_steps.steps`), and this loop takes the steps
+        that it leaves: those near the reach wall, and the refreshes. ``start``: ``(k, why)``
+        where :meth:`end_compiled` continues a call. docs/kuka_backend.md has the why of each."""
         if not self.sim.connected:
             raise RuntimeError(
                 "simulate() on a closed kuka backend (env.close() was called): make a new env"
@@ -654,7 +501,7 @@ class KukaBackend(Backend):
         try:
             while True:
                 if why == kuka_steps.NON_FINITE:  # at the first step: nothing has moved
-                    _raise_non_finite(command, x_d)
+                    raise_non_finite(command, x_d)
                 if why == kuka_steps.FAILED:
                     raise RuntimeError(f"a PyBullet call failed in physics step {k} of {n}")
                 if why == kuka_steps.CLOSED:
@@ -668,7 +515,7 @@ class KukaBackend(Backend):
                     )
                     if code:  # a human force (the common case), the reach wall, bad input
                         if code < 0:  # the first step found a non-finite input: nothing moved
-                            _raise_non_finite(command, x_d)
+                            raise_non_finite(command, x_d)
                         if code & CODE_WALL:
                             walls.append((k, u0, u1))
                     if code & CODE_HUMAN:
@@ -711,7 +558,7 @@ class KukaBackend(Backend):
         # Z[n]: the quaternion as reported and the force slots zero; the readout's rows of both
         # are zero (it reads x, x', q', g + c and tau of z_{k+1}), so its numbers are those of
         # the vector with the quaternion's sign chosen
-        out = _read(Z, segments)
+        out = kuka_law.read_trace(Z, segments)
         for k, u0, u1 in walls:  # rare
             out[k, 4], out[k, 5] = u0, u1
         return out.reshape(n, 1, 5, 2)  # the five fields along axis 2
@@ -737,8 +584,8 @@ class KukaBackend(Backend):
                 ) from None
             if np.size(selected) == 0:
                 return
-        position = _row(position, "position", self.m)
-        velocity = _row(velocity, "velocity", self.m)
+        position = one_row(position, "position", self.m)
+        velocity = one_row(velocity, "velocity", self.m)
         key = (float(position[0]), float(position[1]))
         state = self._cache.get(key)
         if state is not None:
@@ -806,90 +653,3 @@ def _state_tuples(Z: np.ndarray, k: int) -> tuple[Any, ...]:
     omega, q, q', g + c, tau`` (the same floats, bit for bit; one C call reads them)."""
     s = _UNPACK_STATE(Z, _STATE_OFFSET + k * _ROW_BYTES)
     return s[0:3], s[3:6], s[6:10], s[10:13], s[13:20], s[20:27], s[28:35], s[35:42]
-
-
-def _read(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
-    """The trace ``(n, 10)`` from the ``n + 1`` stacked step vectors ``Z`` (C order): row ``k``
-    is ``[Z[k], Z[k + 1]] @ R`` with the readout ``R`` (92 x 10) in force at step ``k``
-    (:func:`kuka_law.readout <hri_games.envs.backends.kuka_law.readout>`, which the one-call
-    env step uses too).
-
-    Columns: position and velocity after the step, robot force (``F``: the caller puts ``u``
-    back at the wall) and human force at its start (unit entries of ``R``: exact copies), then
-    the sensed force, step ``k``'s residual ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k -
-    tau_k)``.
-    """
-    n = Z.shape[0] - 1
-    out = np.empty((n, 10))
-    bounds = [k for k, _ in segments[1:]] + [n]
-    for (start, R), stop in zip(segments, bounds, strict=True):
-        kuka_law.readout(Z, start, stop, R, out)
-    return out
-
-
-def _unpack(command: PhysicsCommand, m: int = 2) -> tuple[float, ...]:
-    """The command's six ``(1, m)`` fields as 12 plain floats, field after field, checked."""
-    c = command
-    try:  # fast path, ~1 us: real arrays of shape (1, 2); the loop below has the last word
-        ((a0, a1),), ((b0, b1),), ((c0, c1),), ((d0, d1),), ((e0, e1),), ((f0, f1),) = (
-            c.robot_force.tolist(), c.robot_stiffness.tolist(), c.human_force.tolist(),
-            c.human_point.tolist(), c.human_stiffness.tolist(), c.human_damping.tolist(),
-        )  # fmt: skip
-        values = (a0, a1, b0, b1, c0, c1, d0, d1, e0, e1, f0, f1)
-        # sum() refuses complex and str; ints and bools are the floats asarray would give
-        if m == 2 and isfinite(sum(values)):
-            return values
-    except (AttributeError, TypeError, ValueError):  # not arrays, another shape, not real
-        pass
-    for name in COMMAND_FIELDS:
-        value = np.asarray(getattr(command, name), dtype=float)
-        if value.shape != (1, m):
-            raise ValueError(
-                f"command.{name} must have shape (1, {m}) (a batch of the kuka backend's one "
-                f"env), got {value.shape}"
-            )
-        if not np.all(np.isfinite(value)):
-            raise NonFiniteError(f"command.{name} must be finite, got {value}")
-    rows = np.array([getattr(command, name)[0] for name in COMMAND_FIELDS], dtype=float)
-    return tuple(rows.ravel().tolist())
-
-
-def _unpack_packed(command: np.ndarray, m: int = 2) -> np.ndarray:
-    """The packed command ``(6, 1, m)`` (the fields of :class:`PhysicsCommand` in order) as a
-    C-ordered float64 array, checked as :func:`_unpack` checks the named tuple."""
-    command = np.asarray(command)
-    if command.ndim != 3 or command.shape[0] != len(COMMAND_FIELDS):
-        raise ValueError(
-            f"command must have shape (6, 1, {m}) (the PhysicsCommand fields of the kuka "
-            f"backend's one env), got {command.shape}"
-        )
-    return np.array(_unpack(PhysicsCommand(*command), m), _FLOAT).reshape(6, 1, m)
-
-
-def _unpack_x_d(x_d: np.ndarray, m: int = 2) -> np.ndarray:
-    """``x_d`` ``(n, 1, m)``, finite, as a C-ordered float64 ``(n, 1, m)``."""
-    x_d = np.asarray(x_d, dtype=float)
-    if x_d.ndim != 3 or x_d.shape[1:] != (1, m) or x_d.shape[0] == 0:
-        raise ValueError(f"x_d must have shape (n, 1, {m}) with n >= 1, got {x_d.shape}")
-    if not np.isfinite(x_d).all():
-        # a ValueError, not NonFiniteError: x_d is the env's reference, never an agent's output
-        raise ValueError(f"x_d must be finite, got {x_d.reshape(-1, m).tolist()}")
-    return np.ascontiguousarray(x_d)
-
-
-def _raise_non_finite(command: np.ndarray, x_d: np.ndarray) -> None:
-    """The error of the first non-finite input (the command's, then ``x_d``'s)."""
-    _unpack_packed(command)
-    _unpack_x_d(x_d)
-    raise AssertionError("unreachable: control found a non-finite input")  # pragma: no cover
-
-
-def _row(value, name: str, m: int = 2) -> np.ndarray:
-    """A ``(1, m)`` argument of the batched contract as its one finite ``(m,)`` row."""
-    array = as_numbers(value, name)
-    if array.shape != (1, m):
-        raise ValueError(
-            f"{name} must have shape (1, {m}) (a batch of the kuka backend's one env), "
-            f"got {array.shape}"
-        )
-    return as_vector(array[0], name, m)

@@ -14,8 +14,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["CODE_HUMAN", "CODE_WALL", "SENSED", "Z_SIZE", "control", "readout", "refresh_arrays",
-           "refresh_from_tuples", "refresh_period", "refresh_table", "state_map"]  # fmt: skip
+__all__ = ["CODE_HUMAN", "CODE_WALL", "SENSED", "Z_SIZE", "control", "read_trace", "readout",
+           "refresh_arrays", "refresh_from_tuples", "refresh_period", "refresh_table",
+           "state_map"]  # fmt: skip
 
 # The step vector ``z`` (46 entries), one row of the call's buffer per physics step: written at
 # the start of step k from what the simulator reported after the step before (state k), with the
@@ -376,3 +377,21 @@ def readout(Z, start, stop, R, out):
         pairs[j - start, :Z_SIZE] = Z[j]
         pairs[j - start, Z_SIZE:] = Z[j + 1]
     out[start:stop] = np.dot(pairs, R)
+
+
+def read_trace(Z: np.ndarray, segments: list[tuple[int, np.ndarray]]) -> np.ndarray:
+    """A call's trace ``(n, 10)`` from its ``n + 1`` stacked step vectors ``Z``, by
+    :func:`readout` per segment: ``segments`` lists ``(first step, R)``, the readout ``R``
+    (``2 Z_SIZE`` x 10) in force from that step on (a refresh inside the call starts another).
+
+    Columns: position and velocity after the step, robot force (``F``: the caller puts ``u``
+    back at the wall) and human force at its start (unit entries of ``R``: exact copies), then
+    the sensed force, step ``k``'s residual ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k -
+    tau_k)``.
+    """
+    n = Z.shape[0] - 1
+    out = np.empty((n, 10))
+    bounds = [k for k, _ in segments[1:]] + [n]
+    for (start, R), stop in zip(segments, bounds, strict=True):
+        readout(Z, start, stop, R, out)
+    return out
