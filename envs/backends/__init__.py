@@ -37,8 +37,8 @@ def _kuka_module():
 def check_backend_options(name: str, options: Mapping[str, Any] | None) -> dict:
     """The env kwarg ``backend_options`` as a validated dict (a copy).
 
-    ``"kuka"``: fields of :class:`~hri_games.envs.backends.kuka.KukaOptions` (checked by building
-    one); ``"point"`` has no options, so only an empty mapping (or None) is accepted.
+    ``"kuka"``: fields of :class:`~hri_games.envs.backends.kuka_options.KukaOptions` (checked by
+    building one); ``"point"`` has no options, so only an empty mapping (or None) is accepted.
     """
     if options is None:
         return {}

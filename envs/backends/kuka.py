@@ -53,7 +53,6 @@ path, the sensed force's accuracy, timings): ``docs/kuka_backend.md``.
 
 from __future__ import annotations
 
-import warnings
 from collections import OrderedDict
 from dataclasses import fields
 from math import hypot
@@ -65,8 +64,7 @@ import numpy as np
 from hri_games._validation import check_positive_scalar
 from hri_games.envs.backends import kuka_law, kuka_steps
 from hri_games.envs.backends.base import Backend, PhysicsCommand, StepTrace
-from hri_games.envs.backends.bullet import BulletSim, task_maps
-from hri_games.envs.backends.bullet_capi import c_api
+from hri_games.envs.backends.bullet import BulletSim
 from hri_games.envs.backends.kuka_inputs import (
     one_row,
     raise_non_finite,
@@ -78,11 +76,7 @@ from hri_games.envs.backends.kuka_law import (
     CODE_HUMAN,
     CODE_WALL,
     Z_GC,
-    Z_ONE,
-    Z_QD,
     Z_SIZE,
-    Z_TAU,
-    Z_U,
     Z_V,
     Z_X,
 )
@@ -104,7 +98,6 @@ _UNPACK_STATE: Any = Struct("=42d").unpack_from  # and back (Z[k]'s state as the
 _STATE_OFFSET, _ROW_BYTES = 4 * 8, Z_SIZE * 8
 _COMMAND_SHAPE, _COMMAND_STRIDES = (6, 1, 2), (16, 16, 8)  # the env's (6, 1, 2), C order
 _X_D_ROW, _X_D_STRIDES = (1, 2), (16, 16, 8)  # x_d (n, 1, 2), C order
-_BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # x, x', quat, omega; q, q', 1
 _T0, _T1, _T2, _T3, _T4 = ((slice(None), slice(None), i) for i in range(5))  # trace fields
 _FLOAT = np.dtype(np.float64)
 _ANNULUS_CACHE: dict[tuple, tuple[float, float]] = {}
@@ -117,7 +110,8 @@ class KukaBackend(Backend):
         physics_dt: physics step in s (``setTimeStep``).
         impedance: the designer's model (1); its damping ``C_d`` is rendered in the plane.
         render_gui: open the PyBullet GUI instead of the headless DIRECT server.
-        **options: :class:`KukaOptions` fields; unknown names raise TypeError.
+        **options: :class:`~hri_games.envs.backends.kuka_options.KukaOptions` fields; unknown
+            names raise TypeError.
     """
 
     m = 2
@@ -144,19 +138,22 @@ class KukaBackend(Backend):
             self._build()
             self.reach_limits = opt.reach_limits or self._reachable_annulus()
             self._r_lo, self._r_hi = self.reach_limits
-            pb = self.sim.pb  # the module's functions with this client's id passed in
+            sim, pb = self.sim, self.sim.pb  # pb: the module, its functions take the client id
             self._law = np.array(  # kuka_law.control's constants (its _P_* slots)
                 (*self._orientation, self._r_lo, self._r_hi, opt.wall_stiffness,
                  opt.wall_damping, opt.joint_limit_stiffness, opt.joint_limit_damping,
                  *opt.torque_limits, *self._soft[0], *self._soft[1]), _FLOAT,
             )  # fmt: skip
             self._loop_constants = (  # simulate()'s locals, unpacked from one tuple
-                self._body, self._joints, self.sim.client_id, pb.setJointMotorControlArray,
+                self._body, self._joints, sim.client_id, pb.setJointMotorControlArray,
                 pb.stepSimulation, pb.applyExternalForce, self._torque_mode, self._world_frame,
                 pb.getJointStates, pb.getLinkState, pb.calculateInverseDynamics,
                 tuple(self._zeros), self._Bt, self._law,
             )  # fmt: skip
-            self._api = self._api_table() if opt.c_api else None
+            # the C API's table for this arm's connection; None: pybullet's Python functions
+            self._api = kuka_steps.connection_table(
+                sim.client, sim.client_id, self._body, EE_LINK, self._joints
+            ) if opt.c_api else None  # fmt: skip
             self._buffers = kuka_steps.scratch(self._com)
             self.reset(np.array([opt.home_position]), np.zeros((1, self.m)))
         except BaseException:
@@ -241,26 +238,6 @@ class KukaBackend(Backend):
         self._carried = False  # whether the call under way carried state 0 over
         self._state_row = -1  # the row of Z ahead of the state tuples (_sync_state), or -1
 
-    def _api_table(self) -> np.ndarray | None:
-        """:func:`kuka_steps.steps <hri_games.envs.backends.kuka_steps.steps>`' table of this
-        arm's connection, or None where PyBullet's C API is not found (the loop then calls
-        pybullet's Python functions)."""
-        api = c_api()
-        if api is None:
-            return None
-        client, body, client_id = self.sim.client, self._body, self.sim.client_id
-        try:
-            handle = api.handle(client_id, body, len(self._joints))
-        except RuntimeError as err:  # a client table that is not what it seems: stay in Python
-            warnings.warn(f"{err}; the kuka backend calls pybullet's Python functions instead",
-                          RuntimeWarning, stacklevel=3)  # fmt: skip
-            return None
-        info = [client.getJointInfo(body, j) for j in self._joints]
-        dofs, q_indices = [i[4] for i in info], [i[3] for i in info]  # the u and q indices
-        addresses = [api.address(name) for name in kuka_steps.API_FUNCTIONS]
-        return kuka_steps.api_table(handle, api.slot(client_id), body, EE_LINK, dofs, q_indices,
-                                    addresses)  # fmt: skip
-
     def _reachable_annulus(self) -> tuple[float, float]:
         """Radii ``(r_min, r_max)`` of the plane's comfortably reachable annulus, tool down.
 
@@ -330,25 +307,12 @@ class KukaBackend(Backend):
         self._limits_armed = bool(code & 2)
 
     def _assemble(self, M: np.ndarray, J: np.ndarray, S: np.ndarray) -> None:
-        """The torque map ``Bt`` (in place) and the sensing map ``S`` from :func:`task_maps`.
-
-        ``S`` (92 x 2) acts on the step vectors before and after a step, side by side: the
-        residual ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k - tau_k)`` of step ``k``.
-        """
-        opt, Bt = self.options, self._Bt
-        maps = task_maps(M, J, 2, opt.max_task_inertia)
-        P, GT = maps["P"], maps["G"].T
-        T = np.concatenate((maps["T_F"].T, maps["T_c"].T))  # [T_F'; T_c'], 6 x 7
-        Bt[Z_U] = T[:2]
-        np.matmul(self._state_map, T, out=Bt[_BT_STATE])
-        # the posture rows [-K_q P'; -D_q P'; (P K_q q_rest)'] = W' P', W' constant (15 x 7)
-        np.matmul(self._posture_map, P.T, out=Bt[_BT_POSTURE])
-        Bt[Z_ONE] += (self._hold_kp * self._height) * T[2]  # the height set-point
-        MGT = M @ GT  # M symmetric: (G M)' = M G'
-        MGT /= self.physics_dt
-        before, after = S[:Z_SIZE], S[Z_SIZE:]
-        before[Z_QD], before[Z_GC] = GT * opt.joint_damping - MGT, GT
-        after[Z_QD], after[Z_TAU] = MGT, -GT
+        """The refresh's numpy path (:func:`~hri_games.envs.backends.kuka_law.numpy_maps`):
+        the torque map ``Bt`` and the sensing map ``S`` (92 x 2), in place."""
+        opt = self.options
+        kuka_law.numpy_maps(M, J, opt.max_task_inertia, self._state_map, self._posture_map,
+                            self._hold_kp * self._height, self.physics_dt, opt.joint_damping,
+                            self._Bt, S)  # fmt: skip
 
     def _jacobian_matrix(self) -> np.ndarray:
         """The 6 x 7 geometric Jacobian ``[J_v; J_omega]`` of the point, at the current state."""

@@ -6,7 +6,8 @@ what the simulator reports into the step vector ``z`` (:data:`Z_SIZE` entries, o
 physics step); every term of the law is linear in ``z``, so :func:`refresh_maps` folds the
 damping, the hold gains and the orientation error into one torque map ``Bt`` (``tau = z @ Bt``)
 and :func:`control` does one product per physics step, then the reach wall, the human's force,
-the joint barrier and the torque limits.
+the joint barrier and the torque limits. Where a task inertia is capped, :func:`numpy_maps`
+builds the maps instead; :func:`read_trace` reads a call's trace from its step vectors.
 """
 
 from __future__ import annotations
@@ -14,8 +15,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["CODE_HUMAN", "CODE_WALL", "SENSED", "Z_SIZE", "control", "read_trace", "readout",
-           "refresh_arrays", "refresh_from_tuples", "refresh_period", "refresh_table",
+from hri_games.envs.backends.bullet import task_maps
+
+__all__ = ["CODE_HUMAN", "CODE_WALL", "SENSED", "Z_SIZE", "control", "numpy_maps", "read_trace",
+           "readout", "refresh_arrays", "refresh_from_tuples", "refresh_period", "refresh_table",
            "state_map"]  # fmt: skip
 
 # The step vector ``z`` (46 entries), one row of the call's buffer per physics step: written at
@@ -30,6 +33,7 @@ Z_U, Z_F, Z_X, Z_V = slice(0, 2), slice(2, 4), slice(4, 7), slice(7, 10)  # u_xy
 Z_QUAT, Z_W, Z_Q, Z_QD = slice(10, 14), slice(14, 17), slice(17, 24), slice(24, 31)
 Z_ONE, Z_GC, Z_TAU = 31, slice(32, 39), slice(39, 46)  # 1, g + c; tau of the step before
 Z_SIZE = 46
+_BT_STATE, _BT_POSTURE = slice(4, 17), slice(17, 32)  # Bt's rows of x, x', quat, omega; q, q', 1
 SENSED = slice(8, 10)  # the sensed force's columns of the trace readout (the refresh writes them)
 CODE_WALL, CODE_HUMAN = 1, 2  # the bits of control()'s code: the reach wall acted, a human force
 
@@ -203,7 +207,7 @@ def refresh_period(table) -> int:
 @njit(cache=True, error_model="numpy")
 def refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, joint_damping, Bt,
                   S) -> bool:  # fmt: skip
-    """:meth:`KukaBackend._assemble` compiled: :func:`task_maps` (two force-driven rows) and
+    """:func:`numpy_maps` compiled: :func:`task_maps` (two force-driven rows) and
     the torque and sensing maps built on them, written into ``Bt`` and ``S``.
 
     Returns False, writing nothing, where a task inertia would be capped (the caller then
@@ -270,6 +274,30 @@ def refresh_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, joi
             S[70 + i, r] = mgt
             S[85 + i, r] = -g
     return True
+
+
+def numpy_maps(M, J, max_inertia, state_map, posture_map, height_gain, dt, joint_damping, Bt,
+               S) -> None:  # fmt: skip
+    """:func:`refresh_maps` in numpy, for where it declines (a task inertia capped): the maps of
+    :func:`~hri_games.envs.backends.bullet.task_maps` folded into the torque map ``Bt`` and the
+    sensing map ``S`` (92 x 2), in place.
+
+    ``S`` acts on the step vectors before and after a step, side by side: the residual
+    ``G (M (q'_{k+1} - q'_k)/dt + g + c + D_j q'_k - tau_k)`` of step ``k``.
+    """
+    maps = task_maps(M, J, 2, max_inertia)
+    P, GT = maps["P"], maps["G"].T
+    T = np.concatenate((maps["T_F"].T, maps["T_c"].T))  # [T_F'; T_c'], 6 x 7
+    Bt[Z_U] = T[:2]
+    np.matmul(state_map, T, out=Bt[_BT_STATE])
+    # the posture rows [-K_q P'; -D_q P'; (P K_q q_rest)'] = W' P', W' constant (15 x 7)
+    np.matmul(posture_map, P.T, out=Bt[_BT_POSTURE])
+    Bt[Z_ONE] += height_gain * T[2]  # the height set-point
+    MGT = M @ GT  # M symmetric: (G M)' = M G'
+    MGT /= dt
+    before, after = S[:Z_SIZE], S[Z_SIZE:]
+    before[Z_QD], before[Z_GC] = GT * joint_damping - MGT, GT
+    after[Z_QD], after[Z_TAU] = MGT, -GT
 
 
 # Slots of control's constant vector ``law``: the target quaternion, the reach wall (radii,

@@ -59,7 +59,8 @@ _SWITCHES = ("ground_plane", "c_api")
 
 @dataclass(frozen=True)
 class KukaOptions:
-    """Options of :class:`KukaBackend`, validated; see the module docstring's table."""
+    """Options of :class:`~hri_games.envs.backends.kuka.KukaBackend`, validated; see the module
+    docstring's table."""
 
     plane_height: float = 0.55
     home_position: tuple[float, float] = (0.5, 0.0)

@@ -33,6 +33,7 @@ It stops and leaves the rest to the caller's Python loop where that loop does so
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from numba import njit
@@ -44,6 +45,7 @@ from hri_games.envs.backends.bullet_capi import (
     INVERSE_DYNAMICS_COMPLETED,
     JACOBIAN_COMPLETED,
     MASS_MATRIX_COMPLETED,
+    c_api,
     call_int,
     call_pointer,
     call_void,
@@ -54,7 +56,8 @@ from hri_games.envs.backends.bullet_capi import (
 from hri_games.envs.backends.kuka_law import CODE_HUMAN, control
 
 __all__ = ["API_FUNCTIONS", "CLOSED", "DONE", "FAILED", "NEAR_WALL", "NON_FINITE", "REFRESH",
-           "api_table", "dynamics", "joint_angles", "scratch", "steps"]  # fmt: skip
+           "api_table", "connection_table", "dynamics", "joint_angles", "scratch",
+           "steps"]  # fmt: skip
 
 # Why steps() returned (its third value).
 DONE, REFRESH, NEAR_WALL, NON_FINITE, FAILED, CLOSED = 0, 1, 2, 3, 4, 5
@@ -104,6 +107,27 @@ def api_table(handle: int, slot: int, body: int, link: int, dofs, q_indices,
     table[_DOFS : _DOFS + 7], table[_Q_AT : _Q_AT + 7] = dofs, q_indices
     table[18:] = addresses
     return table
+
+
+def connection_table(client, client_id: int, body: int, link: int, joints) -> np.ndarray | None:
+    """The ``api`` argument of :func:`steps` for the arm ``body`` (its ``link``'s point, its
+    ``joints``) on the pybullet connection ``client_id`` (``client``: its ``BulletClient``), or
+    None where PyBullet's C API is not found or its handle fails its check (with a warning): the
+    caller then steps through pybullet's Python functions."""
+    api = c_api()
+    if api is None:
+        return None
+    try:
+        handle = api.handle(client_id, body, len(joints))
+    except RuntimeError as err:  # a client table that is not what it seems: stay in Python
+        # stacklevel 3: the warning names the line that built the backend
+        warnings.warn(f"{err}; the kuka backend calls pybullet's Python functions instead",
+                      RuntimeWarning, stacklevel=3)  # fmt: skip
+        return None
+    info = [client.getJointInfo(body, j) for j in joints]
+    dofs, q_indices = [i[4] for i in info], [i[3] for i in info]  # the u and q indices
+    addresses = [api.address(name) for name in API_FUNCTIONS]
+    return api_table(handle, api.slot(client_id), body, link, dofs, q_indices, addresses)
 
 
 def scratch(point) -> np.ndarray:
