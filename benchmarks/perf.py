@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import itertools
 import operator
 import sys
 import time
@@ -252,10 +253,13 @@ def _point_reset(quick: bool) -> float:
 
 
 # -- vector envs ----------------------------------------------------------------------------
-def _vector_rate(vec, quick: bool) -> float:
+def _vector_rate(vec, quick: bool, varying: bool = False) -> float:
+    """Env-steps/s of ``vec`` under one sampled action batch, or (``varying``) eight in turn."""
     vec.reset(seed=0)
-    actions = vec.action_space.sample()
-    return vec.num_envs / seconds_per_call(lambda: vec.step(actions), quick, budget=1.0)
+    vec.action_space.seed(0)
+    batches = [vec.action_space.sample() for _ in range(8 if varying else 1)]
+    turn = itertools.cycle(batches)
+    return vec.num_envs / seconds_per_call(lambda: vec.step(next(turn)), quick, budget=1.0)
 
 
 @case("pendulum_sync_vector_x8", "env-steps/s")
@@ -270,7 +274,7 @@ def _pendulum(quick: bool) -> float:
         vec.close()
 
 
-def _native_vector(quick: bool, **kwargs) -> float:
+def _native_vector(quick: bool, varying: bool = False, **kwargs) -> float:
     import gymnasium as gym
 
     import hri_games
@@ -278,7 +282,7 @@ def _native_vector(quick: bool, **kwargs) -> float:
     vec = gym.make_vec(hri_games.ROBOT_VIEW_ID, num_envs=256 if quick else 4096,
                        vectorization_mode="vector_entry_point", **kwargs)  # fmt: skip
     try:
-        return _vector_rate(vec, quick)
+        return _vector_rate(vec, quick, varying)
     finally:
         vec.close()
 
@@ -289,6 +293,14 @@ def _native_default(quick: bool) -> float:
     defaults (random scenario variants, control_dt = 10 ms = 10 physics steps, the corrective
     human inside)."""
     return _native_vector(quick)
+
+
+@case("native_vector_env_4096_varying", "env-steps/s", reference="pendulum_sync_vector_x8")
+def _native_varying(quick: bool) -> float:
+    """As native_vector_env_4096 with eight sampled action batches in turn: every env's robot
+    stiffness changes every step (as in training, where the fixed batch of the target's case
+    never recomputes the discretisation); no target."""
+    return _native_vector(quick, varying=True)
 
 
 @case("native_vector_env_4096_case2", "env-steps/s", reference="pendulum_sync_vector_x8",
