@@ -206,6 +206,14 @@ class Simulation:
         at its first step of a window."""
         return {**self.__dict__, "_fixed": None, "_point": None, "_physics_call": None}
 
+    def __setstate__(self, state: dict) -> None:
+        """A copy's view of ``k`` made again: pickle (and deepcopy) copy a numpy view as an
+        array of its own, which the steps' windows would read, frozen, while the episodes'
+        ``k`` advances (the grid window that holds the old one is replaced at the next step:
+        :meth:`~hri_games.envs.references.References.step_window` keys it by this view)."""
+        self.__dict__.update(state)
+        self._k = self.episodes["k"]
+
     @property
     def state(self) -> np.ndarray:
         """``(N, size)`` current global state rows: the last step's, or the first of an episode

@@ -302,44 +302,41 @@ class PointBackend(Backend):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = N = int(num_envs)
         self.diagonal = self.impedance.is_diagonal
-        # Each env's state and cached discretisation (physics_dtype); the field views below
-        # are the same memory, for numpy-side use.
+        # Each env's state and cached discretisation (physics_dtype), read by field where it
+        # is needed (a field view kept as an attribute would not survive a copy: pickle copies
+        # a view as an array of its own).
         self.envs = np.zeros(N, physics_dtype(m))
         self.envs["mass"] = np.diag(self.impedance.M)
         self.envs["damping"] = np.diag(self.impedance.C)
         self.envs["seen_k"] = self.envs["seen_d"] = np.nan
-        self._x, self._v = self.envs["x"], self.envs["v"]
         # A full M_d or C_d: the coupled maps per env, for the stiffness and damping last seen.
         self._Ad, self._Bd = np.zeros((N, 2 * m, 2 * m)), np.zeros((N, 2 * m, m))
-        self._seen_k, self._seen_d = self.envs["seen_k"], self.envs["seen_d"]
         self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
 
     # -- state -------------------------------------------------------------------------------
     def reset(self, position, velocity, envs=None) -> None:
         """Place envs (all, or the indices ``envs``) at ``position`` with ``velocity``."""
         sel = slice(None) if envs is None else envs
-        self._x[sel] = position
-        self._v[sel] = velocity
+        self.envs["x"][sel] = position
+        self.envs["v"][sel] = velocity
 
     def position(self) -> np.ndarray:
-        return self._x.copy()
+        return self.envs["x"].copy()
 
     def velocity(self) -> np.ndarray:
-        return self._v.copy()
+        return self.envs["v"].copy()
 
     # -- discretisation ----------------------------------------------------------------------
     def _update_full(self, stiffness: np.ndarray, human_damping: np.ndarray) -> None:
         """Refresh the cached Van Loan maps of the envs whose total stiffness or human damping
         changed (full ``M_d`` or ``C_d``)."""
-        changed = np.flatnonzero(
-            np.any((stiffness != self._seen_k) | (human_damping != self._seen_d), axis=1)
-        )
+        seen_k, seen_d = self.envs["seen_k"], self.envs["seen_d"]  # views: written below
+        changed = np.flatnonzero(np.any((stiffness != seen_k) | (human_damping != seen_d), axis=1))
         if changed.size:
             M, C = self.impedance.M, self.impedance.C
             Ad, Bd = full_zoh(M, C, stiffness[changed], human_damping[changed], self.physics_dt)
             self._Ad[changed], self._Bd[changed] = Ad, Bd
-            self._seen_k[changed] = stiffness[changed]
-            self._seen_d[changed] = human_damping[changed]
+            seen_k[changed], seen_d[changed] = stiffness[changed], human_damping[changed]
 
     def _trace_buffers(self, n: int) -> tuple[np.ndarray, ...]:
         buffers = self._buffers.get(n)
@@ -368,6 +365,7 @@ class PointBackend(Backend):
             _simulate_diagonal(self.envs, self.physics_dt, np.stack(fields), x_d, *trace)
         else:
             self._update_full(K + K_h, D_h)
-            _advance_coupled(self._Ad, self._Bd, self._x, self._v, *fields, x_d, *trace)
+            envs = self.envs
+            _advance_coupled(self._Ad, self._Bd, envs["x"], envs["v"], *fields, x_d, *trace)
         pos, vel, u, f = trace
         return StepTrace(position=pos, velocity=vel, robot_force=u, human_force=f, sensed_force=f)

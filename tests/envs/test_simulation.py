@@ -1,6 +1,7 @@
 """The simulation's step result and reference caching (envs/simulation.py, envs/references.py)."""
 
 import pickle
+from copy import deepcopy
 
 import numpy as np
 import pytest
@@ -216,17 +217,31 @@ def test_compiled_step_reads_the_new_grid_after_a_reset_changes_the_scenario(num
             np.testing.assert_array_equal(results[0].state, results[1].state, err_msg=scenario)
 
 
-def test_a_pickled_simulation_steps_as_the_original():
-    """The one-env step calls its compiled entry point, which does not pickle: a copy (what
-    SubprocVecEnv and SuperSuit ship to their workers) takes its own and steps the same."""
-    sim = Simulation(config_from_kwargs({"control_dt": 0.01}), num_envs=1)
-    sim.reset_env(0, seed=4)
+@pytest.mark.parametrize(
+    "num_envs, kwargs",
+    [(1, {"control_dt": 0.01}), (3, {"control_dt": 0.01}),
+     (3, {"control_dt": 0.01, "randomize": True}), (1, {"control_dt": 0.001})],
+    ids=["one-env", "grid", "random-variants", "1kHz"],
+)  # fmt: skip
+@pytest.mark.parametrize("copy", ["pickle", "deepcopy"])
+def test_a_copied_simulation_steps_and_resets_as_the_original(num_envs, kwargs, copy):
+    """A copy (what SubprocVecEnv and SuperSuit ship to their workers, or a deepcopy) steps as
+    the original, bit for bit, through resets, once the reference moves (the first second of
+    case 2 is at rest: a copy that reads a frozen reference index would pass until then).
+    The one-env step's compiled entry point does not pickle: the copy takes its own."""
+    sim = Simulation(config_from_kwargs(kwargs), num_envs=num_envs)
+    for i in range(num_envs):
+        sim.reset_env(i, seed=4 + i)
     rng = np.random.default_rng(8)
     width = sim.robot_dim + sim.human_dim
-    sim.step(rng.uniform(-1, 1, (1, width)))  # the entry point is taken at the first step
-    clone = pickle.loads(pickle.dumps(sim))
-    for _ in range(50):
-        actions = rng.uniform(-1, 1, (1, width))
+    sim.step(rng.uniform(-1, 1, (num_envs, width)))  # the entry point is taken at the first step
+    clone = pickle.loads(pickle.dumps(sim)) if copy == "pickle" else deepcopy(sim)
+    steps = round(2.5 / sim.config.control_dt)  # the reference starts moving at 1 s
+    for t in range(steps):
+        if t == steps // 5:  # a reset of env 0 in both, at 0.5 s: it then runs 2 s
+            np.testing.assert_array_equal(sim.reset_env(0, seed=1), clone.reset_env(0, seed=1))
+        actions = rng.uniform(-1, 1, (num_envs, width))
         a, b = sim.step(actions), clone.step(actions)
-        np.testing.assert_array_equal(a.state, b.state)
-        np.testing.assert_array_equal(a.flat, b.flat)
+        np.testing.assert_array_equal(a.state, b.state, err_msg=f"step {t}")
+        np.testing.assert_array_equal(a.flat, b.flat, err_msg=f"step {t}")
+    assert sim.episodes["k"].min() > round(1.5 / sim.config.physics_dt)  # and it moved
