@@ -253,9 +253,6 @@ class Simulation:
             float(h) - float(lo)
             for h, lo in zip(scenario.workspace_high, scenario.workspace_low, strict=True)
         )
-        number = isinstance(offset, int | float) and not isinstance(offset, bool)
-        if number and not (offset >= 0.0 and math.isfinite(offset)):
-            raise ValueError(f"options['initial_offset'] must be finite and >= 0 m, got {offset}")
         # at most the workspace's span: a larger offset starts outside it (and may overflow)
         offset = check_number(offset, "options['initial_offset']", low=0.0, high=span, unit="m")
         check_episode_length(scenario.duration, self.config.physics_dt, "options: ")

@@ -39,7 +39,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from hri_games._validation import check_seed
+from hri_games._validation import check_count, check_seed
 from hri_games.envs import stages
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.simulation import AGENTS, Simulation, StepResult
@@ -84,8 +84,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         self, num_envs: int, agent: str, partner_policy, *, deterministic_partner: bool = True,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **env_kwargs,
     ) -> None:  # fmt: skip
-        if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        num_envs = check_count(num_envs, "num_envs")
         if agent not in ("robot", "human"):
             raise ValueError(f"agent must be 'robot' or 'human', got {agent!r}")
         autoreset_mode = _autoreset_mode(autoreset_mode)
@@ -103,7 +102,7 @@ class CoAssemblyVectorEnv(VectorEnv):
             )
         if config.render_mode is not None:
             raise ValueError("render_mode: the native vector env does not render; use a view")
-        self.config, self.num_envs = config, int(num_envs)
+        self.config, self.num_envs = config, num_envs
         self.autoreset_mode = autoreset_mode
         self.metadata = {**type(self).metadata, "autoreset_mode": autoreset_mode}
         self.agent, self.partner = agent, ("human" if agent == "robot" else "robot")
@@ -238,9 +237,14 @@ class CoAssemblyVectorEnv(VectorEnv):
         """Check ``agent``'s actions (shape, finite) and copy them, as float64, into its columns
         of the joint action (one compiled pass: :func:`~hri_games.envs.stages.joint_columns`)."""
         a = np.asarray(actions)
+        shape, first = self._action_shapes[agent]
+        if a.dtype.kind not in "biuf":  # as the ParallelEnv (spaces.check_action_shape)
+            raise ValueError(
+                f"actions of agent {agent!r} must be a numeric array of shape {shape}, got "
+                f"dtype {a.dtype}"
+            )
         if a.dtype != np.float64 and a.dtype != np.float32:  # the copy converts these exactly
             a = np.asarray(a, dtype=np.float64)
-        shape, first = self._action_shapes[agent]
         if a.shape != shape:
             raise ValueError(f"actions of agent {agent!r} must have shape {shape}, got {a.shape}")
         if not stages.joint_columns(a, first, self._joint):

@@ -16,6 +16,7 @@ __all__ = [
     "as_numbers",
     "as_vector",
     "check_bool",
+    "check_count",
     "check_number",
     "check_positive_definite",
     "check_positive_scalar",
@@ -172,6 +173,17 @@ def check_positive_definite(value, name: str, size: int | None = None) -> np.nda
     if not lo > 0.0:
         raise ValueError(f"{name} must be positive definite, smallest eigenvalue {lo:.3g}")
     return arr
+
+
+def check_count(value, name: str) -> int:
+    """A positive whole number (an int, a numpy integer or a whole float: ``4.0`` is 4), as an
+    int; bools, strings, None and fractions refused with an error that names ``name``."""
+    whole = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_
+    )
+    if not (whole and float(value).is_integer() and value >= 1):
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
 
 
 def check_positive_scalar(value, name: str) -> float:

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 from scipy.linalg import expm
 
-from hri_games._validation import check_positive_scalar
+from hri_games._validation import check_count, check_positive_scalar
 from hri_games.envs.backends.base import COMMAND_FIELDS, Backend, PhysicsCommand, StepTrace
 from hri_games.model import ImpedanceModel
 
@@ -298,9 +298,7 @@ class PointBackend(Backend):
         if not isinstance(self.impedance, ImpedanceModel):
             raise TypeError(f"impedance must be an ImpedanceModel, got {impedance!r}")
         self.m = m = self.impedance.m
-        if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        self.num_envs = N = int(num_envs)
+        self.num_envs = N = check_count(num_envs, "num_envs")
         self.diagonal = self.impedance.is_diagonal
         # Each env's state and cached discretisation (physics_dtype), read by field where it
         # is needed (a field view kept as an attribute would not survive a copy: pickle copies

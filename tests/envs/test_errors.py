@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hri_games.envs import coassembly_v1
+from hri_games.envs.backends.point import PointBackend
 from hri_games.envs.config import VALID_KWARGS
 from hri_games.envs.vector import CoAssemblyVectorEnv
 
@@ -112,8 +113,9 @@ def test_bad_kwarg_values_name_the_argument(kwargs, match):
 def test_bad_reset_arguments(env):
     with pytest.raises(ValueError, match=r"options\['randomize'\] must be a bool"):
         env.reset(options={"randomize": "yes"})
-    with pytest.raises(ValueError, match=r"options\['initial_offset'\] must be finite and >= 0"):
-        env.reset(options={"initial_offset": -0.1})
+    for offset in (-0.1, np.float32(-1.0), float("nan"), 5.0):  # one check, one message
+        with pytest.raises(ValueError, match=r"options\['initial_offset'\] must be a finite"):
+            env.reset(options={"initial_offset": offset})
     with pytest.raises(ValueError, match=r"options\['scenario'\]: unknown scenario"):
         env.reset(options={"scenario": "case9"})
     with pytest.raises(TypeError, match="seed must be an int, a SeedSequence or None"):
@@ -134,6 +136,17 @@ def test_vector_env_errors():
         vec.step(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="agent 'robot' must be finite; sub-env"):
         vec.step(np.array([[0.0, 0.0], [np.nan, 0.0], [0.0, 0.0]]))
+    for bad in ([["a", "b"]] * 3, np.ones((3, 2), complex)):  # refused, as by the ParallelEnv
+        with pytest.raises(ValueError, match=r"agent 'robot' must be a numeric array of shape"):
+            vec.step(bad)
+    for bad in (None, 0, 2.5, True, "3", float("nan")):
+        with pytest.raises(ValueError, match=r"num_envs must be a positive integer, got"):
+            CoAssemblyVectorEnv(bad, "robot", _Zero())
+        with pytest.raises(ValueError, match=r"num_envs must be a positive integer, got"):
+            PointBackend(1e-3, num_envs=bad)
+    whole = CoAssemblyVectorEnv(2.0, "robot", _Zero())  # a whole float is a count
+    assert whole.num_envs == 2
+    whole.close()
     with pytest.raises(ValueError, match="a list needs 3 seeds"):
         vec.reset(seed=[1, 2])
     with pytest.raises(ValueError, match="backend: the native vector env runs 'point' only"):
