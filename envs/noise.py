@@ -59,6 +59,7 @@ class ForceNoise:
         self.a = float(np.exp(-2.0 * np.pi * bandwidth_hz * control_dt))
         self.b = float(np.sqrt(1.0 - self.a * self.a)) * self.lowpass_std
         self.drift = np.zeros((num_envs, m))  # the low-pass state d (N)
+        self.silent = np.zeros((num_envs, m))  # the noise of every step when not enabled
         self._width = 2 * m  # normals per env and step: white, then low-pass
         self._block = np.zeros((num_envs, BLOCK, self._width))
         self._cursor = np.full(num_envs, BLOCK)  # BLOCK = empty, refill before use
@@ -87,9 +88,10 @@ class ForceNoise:
 
     def sample(self, rngs: Sequence[np.random.Generator | None], active: np.ndarray | None = None):
         """The noise ``w + d`` of this control step, ``(N, m)``; rows not ``active`` get 0 and
-        draw nothing (their step is discarded)."""
+        draw nothing (their step is discarded). Not enabled: :attr:`silent`, zeros (the
+        simulation reads it without the call)."""
         if not self.enabled:
-            return 0.0
+            return self.silent
         rows = self._rows if active is None else self._rows[active]
         for i in rows[self._cursor[rows] == BLOCK]:
             rng = rngs[i]

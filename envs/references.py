@@ -41,7 +41,10 @@ class Window(NamedTuple):
     Tables are ``(T, G, m)`` (``engaged`` ``(T, G)``): a grid (``G = 1``, ``start`` the envs'
     physics indices ``k``, ``limit`` the last start the grid holds: a finished env reads its last
     samples) or a live window (``T = n + 1``, ``G = N``, ``start = 0``, ``column = i``; only its
-    last row of velocities and ``engaged`` is written).
+    last row of velocities and ``engaged`` is written). The compiled point step's live window
+    (:meth:`References.step_window`) is one block: ``G = min(WINDOW_BLOCK, N)``, ``column = i %
+    G``, filled block by block inside the step, so only that step reads it (:meth:`desired` and
+    :meth:`samples` read the others).
     """
 
     x_d: np.ndarray

@@ -132,7 +132,7 @@ def _action_scales(config: CoAssemblyConfig) -> tuple[np.ndarray, np.ndarray]:
     robot = {
         "force": (MAX_ROBOT_FORCE, 0.0),
         "stiffness": span(STIFFNESS_RANGE),
-        "log_stiffness": span(np.log(LOG_STIFFNESS_RANGE)),  # exponentiated in _command
+        "log_stiffness": span(np.log(LOG_STIFFNESS_RANGE)),  # exponentiated: command_axis
     }
     blocks = [robot[config.robot_action]]
     if config.human_action == "force":
@@ -195,7 +195,6 @@ class Simulation:
         self._held_state: np.ndarray | None = None
         self._commands = np.zeros((6, num_envs, self.m))  # PhysicsCommand's fields, reused
         self._fixed: _FixedCalls | None = None  # the kuka branch's entry points
-        self._no_noise = np.zeros((num_envs, self.m))
         self._result_dtype = stages.result_dtype(self.m)
         self._point: _WindowCall | None = None  # the compiled step's entry point on a grid
         self._physics_call: _WindowCall | None = None  # kuka_step's, on a grid
@@ -310,7 +309,7 @@ class Simulation:
         ``step`` asks (the env shells' path: the one-env ParallelEnv checks its action dict
         into such a row, and a second check cost its step a few per cent)."""
         N = self.N
-        noise = self.noise.sample(self.rngs, active) if self.noise.enabled else self._no_noise
+        noise = self.noise.sample(self.rngs, active) if self.noise.enabled else self.noise.silent
         state = np.empty((N, self.state_size))
         flat = np.empty(N * self._result_width)  # float64, read as records by the stages
         results = np.frombuffer(flat, self._result_dtype)  # (a third of .view()'s cost)
