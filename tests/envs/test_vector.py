@@ -68,7 +68,9 @@ def test_robot_vector_env_equals_single_views_with_random_scenarios_and_noise():
 
 
 def test_a_large_batch_equals_single_views():
-    """From 64 envs on, the batch lays its work out differently (env axis innermost)."""
+    """Past 64 envs (WINDOW_BLOCK) the live window is evaluated block by block, and the
+    lockstep blocks of 16 envs end in a partial one (70 = 4 x 16 + 6): views 0, 37 and 69
+    sit in the first, a middle and the partial block."""
     kw = dict(scenario=SHORT, randomize=True, force_noise_std=0.5)
     N = 70
     vec = hri_games.agents.partnered.robot_vector_env(N, **kw)
