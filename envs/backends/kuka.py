@@ -161,12 +161,10 @@ class KukaBackend(Backend):
             raise
 
     def __getstate__(self) -> dict:
-        # A PyBullet connection (and the simulator's state behind it) does not pickle: say so,
-        # rather than pickle's "cannot pickle 'module' object" from deep inside the client.
-        raise TypeError(
-            "a kuka env (its PyBullet connection) cannot be pickled or deep-copied: make the "
-            "env where it runs, from a factory (as SubprocVecEnv and Ray workers do)"
-        )
+        # the compiled entry points do not pickle: a copy finds them again at its first call
+        # (and the C API's handle is this process's)
+        return {**self.__dict__, "_control_call": None, "_refresh_call": None, "_steps_call": None,
+                "_api": None}  # fmt: skip
 
     # -- construction ----------------------------------------------------------------------
     def _build(self) -> None:

@@ -1,8 +1,5 @@
 """The CoAssembly env on the kuka backend: physics clients do not leak across create/close."""
 
-import pickle
-from copy import deepcopy
-
 import pybullet
 import pytest
 
@@ -29,16 +26,6 @@ def test_create_close_cycles_leak_no_physics_client():
         env.close()  # twice is harmless
     assert _free_client_id() == before
     assert all(not pybullet.getConnectionInfo(i)["isConnected"] for i in ids)
-
-
-def test_a_kuka_env_refuses_to_be_copied_saying_why():
-    env = coassembly_v1.parallel_env(backend="kuka")
-    try:
-        for copy in (pickle.dumps, deepcopy):
-            with pytest.raises(TypeError, match=r"cannot be pickled or deep-copied: make the"):
-                copy(env)
-    finally:
-        env.close()
 
 
 def _kuka_options(env):
