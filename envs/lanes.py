@@ -32,10 +32,9 @@ stage_ops`, and the point backend's :func:`~hri_games.envs.backends.point.physic
 forms (the kuka branch's :func:`~hri_games.envs.stages.commands` and
 :func:`~hri_games.envs.stages.finish` are the per-env form); tests compare them bit for bit.
 
-Measured (kernel alone, 4096 envs, side by side with the per-env kernel it replaced, medians):
-case 2 (10 physics steps a control step) 146 -> 101 ns per env, random variants (live window)
-225 -> 180, 1 kHz (one physics step) 62 -> 63-65: with one physics step there is little to
-vectorise, and the inputs' copies into the lanes cost what the vector physics saves.
+Why it pays: with several physics steps a control step the vector physics saves more than the
+inputs' copies into the lanes cost; with one physics step (1 kHz) there is little to vectorise,
+and the two about cancel (measured: README's Performance section).
 """
 
 from __future__ import annotations
@@ -48,11 +47,15 @@ from hri_games.envs.stage_ops import (
     NO_SUMS,
     NO_TERMS,
     add_sample,
+    arm_point,
+    close_axis,
     close_costs,
     command_axis,
+    end_episode,
+    full_sums,
     state_axis,
     state_clock,
-    weigh_axis,
+    term_samples,
     weigh_full,
 )
 
@@ -72,16 +75,16 @@ LANES = 16
 (_RF, _K, _PT, _KH, _DH, _F0, _P0, _Q0, _B0, _P1, _Q1, _B1, _X, _V, _S0, _S1, _S2, _S3, _S4,
  _US, _FS, _UL, _FL, _LOW, _HIGH, _LIMIT, _FORCED, _OUTSIDE, _TD, _TH) = range(30)  # fmt: skip
 _AXIS_FIELDS = 30
-_SAMPLE_TERMS = 5  # full weights: x - x_h, x', u, f, x - x_d per physics step (_close_env)
+_SAMPLE_TERMS = 5  # full weights: stage_ops.term_samples per physics step (_samples_block)
 
 
 @njit(cache=True, error_model="numpy")
 def lanes_scratch(m, n, full):
     """The scratch of :func:`step_block`: the lanes, and each env's row of the window
     ``(LANES,)`` int64. The lanes are ``m * _AXIS_FIELDS * LANES`` values, then with full
-    weights every physics step's samples (:func:`_record_samples`) and the ``(5, m, m)`` sums
-    of :func:`_cross_sums`. (Two arrays: an allocation costs the one-env step more than the
-    arithmetic of its env.)"""
+    weights every physics step's samples (:func:`_samples_block`) and the ``(5, m, m)`` sums
+    of :func:`~hri_games.envs.stage_ops.full_sums`. (Two arrays: an allocation costs the
+    one-env step more than the arithmetic of its env.)"""
     size = m * _AXIS_FIELDS * LANES
     if full:
         size += m * _SAMPLE_TERMS * n * LANES + _SAMPLE_TERMS * m * m
@@ -185,7 +188,7 @@ def _sample_lanes(L, o, b, sums):
     end state breaks a limit."""
     xe, ve, target = L[o + _X * LANES + b], L[o + _V * LANES + b], L[o + _TD * LANES + b]
     u, f, x1, v1 = physics_sample(_axis(L, o, b), xe, ve, target)
-    sums = add_sample(sums, xe, ve, u, f, L[o + _TH * LANES + b], target)
+    sums = add_sample(sums, term_samples(xe, ve, u, f, L[o + _TH * LANES + b], target))
     forced = abs(f) > L[o + _LIMIT * LANES + b]
     outside = (x1 < L[o + _LOW * LANES + b]) | (x1 > L[o + _HIGH * LANES + b])
     return x1, v1, u, f, sums, forced, outside
@@ -218,49 +221,51 @@ def _store_sums(L, o, b, sums):
     L[o + _US * LANES + b], L[o + _FS * LANES + b] = u_sum, f_sum
 
 
+@njit(cache=True, inline="always")
+def _samples_block(L, m, n):
+    """Full weights: the block's samples of every physics step, after the axes' lanes, as
+    ``(m, 5, n, LANES)`` (axis, :func:`~hri_games.envs.stage_ops.term_samples`' term, physics
+    step, env): env ``b``'s ``[:, :, :, b]`` is the ``samples`` of
+    :func:`~hri_games.envs.stage_ops.full_sums`, as the per-env stages record them."""
+    first = m * _AXIS_FIELDS * LANES
+    return L[first : first + m * _SAMPLE_TERMS * n * LANES].reshape(m, _SAMPLE_TERMS, n, LANES)
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def _record_samples(L, o, a, j, n, m, nb):
-    """Full weights: the samples of physics step ``j`` (before it), as
-    :func:`~hri_games.envs.stages._samples` gives them, for the cross products: sample ``t``
-    of axis ``a`` at ``(a, t, j)`` of the ``(m, 5, n)`` rows after the axes' lanes."""
-    first = m * _AXIS_FIELDS * LANES + ((a * _SAMPLE_TERMS) * n + j) * LANES
+    """Full weights: the samples of physics step ``j`` (before it) of axis ``a`` into
+    :func:`_samples_block`, for the products of :func:`~hri_games.envs.stage_ops.full_sums`."""
+    samples = _samples_block(L, m, n)
     for b in range(nb):
         xe, ve, target = L[o + _X * LANES + b], L[o + _V * LANES + b], L[o + _TD * LANES + b]
         u, f, _, _ = physics_sample(_axis(L, o, b), xe, ve, target)
-        L[first + b] = xe - L[o + _TH * LANES + b]
-        L[first + n * LANES + b] = ve
-        L[first + 2 * n * LANES + b] = u
-        L[first + 3 * n * LANES + b] = f
-        L[first + 4 * n * LANES + b] = xe - target
+        at = term_samples(xe, ve, u, f, L[o + _TH * LANES + b], target)
+        for t in range(_SAMPLE_TERMS):
+            samples[a, t, j, b] = at[t]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _close_env(c, episodes, physics, window, rows, noise, drift, state, results, j0, b, L):
-    """Env ``j0 + b``'s step from the lanes: its terms (:func:`~hri_games.envs.stage_ops.
-    weigh_axis`, :func:`~hri_games.envs.stage_ops.weigh_full`), mean forces, costs, safety code
-    and rewards (:func:`~hri_games.envs.stage_ops.close_costs`), its episode and physics state
-    (as :func:`~hri_games.envs.stages._end_step`) and its state row
+    """Env ``j0 + b``'s step from the lanes: its mean forces and terms
+    (:func:`~hri_games.envs.stage_ops.close_axis`, :func:`~hri_games.envs.stage_ops.full_sums`,
+    :func:`~hri_games.envs.stage_ops.weigh_full`), costs, safety code and rewards
+    (:func:`~hri_games.envs.stage_ops.close_costs`), its episode and physics state
+    (:func:`~hri_games.envs.stage_ops.end_episode`) and its state row
     (:func:`~hri_games.envs.stage_ops.state_axis`), as the per-env stages compute them."""
     i, n, m = j0 + b, c.substeps, noise.shape[1]
     episode, out, env = episodes[i], results[i], physics[i]
-    sums = m * _AXIS_FIELDS * LANES + m * _SAMPLE_TERMS * n * LANES  # full weights: (5, m, m)
     terms = NO_TERMS
     outside = forced = False
     for a in range(m):
         o = a * _AXIS_FIELDS * LANES
-        sample = _sums(L, o, b)
-        out.u_mean[a] = sample[5] / n
-        out.f_mean[a] = sample[6] / n
+        terms = close_axis(c, a, _sums(L, o, b), n, terms, out)
         outside |= L[o + _OUTSIDE * LANES + b] != 0.0
         forced |= L[o + _FORCED * LANES + b] != 0.0
-        if c.full:  # the diagonal of the sums: the axes' own
-            for t in range(5):
-                L[sums + (t * m + a) * m + a] = sample[t]
-        else:
-            terms = weigh_axis(c, a, sample, terms)
-    if c.full:
-        _cross_sums(L, b, n, m)
-        terms = weigh_full(c, L[sums : sums + 5 * m * m].reshape(5, m, m))
+    if c.full:  # the (5, m, m) sums after the samples
+        first = m * _AXIS_FIELDS * LANES + m * _SAMPLE_TERMS * n * LANES
+        sums = L[first : first + _SAMPLE_TERMS * m * m].reshape(_SAMPLE_TERMS, m, m)
+        full_sums(_samples_block(L, m, n)[:, :, :, b], sums)
+        terms = weigh_full(c, sums)
     close_costs(c, episode, terms, outside, forced, out)
     # the episode after the step
     for a in range(m):
@@ -268,9 +273,7 @@ def _close_env(c, episodes, physics, window, rows, noise, drift, state, results,
         x, v = L[o + _X * LANES + b], L[o + _V * LANES + b]
         env.x[a], env.v[a] = x, v
         episode.x[a], episode.v[a] = x, v
-    episode.k += n
-    episode.steps += 1
-    out.truncated = 1.0 if episode.steps >= episode.horizon else 0.0
+    end_episode(episode, n, out)
     # the state row at the window's end instant (the point senses the true force)
     x_d, x_h, x_d_dot, x_h_dot, engaged = window
     end = rows[b] + n * x_d.shape[1]  # the end instant's column of the window's (T * G)
@@ -278,30 +281,8 @@ def _close_env(c, episodes, physics, window, rows, noise, drift, state, results,
         o, at = a * _AXIS_FIELDS * LANES, end * m + a
         reference = (x_d.flat[at], x_d_dot.flat[at], x_h.flat[at], x_h_dot.flat[at])
         f_last = L[o + _FL * LANES + b]
-        point = episode.x[a] if c.human_force else L[o + _PT * LANES + b]  # no arm: x
+        point = arm_point(c, episode.x[a], L[o + _PT * LANES + b])
         command = (L[o + _K * LANES + b], L[o + _KH * LANES + b], point)
         state_axis(state, i, c, m, a, episode.x[a], episode.v[a], reference, f_last, f_last,
                    L[o + _UL * LANES + b], command, noise, drift)  # fmt: skip
     state_clock(state, i, c, m, engaged.flat[end], episode)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _cross_sums(L, b, n, m):
-    """Full weights: the cross products of env ``b``'s samples (:func:`_record_samples`), per
-    pair of axes summed in time order, into the off-diagonal of the ``(5, m, m)`` sums after the
-    samples (as :func:`~hri_games.envs.stages._close_step` sums them)."""
-    first = m * _AXIS_FIELDS * LANES
-    sums = first + m * _SAMPLE_TERMS * n * LANES
-    for t in range(5):
-        for a in range(m):
-            for e in range(m):
-                if a != e:
-                    L[sums + (t * m + a) * m + e] = 0.0
-    for j in range(n):
-        for a in range(m):
-            for e in range(m):
-                if a != e:
-                    for t in range(5):
-                        sa = L[first + ((a * _SAMPLE_TERMS + t) * n + j) * LANES + b]
-                        se = L[first + ((e * _SAMPLE_TERMS + t) * n + j) * LANES + b]
-                        L[sums + (t * m + a) * m + e] += sa * se

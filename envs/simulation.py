@@ -263,7 +263,7 @@ class Simulation:
         if self._state is self._held_state:
             self._state = self._state.copy()  # the rows held outside stay as they were
         noise = np.zeros((1, self.m)) + measured
-        stages.reset_row(self._state[i : i + 1], 0, self.constants, self.episodes[i : i + 1],
+        stages.reset_row(self._state[i : i + 1], self.constants, self.episodes[i : i + 1],
                          win.tables, win.start, win.limit, win.column, noise,
                          self.noise.drift[i : i + 1])  # fmt: skip
         return self._state[i].copy()

@@ -1,16 +1,17 @@
 """The arithmetic of the control step's stages, per env and axis: one implementation, two forms.
 
-The stages (:mod:`hri_games.envs.stages`) run in two forms: env after env (the kuka branch's
-:func:`~hri_games.envs.stages.commands` and :func:`~hri_games.envs.stages.finish`, and the point
-backend through its trace) and in lockstep over blocks of envs (the compiled point step,
-:mod:`hri_games.envs.lanes`). Both call the functions here for every number they compute, so
-the two forms agree bit for bit by construction: the per-axis command (:func:`command_axis`),
-the sums of a physics sample (:func:`add_sample`; the physics sample itself is
-:func:`~hri_games.envs.backends.point.physics_sample`), the weighted terms
-(:func:`weigh_axis`, :func:`weigh_full`), the costs, safety code and rewards
-(:func:`close_costs`) and the state row (:func:`state_axis`, :func:`state_clock`). Each is
-inlined where it is called (a tuple in, a tuple out: the compiler keeps the values in
-registers, and vectorises a loop over envs that calls it).
+The stages (:mod:`hri_games.envs.stages`) run in two forms: env after env (the kuka branch's and
+a full impedance model's :func:`~hri_games.envs.stages.commands` and
+:func:`~hri_games.envs.stages.finish`) and in lockstep over blocks of envs (the compiled point
+step, :mod:`hri_games.envs.lanes`). Both call the functions here for every number they compute,
+so the two forms agree bit for bit by construction: the per-axis command (:func:`command_axis`),
+the cost terms' samples and their sums (:func:`term_samples`, :func:`add_sample`; the physics
+sample itself is :func:`~hri_games.envs.backends.point.physics_sample`), the mean forces and
+weighted terms (:func:`close_axis`, :func:`weigh_axis`, :func:`full_sums`, :func:`weigh_full`),
+the costs, safety code and rewards (:func:`close_costs`), the episode's clock
+(:func:`end_episode`) and the state row (:func:`state_axis`, :func:`arm_point`,
+:func:`state_clock`). Each is inlined where it is called (a tuple in, a tuple out: the compiler
+keeps the values in registers, and vectorises a loop over envs that calls it).
 """
 
 from __future__ import annotations
@@ -23,10 +24,15 @@ __all__ = [
     "NO_SUMS",
     "NO_TERMS",
     "add_sample",
+    "arm_point",
+    "close_axis",
     "close_costs",
     "command_axis",
+    "end_episode",
+    "full_sums",
     "state_axis",
     "state_clock",
+    "term_samples",
     "weigh_axis",
     "weigh_full",
 ]
@@ -63,14 +69,32 @@ def _scaled(actions, i, c, column):
 
 
 @njit(cache=True, inline="always")
-def add_sample(sample, xa, va, u, f, human_target, target):
-    """An axis's sums after one more physics sample (position ``xa``, velocity ``va``, forces
-    ``u``, ``f`` at its start; the window's ``x_h`` and ``x_d`` there), in time order from
-    :data:`NO_SUMS`."""
-    s0, s1, s2, s3, s4, u_sum, f_sum = sample
-    eh, er = xa - human_target, xa - target
+def term_samples(xa, va, u, f, human_target, target):
+    """The samples of the cost terms at the start of a physics step, axis by axis: ``(x - x_h,
+    x', u, f, x - x_d)`` from the position ``xa``, velocity ``va``, the forces ``u``, ``f`` and
+    the window's ``x_h``, ``x_d`` there (the order of the sums of :data:`NO_SUMS`)."""
+    return xa - human_target, va, u, f, xa - target
+
+
+@njit(cache=True, inline="always")
+def add_sample(sums, samples):
+    """An axis's sums after one more physics step's ``samples`` (:func:`term_samples`), in time
+    order from :data:`NO_SUMS`."""
+    s0, s1, s2, s3, s4, u_sum, f_sum = sums
+    eh, va, u, f, er = samples
     return (s0 + eh * eh, s1 + va * va, s2 + u * u, s3 + f * f, s4 + er * er, u_sum + u,
             f_sum + f)  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def close_axis(c, a, sample, n, terms, out):
+    """Axis ``a``'s sums (``sample``, :data:`NO_SUMS`' order) after ``n`` physics steps into
+    the step: its mean forces into the result record ``out``, and with diagonal weights its
+    weighted squares added to ``terms`` (:func:`weigh_axis`), which it returns. (Full weights
+    weigh every axis's samples together: :func:`full_sums`, :func:`weigh_full`.)"""
+    out.u_mean[a] = sample[5] / n
+    out.f_mean[a] = sample[6] / n
+    return terms if c.full else weigh_axis(c, a, sample, terms)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -84,6 +108,24 @@ def weigh_axis(c, a, sample, terms):
     return (r0 + w[0, 0, a, a] * s4, r1 + w[0, 1, a, a] * s1, r2 + w[0, 2, a, a] * s2,
             r3 + w[0, 3, a, a] * s3, h0 + w[1, 0, a, a] * s0, h1 + w[1, 1, a, a] * s1,
             h2 + w[1, 2, a, a] * s2, h3 + w[1, 3, a, a] * s3)  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def full_sums(samples, sums):
+    """Full weights: the ``sums`` ``(5, m, m)`` of the products of one env's ``samples``
+    ``(m, 5, n)`` (sample ``t`` of axis ``a`` at physics step ``j``: ``samples[a, t, j]``,
+    :func:`term_samples`' order), ``sums[t, a, e] = sum_j samples[a, t, j] samples[e, t, j]``
+    from zero in time order (the diagonal: :func:`add_sample`'s squares, the same sums)."""
+    m, n = samples.shape[0], samples.shape[2]
+    for t in range(5):
+        for a in range(m):
+            for e in range(m):
+                sums[t, a, e] = 0.0
+    for j in range(n):
+        for a in range(m):
+            for e in range(m):
+                for t in range(5):
+                    sums[t, a, e] += samples[a, t, j] * samples[e, t, j]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -130,6 +172,23 @@ def close_costs(c, episode, terms, outside, forced, out):
     # a safety stop costs the agent its penalty on top
     robot_stop, human_stop = (episode.penalty[0], episode.penalty[1]) if stopped else (0.0, 0.0)
     out.reward[0], out.reward[1] = -(robot_cost + robot_stop), -(human_cost + human_stop)
+
+
+@njit(cache=True, inline="always")
+def end_episode(episode, n, out):
+    """The episode's clock after a control step of ``n`` physics steps (the caller writes its
+    ``x``, ``v``): the physics index, the control steps taken, and ``out.truncated`` (the
+    horizon's step truncates)."""
+    episode.k += n
+    episode.steps += 1
+    out.truncated = 1.0 if episode.steps >= episode.horizon else 0.0
+
+
+@njit(cache=True, inline="always")
+def arm_point(c, x, point):
+    """The arm's point in a state row after a step: the command's ``point``, or in force mode
+    (no arm) the position ``x`` at the row's time."""
+    return x if c.human_force else point
 
 
 @njit(cache=True, inline="always")

@@ -1,29 +1,36 @@
 """The compiled stages of one control step, written for one env, and the drivers over ``N`` envs.
 
-A control step of :class:`~hri_games.envs.simulation.Simulation` is four stages per env:
+A control step of :class:`~hri_games.envs.simulation.Simulation` is four stages per env, their
+arithmetic the shared functions of :mod:`hri_games.envs.stage_ops`:
 
-1. :func:`command_env`: the joint action in [-1, 1] (clipped) -> the physical command (the scales
-   of hri_games/interface.py);
+1. command: the joint action in [-1, 1] (clipped) -> the physical command (the scales of
+   hri_games/interface.py; :func:`~hri_games.envs.stage_ops.command_axis`);
 2. physics: ``substeps`` physics steps with the command held and ``x_d`` sampled per physics step
-   (the backend; the point backend's stages are :func:`~hri_games.envs.backends.point.
-   discretise_env` and :func:`~hri_games.envs.backends.point.advance_env`);
-3. :func:`integrate_env`: each agent's cost (5) integrated over the physics steps, the mean
-   forces, the safety limits (workspace box, force limit) at every physics sample, and the
-   reward ``-(cost + termination penalty on a safety stop)``;
-4. :func:`state_row`: the global state row (:mod:`hri_games.envs.spaces`), whose first entries are
-   the agents' observations.
+   (the backend);
+3. integration: each agent's cost (5) integrated over the physics steps, the mean forces, the
+   safety limits (workspace box, force limit) at every physics sample, and the reward
+   ``-(cost + termination penalty on a safety stop)``;
+4. outputs: the episode's clock and the global state row (:mod:`hri_games.envs.spaces`), whose
+   first entries are the agents' observations.
 
 Two drivers run them for ``N`` envs:
 
-- :func:`point_step`: all four in one compiled call (the point backend with a diagonal model,
-  whose physics is compiled too), in lockstep over blocks of envs
-  (:mod:`hri_games.envs.lanes`: each stage for a block of envs before the next stage, over
-  per-quantity rows, so that the loops over envs vectorise), stages 2 and 3 fused per physics
-  step (each sample summed as it is made). Nothing ``N``-sized is written between the stages,
-  and one call per control step leaves the shell of a single env (``N = 1``: a block of one)
-  little to do;
-- :func:`commands` then the backend's ``simulate_packed`` then :func:`finish`: any other backend
-  (kuka, a full impedance model), the packed trace in between.
+- :func:`point_step`: the point backend with a diagonal model (diagonal ``M_d`` and ``C_d``),
+  all four stages in one compiled call, in lockstep over blocks of envs
+  (:func:`~hri_games.envs.lanes.step_block`: each stage for a block of envs before the next,
+  over per-quantity rows, so that the loops over envs vectorise), stages 2 and 3 fused per
+  physics step (each sample summed as it is made). It calls the functions of
+  :mod:`~hri_games.envs.stage_ops` and the point backend's
+  :func:`~hri_games.envs.backends.point.discretise_axis` and
+  :func:`~hri_games.envs.backends.point.physics_sample` directly, none of the per-env stages
+  below. Nothing ``N``-sized is written between the stages, and one call per control step
+  leaves the shell of a single env (``N = 1``: a block of one) little to do;
+- :func:`commands` (stage 1, :func:`command_env` per env), then the backend's
+  ``simulate_packed`` (stage 2: the kuka backend, or the point backend with a full ``M_d`` or
+  ``C_d`` or without the compiled step, through
+  :meth:`~hri_games.envs.backends.point.PointBackend.simulate`), then :func:`finish` (stages 3
+  and 4: :func:`integrate_env`, :func:`state_row`), the packed trace in between.
+  (:func:`~hri_games.envs.kuka_step.kuka_step` runs the three in one compiled call.)
 
 Both compute the same numbers, bit for bit (tested): the lockstep form does each env's
 operations in the order of the per-env stages here. The per-env records are numpy structured
@@ -46,19 +53,21 @@ from hri_games.envs.stage_ops import (
     NO_SUMS,
     NO_TERMS,
     add_sample,
+    arm_point,
+    close_axis,
     close_costs,
     command_axis,
+    end_episode,
+    full_sums,
     state_axis,
     state_clock,
-    weigh_axis,
+    term_samples,
     weigh_full,
 )
 from hri_games.trajectory import block_scratch, evaluate_window_block
 
 __all__ = [
     "AGENTS",
-    "HUMAN",
-    "ROBOT",
     "TERMS",
     "commands",
     "constants_dtype",
@@ -68,12 +77,12 @@ __all__ = [
     "joint_columns",
     "point_step",
     "reset_row",
+    "result_column",
     "result_columns",
     "result_dtype",
 ]
 
 AGENTS = ("robot", "human")
-ROBOT, HUMAN = 0, 1  # the agent axis of the records
 TERMS = ("tracking", "velocity", "robot_effort", "human_effort")
 _F8, _I8, _B1 = np.float64, np.int64, np.bool_
 
@@ -136,6 +145,28 @@ def result_columns(m: int) -> dict[str, slice]:
     return out
 
 
+_PER_AGENT = ("reward", "cost", "terms")  # the result fields with an agent axis first
+
+
+def result_column(columns: dict[str, slice], field: str, agent: str | None = None) -> int:
+    """The column of ``field`` in a result row read as flat float64 (``columns``:
+    :func:`result_columns`): of ``agent``'s entry for ``reward``, ``cost``, a :data:`TERMS` name
+    (that agent's term) or ``terms`` (its first term), else the field's first column."""
+    name = "terms" if field in TERMS else field
+    if name not in columns:
+        raise ValueError(f"field must be a result field or a term {TERMS}, got {field!r}")
+    start = columns[name].start
+    if name not in _PER_AGENT:
+        if agent is not None:
+            raise ValueError(f"agent must be None for field {field!r} (no agent axis)")
+        return start
+    if agent not in AGENTS:
+        raise ValueError(f"agent must be one of {AGENTS} for field {field!r}, got {agent!r}")
+    width = (columns[name].stop - start) // len(AGENTS)
+    term = TERMS.index(field) if field in TERMS else 0
+    return start + AGENTS.index(agent) * width + term
+
+
 # -- the stages, for one env -------------------------------------------------------------------
 # Each takes the batch's arrays and the env's index ``i`` (no per-env array views: a view costs a
 # reference count, more than the arithmetic of an env), the env's records, and small scratch
@@ -156,18 +187,21 @@ def command_env(actions, i, c, episode, out):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
+def integrate_env(c, episode, trace, x_h, x_d, row, column, samples, sums, out):
     """Costs, mean forces, safety and rewards of one env's control step into ``out`` (its
     :func:`result_dtype` record) from its physics ``trace`` ``(4, n, m)``; ``episode.x``,
     ``episode.v``: the state the step started from.
 
     ``x_h``, ``x_d``: the window's tables, sample ``j`` (the start of physics step ``j``) at
-    ``[row + j, column, a]``; ``sums``: ``(5, m, m)`` scratch (full weights only). Per axis, the
-    samples of each term (``x - x_h``, ``x'``, ``u``, ``f``, ``x - x_d``) are summed over the
-    physics steps in time order (:func:`~hri_games.envs.stage_ops.add_sample`), then weighted
-    (:func:`_add_axis`);
-    :func:`_close_step` finishes. (:mod:`~hri_games.envs.lanes` is the same fused with the
-    point physics, in lockstep.)
+    ``[row + j, column, a]``; ``samples`` ``(m, 5, n)``, ``sums`` ``(5, m, m)``: scratch (full
+    weights only). Per axis, the samples of each term
+    (:func:`~hri_games.envs.stage_ops.term_samples`) are summed over the physics steps in time
+    order (:func:`~hri_games.envs.stage_ops.add_sample`), then closed
+    (:func:`~hri_games.envs.stage_ops.close_axis`); with full weights the samples' products
+    (:func:`~hri_games.envs.stage_ops.full_sums`) are weighed together
+    (:func:`~hri_games.envs.stage_ops.weigh_full`);
+    :func:`~hri_games.envs.stage_ops.close_costs` finishes. (:mod:`~hri_games.envs.lanes` is
+    the same fused with the point physics, in lockstep.)
     """
     n, m = trace.shape[1], trace.shape[2]
     outside = forced = False
@@ -179,63 +213,19 @@ def integrate_env(c, episode, trace, x_h, x_d, row, column, sums, out):
         xa, va = episode.x[a], episode.v[a]  # the sample physics step j starts at
         for j in range(n):
             u, f = trace[2, j, a], trace[3, j, a]
-            target = x_d[row + j, column, a]
-            sample = add_sample(sample, xa, va, u, f, x_h[row + j, column, a], target)
+            at = term_samples(xa, va, u, f, x_h[row + j, column, a], x_d[row + j, column, a])
+            sample = add_sample(sample, at)
+            if c.full:
+                for t in range(5):
+                    samples[a, t, j] = at[t]
             forced |= abs(f) > force_limit
             xa, va = trace[0, j, a], trace[1, j, a]  # the limits hold at every sample
             outside |= (xa < low) | (xa > high)
-        terms = _add_axis(c, a, sample, n, terms, sums, out)
-    _close_step(c, episode, trace, x_h, x_d, row, column, terms, outside, forced, sums, out)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _add_axis(c, a, sample, n, terms, sums, out):
-    """Axis ``a``'s sums into the step: its mean forces into ``out``; with diagonal weights its
-    weighted squares added to ``terms`` (axis after axis: the order of a sum over the weights'
-    diagonal); with full weights its squares into ``sums``' diagonal (:func:`_close_step`
-    weighs them). The robot's tracking term is on ``x - x_d`` (the fifth sum)."""
-    s0, s1, s2, s3, s4, u_sum, f_sum = sample
-    out.u_mean[a] = u_sum / n
-    out.f_mean[a] = f_sum / n
+        terms = close_axis(c, a, sample, n, terms, out)
     if c.full:
-        sums[0, a, a], sums[1, a, a], sums[2, a, a] = s0, s1, s2
-        sums[3, a, a], sums[4, a, a] = s3, s4
-        return terms
-    return weigh_axis(c, a, sample, terms)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _close_step(c, episode, trace, x_h, x_d, row, column, terms, outside, forced, sums, out):
-    """The step's terms, costs, safety code and rewards into ``out``, from the diagonal
-    ``terms`` of :func:`_add_axis`, or with full weights from ``sums`` and the cross products
-    of the trace's samples (summed in time order); ``outside``, ``forced``: a sample left the
-    workspace box, a force exceeded the limit."""
-    n, m = trace.shape[1], trace.shape[2]
-    if c.full:
-        for t in range(5):
-            for a in range(m):
-                for b in range(m):
-                    if a != b:
-                        sums[t, a, b] = 0.0
-        for j in range(n):
-            for a in range(m):
-                for b in range(m):
-                    if a != b:
-                        sa = _samples(episode, trace, x_h, x_d, row + j, column, j, a)
-                        sb = _samples(episode, trace, x_h, x_d, row + j, column, j, b)
-                        for t in range(5):
-                            sums[t, a, b] += sa[t] * sb[t]
+        full_sums(samples, sums)
         terms = weigh_full(c, sums)
     close_costs(c, episode, terms, outside, forced, out)
-
-
-@njit(cache=True, inline="always")
-def _samples(episode, trace, x_h, x_d, row, column, j, a):
-    """The samples of the cost terms at the start of physics step ``j``, axis ``a`` (the
-    window's sample at ``[row, column]``)."""
-    xa = episode.x[a] if j == 0 else trace[0, j - 1, a]
-    va = episode.v[a] if j == 0 else trace[1, j - 1, a]
-    return (xa - x_h[row, column, a], va, trace[2, j, a], trace[3, j, a], xa - x_d[row, column, a])
 
 
 @njit(cache=True, inline="always")
@@ -256,29 +246,6 @@ def state_row(state, i, c, episode, window, end, column, last, noise, drift):
                    last[1, a], last[2, a], (last[3, a], last[4, a], last[5, a]), noise,
                    drift)  # fmt: skip
     state_clock(state, i, c, m, engaged[end, column], episode)
-
-
-@njit(cache=True, inline="always")
-def _end_step(episode, trace, out):
-    """The episode after a control step of ``n`` physics steps (the ``trace`` ``(4, n, m)``)."""
-    n, m = trace.shape[1], trace.shape[2]
-    for a in range(m):
-        episode.x[a], episode.v[a] = trace[0, n - 1, a], trace[1, n - 1, a]
-    episode.k += n
-    episode.steps += 1
-    out.truncated = 1.0 if episode.steps >= episode.horizon else 0.0
-
-
-@njit(cache=True, inline="always")
-def _last_samples(c, episode, command, trace, out):
-    """``out`` ``(6, m)`` for :func:`state_row` after a step: the sensed force (here the last
-    ``f``: the point backend senses the true force), the trace's last ``f`` and ``u``, then the
-    command's stiffnesses and the arm's point (``x`` in force mode: no arm)."""
-    n, m = trace.shape[1], trace.shape[2]
-    for a in range(m):
-        out[0, a], out[1, a], out[2, a] = trace[3, n - 1, a], trace[3, n - 1, a], trace[2, n - 1, a]
-        out[3, a], out[4, a] = command[1, a], command[4, a]
-        out[5, a] = episode.x[a] if c.human_force else command[3, a]
 
 
 @njit(cache=True)
@@ -382,33 +349,36 @@ def finish(constants, episodes, command, trace, window, start, limit, column, no
     ``(6, N, m)`` as :func:`commands` wrote it, ``trace`` ``(n, N, 5, m)`` (position, velocity,
     robot force, human force, sensed force along axis 2); the rest as :func:`point_step`."""
     c, (n, N, _, m) = constants[0], trace.shape
-    own, scratch, last = np.empty((6, m)), np.empty((4, n, m)), np.empty((6, m))
-    sums = np.empty((5, m, m))
+    scratch, last = np.empty((4, n, m)), np.empty((6, m))
+    samples, sums = np.empty((m, 5, n)), np.empty((5, m, m))
     x_d, x_h = window[0], window[1]
     for i in range(N):
         episode, row, col = episodes[i], min(start[i], limit), column[i]
-        own[:] = command[:, i]
         for j in range(n):
             for t in range(4):
                 for a in range(m):
                     scratch[t, j, a] = trace[j, i, t, a]
-        integrate_env(c, episode, scratch, x_h, x_d, row, col, sums, results[i])
-        _end_step(episode, scratch, results[i])
-        _last_samples(c, episode, own, scratch, last)
-        for a in range(m):  # the backend's sensed force (kuka: the joint-torque estimate)
-            last[0, a] = trace[n - 1, i, 4, a]
+        integrate_env(c, episode, scratch, x_h, x_d, row, col, samples, sums, results[i])
+        for a in range(m):  # the episode after the step
+            episode.x[a], episode.v[a] = scratch[0, n - 1, a], scratch[1, n - 1, a]
+        end_episode(episode, n, results[i])
+        for a in range(m):  # state_row's last samples and command
+            last[0, a] = trace[n - 1, i, 4, a]  # the backend's sensed force (kuka: the torques')
+            last[1, a], last[2, a] = scratch[3, n - 1, a], scratch[2, n - 1, a]  # f, u
+            last[3, a], last[4, a] = command[1, i, a], command[4, i, a]
+            last[5, a] = arm_point(c, episode.x[a], command[3, i, a])
         state_row(state, i, c, episode, window, row + n, col, last, noise, drift)
 
 
 @njit(cache=True)
-def reset_row(state, i, constants, episodes, window, start, limit, column, noise, drift):
-    """The first state row ``state[i]`` of env ``i``'s episode: nothing integrated, no forces
-    yet, the arm's point at ``x``; ``noise[i]`` the first sensor noise (0 without noise); the
-    window (``n = 0``) holds the current samples of env ``i`` at its first entries."""
-    c, episode = constants[0], episodes[i]
+def reset_row(state, constants, episodes, window, start, limit, column, noise, drift):
+    """The first state row of an episode, of the one env the arrays hold (the caller passes
+    one-row views): nothing integrated, no forces yet, the arm's point at ``x``; ``noise[0]``
+    the first sensor noise (0 without noise); the window (``n = 0``) holds the env's current
+    samples at its first entries."""
+    c, episode = constants[0], episodes[0]
     last = np.zeros((6, noise.shape[1]))
-    last[0] = noise[i]  # the measured force: the noise alone (added once: not as "noisy")
+    last[0] = noise[0]  # the measured force: the noise alone (added once: not as "noisy")
     last[5] = episode.x
-    state_row(state, i, c, episode, window, min(start[0], limit), column[0], last,
-              np.zeros_like(noise),
-              drift)  # fmt: skip
+    state_row(state, 0, c, episode, window, min(start[0], limit), column[0], last,
+              np.zeros_like(noise), drift)  # fmt: skip
