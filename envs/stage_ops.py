@@ -120,12 +120,10 @@ def full_sums(samples, sums):
     for t in range(5):
         for a in range(m):
             for e in range(m):
-                sums[t, a, e] = 0.0
-    for j in range(n):
-        for a in range(m):
-            for e in range(m):
-                for t in range(5):
-                    sums[t, a, e] += samples[a, t, j] * samples[e, t, j]
+                total = 0.0  # a local: stores to sums could alias the samples
+                for j in range(n):
+                    total += samples[a, t, j] * samples[e, t, j]
+                sums[t, a, e] = total
 
 
 @njit(cache=True, inline="always", error_model="numpy")
