@@ -129,17 +129,19 @@ def _load_env(actions, c, episodes, physics, i, b, L):
     """Env ``i``'s inputs into column ``b`` of the lanes, every axis: its command
     (:func:`~hri_games.envs.stage_ops.command_axis`), its ZOH
     (:func:`~hri_games.envs.backends.point.discretise_axis`: recomputed where the total
-    stiffness or the human damping changed), its state and limits (the sums and flags start
-    with the first physics step: :func:`_physics_lanes`). Env after env (scalar): the records
-    are env-major, and each is read once. (Per axis, every value is read before the first
-    store: the compiler must assume that a store to the lanes may change any record, and would
-    read again what it read before.)"""
+    stiffness or the human damping changed), its state (the episode's ``x``, ``v``: the
+    physics record's are the same numbers, written with them by :func:`_close_env` and the
+    backend's reset) and limits (the sums and flags start with the first physics step:
+    :func:`_physics_lanes`). Env after env (scalar): the records are env-major, and each is
+    read once. (Per axis, every value is read before the first store: the compiler must assume
+    that a store to the lanes may change any record, and would read again what it read
+    before.)"""
     m = episodes[i].x.shape[0]
     episode, env = episodes[i], physics[i]
     force_limit, h = episode.force_limit, c.physics_dt
     for a in range(m):
-        x, v, low, high = env.x[a], env.v[a], episode.low[a], episode.high[a]
-        robot_force, K, human, point, K_h, D_h = command_axis(actions, i, c, a, m, episode.x[a])
+        x, v, low, high = episode.x[a], episode.v[a], episode.low[a], episode.high[a]
+        robot_force, K, human, point, K_h, D_h = command_axis(actions, i, c, a, m, x)
         discretise_axis(env, a, K + K_h, D_h, h)
         p0, q0, b0 = env.P[0, a], env.Q[0, a], env.B[0, a]
         p1, q1, b1 = env.P[1, a], env.Q[1, a], env.B[1, a]
