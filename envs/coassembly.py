@@ -24,7 +24,7 @@ from hri_games.envs.spaces import (
     state_slices,
     state_space,
 )
-from hri_games.envs.stages import joint_action, result_columns
+from hri_games.envs.stages import joint_action, result_column, result_columns
 from hri_games.errors import NonFiniteError
 
 if TYPE_CHECKING:
@@ -84,7 +84,9 @@ class CoAssemblyEnv(ParallelEnv):
         self._t, self._engaged = sl["t"].start, sl["engaged"].start
         columns = result_columns(config.m)
         self._u_mean, self._f_mean = columns["u_mean"], columns["f_mean"]
-        self._step_numbers = operator.itemgetter(*map(_result_column(columns), _STEP_NUMBERS))
+        self._step_numbers = operator.itemgetter(
+            *(_result_column(columns, name) for name in _STEP_NUMBERS)
+        )
         self._obs_size = {a: self._observation_spaces[a].shape[0] for a in AGENTS}
         robot_dim = self._action_spaces["robot"].shape[0]
         self._robot_shape = self._action_spaces["robot"].shape
@@ -269,17 +271,12 @@ class CoAssemblyEnv(ParallelEnv):
             self._window = None
 
 
-def _result_column(columns: dict[str, slice]):
+def _result_column(columns: dict[str, slice], name: str) -> int:
     """The column of a :data:`_STEP_NUMBERS` name in a result row read as flat float64
-    (``columns``: :func:`~hri_games.envs.stages.result_columns`)."""
-
-    def column(name: str) -> int:
-        if name in columns:  # terminated, truncated, safety
-            return columns[name].start
-        agent, _, field = name.partition("_")  # "human_robot_effort": the human's term
-        j = AGENTS.index(agent)
-        if field in ("reward", "cost"):
-            return columns[field].start + j
-        return columns["terms"].start + j * len(TERMS) + TERMS.index(field)
-
-    return column
+    (``columns``: :func:`~hri_games.envs.stages.result_columns`): a field's (terminated,
+    truncated, safety), or ``"{agent}_{field}"``'s (``"human_robot_effort"``: the human's
+    term)."""
+    if name in columns:
+        return result_column(columns, name)
+    agent, _, field = name.partition("_")
+    return result_column(columns, field, agent)

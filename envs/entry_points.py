@@ -1,10 +1,9 @@
 """Compiled numba functions called through their entry points, for arguments of fixed types.
 
-A numba function resolves the types of its arguments on every call: about 0.05 us for an array,
-three times that for a record array, 0.5 us for a tuple of five arrays. For the one-env step,
-whose compiled stages take a dozen arguments, that was the largest single cost: the point step
-(13 arguments) took 2.3 us through its dispatcher and 1.35 us through its entry point, the kuka
-branch's ``finish`` 5.2-5.9 against 2.8-3.4 us (measured under load).
+A numba function resolves the types of its arguments on every call (per argument, more for a
+record array, and most for a tuple of arrays). For the one-env step, whose compiled stages take
+a dozen arguments, that was the largest single cost of the call: through its entry point the
+call keeps only the unboxing (README's Performance section has the current figures).
 
 The entry point is what the dispatcher itself calls once it has the types
 (``Dispatcher.compile(types)``). It unboxes its arguments as those types say, unchecked, so a

@@ -9,10 +9,9 @@ same three in one: the command, the physics steps in C
 the costs and state rows, then the refresh of ``J``, ``M`` and the maps where the last step
 made one due (the backend's ``_refresh``, in C: PyBullet's calls through
 :func:`~hri_games.envs.backends.kuka_steps.dynamics`, the compiled maps in place). The same
-functions on the same numbers, so the same results bit for bit (tests). Measured: it spares a
-1 kHz env step ~5 us of Python between the calls (~35 -> ~30 us with the C API loop alone),
-and the refresh in C a further ~2 us (a refresh in Python cost a step ~22 us, one step in 10;
-``hri-games perf --only kuka_env``).
+functions on the same numbers, so the same results bit for bit (tests). Why: it spares a step
+the Python between the three calls, and the refresh in C spares the Python refresh (its
+measurements: docs/kuka_backend.md).
 
 Where the physics stops early (a step near the reach wall, a refresh due inside the call, a
 failed PyBullet call), it returns after the steps it took; the backend's Python loop takes the

@@ -20,7 +20,7 @@ from numba import njit
 
 from hri_games.envs.simulation import COST_TERM_KEYS, StepResult
 from hri_games.envs.spaces import state_slices
-from hri_games.envs.stages import result_columns
+from hri_games.envs.stages import AGENTS, result_column, result_columns
 
 __all__ = ["BatchedOutputs", "partner_observations"]
 
@@ -36,13 +36,17 @@ class BatchedOutputs:
     def __init__(self, num_envs: int, m: int, column: int, obs_size: int) -> None:
         self._N, self._m = num_envs, m
         self._columns_of = state_slices(m)  # the state rows' columns
-        self._rows = _step_rows(m)
-        size = self._rows[COST_TERM_KEYS[-1]].stop
-        columns = result_columns(m)
-        self._columns = (columns["reward"].start + column, columns["cost"].start + column,
-                         columns["terms"].start + 4 * column, columns["u_mean"].start,
-                         columns["f_mean"].start, columns["safety"].start,
-                         columns["terminated"].start, columns["truncated"].start)  # fmt: skip
+        self._rows = rows = _step_rows(m)
+        size = rows[COST_TERM_KEYS[-1]].stop
+        # _write_outputs' layout: the rows it writes (the terms' consecutive, in TERMS order)
+        self._row_starts = (rows["u"].start, rows["f"].start, rows["cost"].start,
+                            rows["termination_penalty"].start, rows[COST_TERM_KEYS[0]].start,
+                            len(COST_TERM_KEYS))  # fmt: skip
+        # _write_outputs' columns: the learner's reward, cost and first term, then the shared
+        columns, learner = result_columns(m), AGENTS[column]
+        own = [result_column(columns, name, learner) for name in ("reward", "cost", "terms")]
+        shared = ("u_mean", "f_mean", "safety", "terminated", "truncated")
+        self._columns = (*own, *(result_column(columns, name) for name in shared))
         # a reset's values: read, then replaced by zeros (reads of every row keep the kernel's
         # loops branch-free)
         self._no_values = np.zeros((num_envs, columns["truncated"].stop))
@@ -64,8 +68,9 @@ class BatchedOutputs:
         fields = padded[:, :N]
         rewards = np.empty(N)
         terminations, truncations = np.empty(N, np.bool_), np.empty(N, np.bool_)
-        _write_outputs(state, values, kept, self._columns, self._m, observations, fields, safety,
-                       rewards, terminations, truncations)  # fmt: skip
+        _write_outputs(state, values, kept, self._columns, self._row_starts, self._m,
+                       observations, fields, safety, rewards, terminations,
+                       truncations)  # fmt: skip
         infos = {name: state[:, columns[name]] for name in _INFO_FIELDS}
         infos.update(t=state[:, columns["t"].start], engaged=state[:, columns["engaged"].start])
         infos.update(u=fields[rows["u"]].T, f=fields[rows["f"]].T, cost=fields[rows["cost"].start],
@@ -116,15 +121,17 @@ def _step_rows(m: int) -> dict[str, slice]:
 
 
 @njit(cache=True)
-def _write_outputs(state, values, kept, columns, m, observations, fields, safety, rewards,
+def _write_outputs(state, values, kept, columns, rows, m, observations, fields, safety, rewards,
                    terminations, truncations):  # fmt: skip
     """One pass over the sub-envs: ``observations`` (the first columns of ``state``, as
     float32), ``fields`` (:func:`_step_rows`: the step quantities of the learner), ``safety``,
     the learner's ``rewards`` and the bool ``terminations`` and ``truncations``, from the state
     rows and the step's values ``(N, K)`` (:func:`~hri_games.envs.stages.result_columns`).
     ``columns``: the start columns of the learner's reward, cost, terms, then of ``u_mean``,
-    ``f_mean`` ``(m,)``, ``safety``, ``terminated``, ``truncated``. A sub-env not ``kept`` gets
-    zero step quantities (as ``np.where(kept, value, 0)``; False as ``value & kept``).
+    ``f_mean`` ``(m,)``, ``safety``, ``terminated``, ``truncated``; ``rows``: the first rows of
+    ``fields``' ``u``, ``f`` ``(m,)``, ``cost``, ``termination_penalty`` and cost terms, then
+    the number of terms. A sub-env not ``kept`` gets zero step quantities (as
+    ``np.where(kept, value, 0)``; False as ``value & kept``).
 
     Sub-env after sub-env, its values read in order. The rows of ``fields`` are ``N + _PAD``
     floats apart: ``N`` apart (a power of two for the usual ``N``) they would all fall in one
@@ -132,17 +139,18 @@ def _write_outputs(state, values, kept, columns, m, observations, fields, safety
     next sub-envs write (padded: 55 against 95 us at 4096 sub-envs, the earlier field-by-field
     pass by blocks of 64 sub-envs)."""
     reward, cost, terms, u, f, code, terminated, truncated = columns
+    u_row, f_row, cost_row, penalty_row, terms_row, n_terms = rows
     for i in range(state.shape[0]):
         k = kept[i]
         for c in range(observations.shape[1]):
             observations[i, c] = state[i, c]
         for a in range(m):
-            fields[a, i] = _kept(k, values[i, u + a])
-            fields[m + a, i] = _kept(k, values[i, f + a])
-        fields[2 * m, i] = _kept(k, values[i, cost])
-        fields[2 * m + 1, i] = _kept(k, -values[i, reward] - values[i, cost])
-        for t in range(4):
-            fields[2 * m + 2 + t, i] = _kept(k, values[i, terms + t])
+            fields[u_row + a, i] = _kept(k, values[i, u + a])
+            fields[f_row + a, i] = _kept(k, values[i, f + a])
+        fields[cost_row, i] = _kept(k, values[i, cost])
+        fields[penalty_row, i] = _kept(k, -values[i, reward] - values[i, cost])
+        for t in range(n_terms):
+            fields[terms_row + t, i] = _kept(k, values[i, terms + t])
         safety[i] = np.int64(_kept(k, values[i, code]))
         rewards[i] = _kept(k, values[i, reward])
         terminations[i] = k and values[i, terminated] != 0.0

@@ -15,12 +15,17 @@ force law of ``base.py`` at the start of each physics step.
 changed. Diagonal ``M_d`` and ``C_d`` (the paper's) decouple the axes into 2x2 systems whose
 exponential has a closed form (:func:`diagonal_zoh`); a full ``M_d`` or ``C_d`` couples the axes
 and takes ``scipy.linalg.expm`` of the Van Loan block. The step is compiled by numba (with
-numpy's error model: a division by zero gives inf or NaN, as numpy would, not an exception), per
-env: :func:`discretise_env` refreshes the axes whose stiffness or damping changed, then
-:func:`advance_env` takes the physics steps (per step, per axis, the forces of ``base.py``, then
-the exact map); :func:`_advance_coupled` steps the coupled case. Each env's state and cached
-coefficients are one record (:func:`physics_dtype`), so the simulation's compiled control step
-(:mod:`hri_games.envs.stages`) calls the same two stages without going through :meth:`simulate`.
+numpy's error model: a division by zero gives inf or NaN, as numpy would, not an exception).
+:meth:`PointBackend.simulate` steps env after env: with a diagonal model :func:`discretise_env`
+refreshes the axes whose stiffness or damping changed (:func:`discretise_axis` per axis), then
+:func:`advance_env` takes the physics steps (per step, per axis, :func:`physics_sample`: the
+forces of ``base.py``, then the exact map); :func:`_advance_coupled` steps the coupled case.
+Each env's state and cached coefficients are one record (:func:`physics_dtype`), so the
+simulation's compiled control step of a diagonal model
+(:func:`~hri_games.envs.stages.point_step`, in lockstep over blocks of envs:
+:mod:`hri_games.envs.lanes`) calls :func:`discretise_axis` and :func:`physics_sample` on the
+records without going through :meth:`simulate`; a full ``M_d`` or ``C_d`` takes the
+simulation's other path, through :meth:`simulate`.
 """
 
 from __future__ import annotations
