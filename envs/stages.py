@@ -174,11 +174,8 @@ def result_column(columns: dict[str, slice], field: str, agent: str | None = Non
 # (position, velocity, u, f per physics step).
 @njit(cache=True, inline="always", error_model="numpy")
 def command_env(actions, i, c, episode, out):
-    """Env ``i``'s joint action -> the command ``out`` ``(6, m)``, clipped to [-1, 1] then
-    scaled. Columns are ``[robot | human]`` blocks of ``m``: the robot's force or (log)
-    stiffness, then the human's force, or arm offset and stiffness; the arm's damping is
-    ``damping_time`` times its stiffness. Force mode has no arm: the point is ``x`` and the
-    spring and damper are off."""
+    """Env ``i``'s joint action -> the command ``out`` ``(6, m)`` (the fields of
+    :func:`~hri_games.envs.stage_ops.command_axis`, axis after axis)."""
     m = out.shape[1]
     for a in range(m):
         fields = command_axis(actions, i, c, a, m, episode.x[a])
