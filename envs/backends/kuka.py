@@ -161,10 +161,22 @@ class KukaBackend(Backend):
             raise
 
     def __getstate__(self) -> dict:
-        # the compiled entry points do not pickle: a copy finds them again at its first call
-        # (and the C API's handle is this process's)
-        return {**self.__dict__, "_control_call": None, "_refresh_call": None, "_steps_call": None,
-                "_api": None}  # fmt: skip
+        """A copy (pickle, cloudpickle, deepcopy: what SuperSuit's vector envs make) is a new
+        arm in a PyBullet client of its own, in the same joint state: a simulator does not
+        pickle, and a copy that kept this one's client id would step the same simulation."""
+        self._sync_state()
+        options = {f.name: getattr(self.options, f.name) for f in fields(KukaOptions)}
+        # the joint state, and the multi-rate law's maps and clock as they stand
+        law = (self._countdown, self._Bt.copy(), self._readout, self._limits_armed, self._tau)
+        return {"_copy_of": (self.physics_dt, self.impedance, options, self._q, self._qd, law)}
+
+    def __setstate__(self, state: dict) -> None:
+        physics_dt, impedance, options, q, qd, law = state["_copy_of"]
+        self.__init__(physics_dt, impedance, **options)  # headless, at its home position
+        self.sim.reset_joints("arm", self._joints, q, qd)
+        self._observe()  # the pose, velocities and g + c of that state, from the simulator
+        self._countdown, Bt, self._readout, self._limits_armed, self._tau = law
+        self._Bt[:] = Bt  # in place: the loop's constants hold this array
 
     # -- construction ----------------------------------------------------------------------
     def _build(self) -> None:

@@ -1,5 +1,9 @@
 """The CoAssembly env on the kuka backend: physics clients do not leak across create/close."""
 
+import pickle
+from copy import deepcopy
+
+import numpy as np
 import pybullet
 import pytest
 
@@ -26,6 +30,34 @@ def test_create_close_cycles_leak_no_physics_client():
         env.close()  # twice is harmless
     assert _free_client_id() == before
     assert all(not pybullet.getConnectionInfo(i)["isConnected"] for i in ids)
+
+
+@pytest.mark.parametrize("control_dt", [1e-3, 1e-2])
+def test_a_copied_kuka_env_is_an_arm_of_its_own_that_steps_as_the_original(control_dt):
+    """A copy (pickle, deepcopy; cloudpickle, as SuperSuit's vector envs make them) gets its own
+    PyBullet client in the original's joint state and law, mid-episode and mid-refresh-cycle:
+    it steps bit for bit as the original and leaves the original's simulation alone; closing
+    every one frees every client."""
+    before = _free_client_id()
+    env = coassembly_v1.parallel_env(backend="kuka", control_dt=control_dt)
+    env.reset(seed=0)
+    env.action_space("robot").seed(1)
+    env.action_space("human").seed(2)
+    actions = [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(80)]
+    for t in range(37):  # 37 physics steps at 1 kHz: between two refreshes of the maps
+        env.step(actions[t])
+    copies = [pickle.loads(pickle.dumps(env)), deepcopy(env)]
+    ids = {e._sim.backend.sim.client_id for e in (env, *copies)}
+    assert len(ids) == 3
+    for t in range(37, 80):
+        outs = [e.step(actions[t]) for e in (env, *copies)]
+        for copied in outs[1:]:
+            for a in env.possible_agents:
+                np.testing.assert_array_equal(copied[0][a], outs[0][0][a], err_msg=f"step {t}")
+                assert copied[1][a] == outs[0][1][a]
+    for e in (env, *copies):
+        e.close()
+    assert _free_client_id() == before
 
 
 def _kuka_options(env):
