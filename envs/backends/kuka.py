@@ -172,7 +172,7 @@ class KukaBackend(Backend):
 
     def __setstate__(self, state: dict) -> None:
         physics_dt, impedance, options, q, qd, law = state["_copy_of"]
-        self.__init__(physics_dt, impedance, **options)  # headless, at its home position
+        KukaBackend.__init__(self, physics_dt, impedance, **options)  # headless, at home
         self.sim.reset_joints("arm", self._joints, q, qd)
         self._observe()  # the pose, velocities and g + c of that state, from the simulator
         self._countdown, Bt, self._readout, self._limits_armed, self._tau = law
