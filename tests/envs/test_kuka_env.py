@@ -1,4 +1,5 @@
-"""The CoAssembly env on the kuka backend: physics clients do not leak across create/close."""
+"""The CoAssembly env on the kuka backend: physics clients do not leak across create/close, and a
+copy is an arm of its own that steps as the original."""
 
 import pickle
 from copy import deepcopy
