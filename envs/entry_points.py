@@ -3,7 +3,7 @@
 A numba function resolves the types of its arguments on every call (per argument, more for a
 record array, and most for a tuple of arrays). For the one-env step, whose compiled stages take
 a dozen arguments, that was the largest single cost of the call: through its entry point the
-call keeps only the unboxing (README's Performance section has the current figures).
+call keeps only the unboxing (`docs/performance.md` has the figures).
 
 The entry point is what the dispatcher itself calls once it has the types
 (``Dispatcher.compile(types)``). It unboxes its arguments as those types say, unchecked, so a

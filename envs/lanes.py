@@ -34,7 +34,7 @@ forms (the kuka branch's :func:`~hri_games.envs.stages.commands` and
 
 Why it pays: with several physics steps a control step the vector physics saves more than the
 inputs' copies into the lanes cost; with one physics step (1 kHz) there is little to vectorise,
-and the two about cancel (measured: README's Performance section).
+and the two about cancel (measured by phase: `docs/performance.md`).
 """
 
 from __future__ import annotations
