@@ -499,22 +499,23 @@ def _kuka_leaks(quick: bool) -> float:
 
 
 # -- controllers ------------------------------------------------------------------------------
-def _controller_step_time(name: str, quick: bool) -> float:
+def _controller_step_time(name: str, dt: float | None, quick: bool) -> float:
     """Seconds per ``predict`` of a registered robot on a case-2-like robot observation (the
-    human pushing along X), fed step after step as in a 1 kHz loop."""
+    human pushing along X), fed step after step as in a control loop at ``dt`` (None: the
+    checkpoint's own control period, for a learned robot)."""
     from hri_games.agents import make_robot
 
-    robot = make_robot(name, dt=1e-3)
+    robot = make_robot(name, dt=dt)
     robot.reset(seed=0)
     obs = np.array([0.502, 0.0, 0.02, 0.0, 0.5, 0.0, 0.05, 0.0, 0.5, 0.1], dtype=np.float32)
     return seconds_per_call(lambda: robot.predict(obs), quick) * 1e6
 
 
-def _register_controller(name: str, target: str | None) -> None:
+def _register_controller(name: str, target: str | None, dt: float | None) -> None:
     register(
         Case(
             f"controller_{name}",
-            lambda quick: _controller_step_time(name, quick),
+            lambda quick: _controller_step_time(name, dt, quick),
             "us/step",
             target=target,
             description=f"make_robot({name!r}).predict per control step (adaptive: <= 20 us)",
@@ -522,15 +523,17 @@ def _register_controller(name: str, target: str | None) -> None:
     )
 
 
-for _name, _target in [
-    ("adaptive_optimal", "<= 20"),
-    ("adaptive_robust", "<= 20"),
-    ("fixed_impedance", None),
-    ("hand_guiding", None),
-    ("lq_nash", None),
-    ("ppo", None),
+# (name, target, dt): the model-based robots in a 1 kHz loop, the PPO checkpoint at the control
+# period it was trained at (at another one it warns, and its actions mean something else)
+for _name, _target, _dt in [
+    ("adaptive_optimal", "<= 20", 1e-3),
+    ("adaptive_robust", "<= 20", 1e-3),
+    ("fixed_impedance", None, 1e-3),
+    ("hand_guiding", None, 1e-3),
+    ("lq_nash", None, 1e-3),
+    ("ppo", None, None),
 ]:
-    _register_controller(_name, _target)
+    _register_controller(_name, _target, _dt)
 
 
 # -- training ---------------------------------------------------------------------------------
