@@ -9,7 +9,7 @@ seven decades, so each is scored by its own ratio (1 = exact), and overall by
 
 :func:`estimation_runs` plays every scenario x backend x law x human; :func:`estimation_table`
 gives the ratios of the X-axis weights at chosen times, :func:`plot_estimation` one figure per
-scenario. ``python -m hri_games.benchmarks.estimation --out DIR`` writes both (about a minute
+scenario. ``python -m hri_games.benchmarks.estimation --seed S --out DIR`` writes both (about a minute
 of CPU on the point backend, a few on kuka).
 
 Three humans by default: ``lq_optimal`` with the paper's weights, which are also the controller's
@@ -125,9 +125,10 @@ def true_theta(human) -> np.ndarray:
 
 def estimation_runs(
     scenarios=("case1", "case2"), backends=("point", "kuka"), robots=tuple(LAWS),
-    humans=tuple(HUMANS), seed: int = 0, control_dt: float = 1e-3, progress: bool = True,
+    humans=tuple(HUMANS), *, seed: int, control_dt: float = 1e-3, progress: bool = True,
 ) -> list[EstimationRun]:  # fmt: skip
-    """Every combination, one episode each (deterministic: no noise in these humans)."""
+    """Every combination, one episode each, the env and both agents reset with ``seed`` (no
+    default: a table is quoted with the seed that made it)."""
     from tqdm.auto import tqdm
 
     combos = [(s, b, r, h) for s in scenarios for b in backends for r in robots for h in humans]

@@ -56,16 +56,17 @@ metric                               unit  definition
                                            loop's stability margin (> 0: unstable; the literal
                                            law always has a 0 eigenvalue, so its margin is ~0)
 ``fast_loop_fast_eigenvalue``        1/s   the real part of that Jacobian's largest-magnitude
-                                           eigenvalue: NOTES' fast eigenvalue, near
+                                           eigenvalue: the fast eigenvalue (closed form:
+                                           ``literal_fast_eigenvalue``), near
                                            ``-(C_d + D_h)/M_d`` while the loop is fast-stable
 ===================================  ====  ====================================================
 
 The fast-loop operating point: the X error ``x - x_d`` and the measured human force at that
 step, the human's damping ``D_h`` (its ``damping``, else 0) and ``R1_hat = 1e-5 * 300 / K_x``
 from the robot's X stiffness there (eq. (42) with the critic weights at their initial sum, an
-approximation once they moved). Positive: the literal law's fast loop is unstable there (NOTES'
-known fragility); the plant, not the designer model, decides whether it shows: on kuka the
-arm's 3-9 kg replace the 3 g the eigenvalue assumes.
+approximation once they moved). Positive: the literal law's fast loop is unstable there (the
+known fragility of the literal law, ``docs/paper_notes.md``); the plant, not the designer model,
+decides whether it shows: on kuka the arm's 3-9 kg replace the 3 g the eigenvalue assumes.
 
 The tables aggregate them over seeds with bootstrap intervals like every metric; NaN (no
 number: a diverged episode, or the trained metric not requested) is left out and counted in no
