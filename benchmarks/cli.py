@@ -113,6 +113,8 @@ def _bench_parser(sub) -> argparse.ArgumentParser:
 
 
 def _reproduce_command(args, suite_name: str, out: Path) -> str:
+    """The ``hri-games bench`` command that runs the same cells into ``out``: every option that
+    selects or changes cells (the cap too: a spec over the default needs it to load)."""
     argv = ["hri-games", "bench"]
     argv += ["--spec", args.spec] if args.spec else ["--suite", suite_name]
     for flag in ("robot", "human", "backend", "scenario"):
@@ -120,6 +122,10 @@ def _reproduce_command(args, suite_name: str, out: Path) -> str:
             argv += [f"--{flag}", *getattr(args, flag)]
     if args.seeds:
         argv += ["--seeds", args.seeds]
+    if args.max_cells is not None:
+        argv += ["--max-cells", str(args.max_cells)]
+    if args.no_timeseries:
+        argv += ["--no-timeseries"]
     argv += ["--out", str(out)]
     return shlex.join(argv)
 

@@ -33,13 +33,17 @@ def _slice():
 
 
 def bench_rates(workers=(1, 2), out: str | Path | None = None) -> list[dict]:
-    """Cells/s per (executor, workers) on :func:`_slice`, records checked equal across runs."""
+    """Cells/s per (executor, workers) on :func:`_slice`, records checked equal across runs;
+    the runs write under ``out`` (default: a temporary folder, removed afterwards)."""
     from hri_games.benchmarks import store
     from hri_games.benchmarks.executors import make_executor
     from hri_games.benchmarks.runner import PRELOAD, run_suite
 
     suite = _slice()
-    root = Path(out or tempfile.mkdtemp(prefix="hri-scale-"))
+    if out is None:  # the records are only compared here: a temporary folder, removed after
+        with tempfile.TemporaryDirectory(prefix="hri-scale-") as folder:
+            return bench_rates(workers, folder)
+    root = Path(out)
     rows, reference = [], None
     timing = ("wall_time", "time_env", "time_agents", "checksum")  # checksum covers timings
     for kind in ("process", "ray"):
@@ -112,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m hri_games.benchmarks.scale",
                                 description=__doc__.split("\n")[0])  # fmt: skip
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    p.add_argument("--out", help="folder for the runs' records (default: a temporary one)")
+    p.add_argument("--out", help="folder for the runs' records (default: a temporary one, "
+                   "removed afterwards)")  # fmt: skip
     p.add_argument("--no-rllib", action="store_true", help="skip the RLlib measurement")
     args = p.parse_args(argv)
     rows = bench_rates(args.workers, args.out)

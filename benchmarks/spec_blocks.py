@@ -60,7 +60,8 @@ def _agents(block: Mapping, kind: str, where: str) -> list[dict]:
         if clash:
             raise SpecError(f"{where}: {kind} {name!r} sets {clash} also set in {kind}_args")
         merged = {**fixed, **kwargs}
-        out.append({"label": label or _label(name, kwargs), "name": name, "kwargs": merged})
+        label = label or _label(name, kwargs)
+        out.append({"label": label, "name": name, "kwargs": merged, "own": kwargs})
     return out
 
 
@@ -81,7 +82,8 @@ def _scenarios(block: Mapping, where: str) -> list[dict]:
             apply_scenario_changes(SCENARIOS[base], changes)
         except (TypeError, ValueError) as exc:
             raise SpecError(f"{where}: scenario {base!r} with {changes}: {exc}") from exc
-        out.append({"label": label or _label(base, changes), "base": base, "changes": changes})
+        label = label or _label(base, changes)
+        out.append({"label": label, "base": base, "changes": changes, "own": changes})
     if not out:
         raise SpecError(f'{where}: needs scenario = "name"; valid names: {sorted(SCENARIOS)}')
     return out
@@ -103,6 +105,30 @@ def _grid(block: Mapping, where: str) -> list[dict[str, Any]]:
             raise SpecError(f"{where}: grid {key!r} must be a non-empty list of values")
     keys = list(grid)
     return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*grid.values())]
+
+
+def _check_grid_clashes(block: Mapping, entries: Mapping[str, list[dict]], where: str) -> None:
+    """Refuse a grid key that sets what the block fixes already (an entry's own kwargs or
+    changes, ``robot_args`` / ``human_args``, ``env``) or an env kwarg the runner sets: the grid
+    value would replace the fixed one while the cell kept the fixed one's label."""
+    fixed = {"env": block.get("env", {}), "robot": block.get("robot_args", {}),
+             "human": block.get("human_args", {})}  # fmt: skip
+    for key in block.get("grid", {}):
+        prefix, name = key.split(".", 1)
+        if prefix == "env" and name in RUNNER_ENV_KWARGS:
+            raise SpecError(
+                f"{where}: grid key {key!r} sets {name!r}, which the runner sets from the cell "
+                "(use backend/scenario entries and the spec's control_dt)"
+            )
+        if name in fixed.get(prefix, {}):
+            table = "env" if prefix == "env" else f"{prefix}_args"
+            raise SpecError(f"{where}: grid key {key!r} clashes with {name!r} set in {table}")
+        for entry in entries.get(prefix, []):
+            if name in entry["own"]:
+                raise SpecError(
+                    f"{where}: grid key {key!r} clashes with {name!r} set by {prefix} "
+                    f"{entry['label']!r}"
+                )
 
 
 def count_block(block: Mapping, where: str) -> int:
@@ -138,6 +164,7 @@ def expand_block(block: Mapping, where: str) -> list[dict[str, Any]]:
         )
     robots, humans = _agents(block, "robot", where), _agents(block, "human", where)
     scenarios, grid = _scenarios(block, where), _grid(block, where)
+    _check_grid_clashes(block, {"robot": robots, "human": humans, "scenario": scenarios}, where)
     out = []
     for scenario, backend, robot, human, point in itertools.product(
         scenarios, backends, robots, humans, grid

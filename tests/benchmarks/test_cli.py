@@ -211,3 +211,31 @@ def test_demo_prints_the_outcome_the_benchmark_gives(capsys):
     assert lines[1].startswith("adaptive_optimal:") and lines[1].endswith("; status diverged")
     rows = {line.split()[0]: line for line in lines[2:]}
     assert rows["adaptive_optimal"].endswith(", diverged") and rows["stiff"].endswith(", ok")
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        [],
+        ["--max-cells", "60000"],
+        ["--no-timeseries"],
+        ["--robot", "stiff", "compliant", "--seeds", "0-2", "--max-cells", "3", "--no-timeseries"],
+    ],
+)
+def test_the_reproduce_command_round_trips_the_options_that_change_cells(tmp_path, options):
+    """The printed command, parsed again by the CLI's parser, asks for the same run."""
+    import shlex
+    from pathlib import Path
+
+    from hri_games.benchmarks.cli import _parser, _reproduce_command
+
+    argv = ["bench", "--spec", str(tmp_path / "big spec.toml"), *options, "--workers", "2"]
+    args = _parser().parse_args(argv)
+    command = _reproduce_command(args, "ignored", Path(tmp_path / "out"))
+    words = shlex.split(command)
+    assert words[:2] == ["hri-games", "bench"]
+    again = _parser().parse_args(words[1:])
+    same = ("spec", "suite", "robot", "human", "backend", "scenario", "seeds", "max_cells",
+            "no_timeseries")  # fmt: skip
+    assert {k: getattr(again, k) for k in same} == {k: getattr(args, k) for k in same}
+    assert again.out == str(tmp_path / "out")

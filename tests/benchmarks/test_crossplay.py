@@ -60,3 +60,62 @@ def test_crossplay_slice_writes_matrix_and_heatmap(tmp_path):
     assert row.split("|")[2].strip().startswith(f"{np.mean(costs):.3g} [")
     assert files["crossplay_coordination_cost.png"].stat().st_size > 0
     assert heatmap(result.records, tmp_path / "again.png").is_file()
+
+
+def _records_with_failures():
+    """stiff x corrective_1000: 3 seeds, 2 diverged, the one left the lowest cost (probe4);
+    compliant x corrective_1000: every seed hit a safety stop."""
+    records = []
+    for robot in ("stiff", "compliant"):
+        for human in ("corrective_300", "corrective_1000"):
+            for seed in range(3):
+                bad = human == "corrective_1000" and (robot == "compliant" or seed > 0)
+                records.append({"cell_id": f"{robot}-{human}-{seed}", "robot": robot,
+                                "human": human, "seed": seed, "status": "ok",
+                                "diverged": int(bad and robot == "stiff"),
+                                "terminated": int(bad and robot == "compliant"),
+                                "coordination_cost": 1.0 if human == "corrective_1000"
+                                else 3.0 + seed + 3.0 * (robot == "compliant")})  # fmt: skip
+    return records
+
+
+def _row(text: str, robot: str) -> list[str]:
+    line = next(line for line in text.splitlines() if line.startswith(f"| {robot} |"))
+    return [cell.strip() for cell in line.split("|")[2:-1]]
+
+
+def test_markdown_marks_failed_seeds_and_never_shows_them_as_results():
+    text = crossplay_markdown(_records_with_failures())
+    # columns: corrective_300, corrective_1000 †, not held out, held-out humans
+    stiff, compliant = _row(text, "stiff"), _row(text, "compliant")
+    assert stiff[1] == "1 (n=1) ✗2"  # the one ok seed's cost, 2 seeds failed
+    assert stiff[3] == "1 (n=1) ✗2"  # the held-out pool folds in the same one seed, marked
+    assert compliant[1] == "✗ 3 failed" and compliant[3] == "✗ 3 failed"
+    assert "✗" not in stiff[0] + stiff[2] + compliant[0] + compliant[2]
+    assert "✗k: k seeds ended in an error, a divergence or a safety stop" in text
+
+
+def test_markdown_without_failures_is_unchanged_by_the_failure_marks():
+    text = crossplay_markdown(_records())
+    assert "✗" not in text
+
+
+def test_heatmap_greys_failed_cells_out_of_the_colour_scale(tmp_path, monkeypatch):
+    from hri_games.benchmarks import plots
+
+    figures = []
+    saved = plots.save_figure
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path, dpi=110: (
+        figures.append(fig), saved(fig, path, dpi))[1])  # fmt: skip
+    assert heatmap(_records_with_failures(), tmp_path / "h.png").is_file()
+    (ax, _colorbar) = figures[0].axes
+    values = ax.images[0].get_array()
+    # rows stiff, compliant; columns corrective_300, corrective_1000: only column 0 is a result
+    assert np.ma.getmaskarray(values).tolist() == [[False, True], [False, True]]
+    assert values[0, 0] == np.mean([3.0, 4.0, 5.0])
+    norm = ax.images[0].norm  # the failed cells' cost 1 sets no end of the colour scale
+    assert (norm.vmin, norm.vmax) == (4.0, 7.0)
+    texts = [t.get_text() for t in ax.texts]
+    assert "1 (n=1)\n✗ diverged 2/3" in texts and "✗ safety stop 3/3" in texts
+    hatched = [p.get_xy() for p in ax.patches if p.get_hatch()]
+    assert sorted(hatched) == [(0.5, -0.5), (0.5, 0.5)]  # the two corrective_1000 cells

@@ -144,3 +144,57 @@ def test_a_block_may_list_its_own_seeds():
     assert suite.seeds == (0, 1, 5)
     with pytest.raises(SpecError, match="block 0 lists no seeds"):
         parse_spec({**data, "cells": [dict(data["cells"][0], seeds=[])]})
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        (  # probe2: the grid replaced the entry's 500 N/m and kept its label "k500"
+            {"robot": {"name": "fixed_impedance", "label": "k500", "stiffness": 500.0},
+             "grid": {"robot.stiffness": [100.0, 200.0]}},
+            r"grid key 'robot.stiffness' clashes with 'stiffness' set by robot 'k500'",
+        ),
+        (
+            {"robot": "fixed_impedance", "robot_args": {"stiffness": 500.0},
+             "grid": {"robot.stiffness": [100.0]}},
+            r"grid key 'robot.stiffness' clashes with 'stiffness' set in robot_args",
+        ),
+        (
+            {"human_args": {"stiffness": 300.0}, "grid": {"human.stiffness": [100.0]}},
+            r"grid key 'human.stiffness' clashes with 'stiffness' set in human_args",
+        ),
+        (
+            {"env": {"force_noise_std": 0.1}, "grid": {"env.force_noise_std": [0.0, 0.3]}},
+            r"grid key 'env.force_noise_std' clashes with 'force_noise_std' set in env",
+        ),
+        (
+            {"scenario": {"base": "case2", "label": "far", "intervention.target": [0.7, 0.0]},
+             "grid": {"scenario.intervention.target": [[0.6, 0.0]]}},
+            r"grid key 'scenario.intervention.target' clashes with 'intervention.target' set "
+            r"by scenario 'far'",
+        ),
+        (  # got past the reserved-key check, failed only at preflight ("multiple values")
+            {"grid": {"env.control_dt": [0.01]}},
+            r"grid key 'env.control_dt' sets 'control_dt', which the runner sets from the cell",
+        ),
+        *(({"grid": {f"env.{key}": ["x"]}}, rf"grid key 'env.{key}' sets '{key}', which the "
+           "runner sets") for key in ("backend", "scenario", "robot_action", "human_action")),
+    ],
+)  # fmt: skip
+def test_grid_keys_that_clash_with_fixed_arguments_are_refused(changes, message):
+    with pytest.raises(SpecError, match=message):
+        parse_spec(block(**changes))
+
+
+def test_grid_keys_without_a_clash_still_expand_as_before():
+    """Controls: a grid over a key the block does not fix, next to fixed ones."""
+    suite = parse_spec(block(
+        robot={"name": "fixed_impedance", "label": "k500", "stiffness": 500.0},
+        human_args={"force_noise_std": 0.1}, env={"randomize": True},
+        grid={"human.stiffness": [100.0, 200.0], "env.force_noise_std": [0.0, 0.3]},
+    ))  # fmt: skip
+    cell = suite.cells[0]
+    assert cell.robot == "k500" and dict(cell.robot_kwargs) == {"stiffness": 500.0}
+    assert dict(cell.human_kwargs) == {"force_noise_std": 0.1, "stiffness": 100.0}
+    assert dict(cell.env_kwargs) == {"randomize": True, "force_noise_std": 0.0}
+    assert len(suite.cells) == 2 * 2 * 2  # K_h x noise x seeds
