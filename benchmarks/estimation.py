@@ -9,8 +9,8 @@ seven decades, so each is scored by its own ratio (1 = exact), and overall by
 
 :func:`estimation_runs` plays every scenario x backend x law x human; :func:`estimation_table`
 gives the ratios of the X-axis weights at chosen times, :func:`plot_estimation` one figure per
-scenario. ``python -m hri_games.benchmarks.estimation --seed S --out DIR`` writes both (about a minute
-of CPU on the point backend, a few on kuka).
+scenario. ``python -m hri_games.benchmarks.estimation --seed S --out DIR`` writes both (about a
+minute of CPU on the point backend, a few on kuka).
 
 Three humans by default: ``lq_optimal`` with the paper's weights, which are also the controller's
 initial estimates (does the estimate stay at the truth?), one whose weights differ from the
@@ -38,6 +38,7 @@ import numpy as np
 
 from hri_games.agents import make_human, make_robot
 from hri_games.agents.equivalent_cost import equivalent_cost
+from hri_games.benchmarks.outcomes import episode_outcome
 from hri_games.cost import QuadraticCost
 from hri_games.envs.coassembly import CoAssemblyEnv
 
@@ -69,7 +70,9 @@ TIMES = (0.0, 2.0, 4.5, 7.0, 12.0)  # s: start, engagement, P1' reached, release
 
 @dataclass(frozen=True)
 class EstimationRun:
-    """One episode: ``t`` (s), ``ratio`` ``theta_hat(t) / theta`` ``(steps, 4m)``, labels."""
+    """One episode: ``t`` (s), ``ratio`` ``theta_hat(t) / theta`` ``(steps, 4m)``, labels, and
+    how it ended (:func:`~hri_games.benchmarks.outcomes.episode_outcome`: only "ok" is a
+    result)."""
 
     scenario: str
     backend: str
@@ -77,7 +80,7 @@ class EstimationRun:
     human: str
     t: np.ndarray
     ratio: np.ndarray
-    terminated: bool
+    outcome: str
 
     @property
     def worst_log_error(self) -> np.ndarray:
@@ -105,8 +108,9 @@ def _run(scenario, backend, robot_name, human_name, seed, control_dt) -> Estimat
     env.close()
     hist = robot.history
     label = scenario if isinstance(scenario, str) else scenario.name
+    outcome = episode_outcome({"diverged": robot.diverged, "terminated": terminated})
     return EstimationRun(label, backend, robot_name, human_name, hist["t"],
-                         hist["theta"] / true_theta(human), terminated)  # fmt: skip
+                         hist["theta"] / true_theta(human), outcome)  # fmt: skip
 
 
 def true_theta(human) -> np.ndarray:
@@ -137,11 +141,16 @@ def estimation_runs(
 
 def estimation_table(runs: list[EstimationRun], times=TIMES) -> str:
     """Markdown: per run, ``theta_hat / theta`` of the X-axis weights at ``times`` and the worst
-    factor over all weights at the end."""
+    factor over all weights at the end; a failed run (diverged, safety stop) is one row marked
+    with its outcome, no estimates: they are not results."""
     head = ["scenario", "backend", "law", "human", "t (s)", "Q1_x", "Q2_x", "R1_x", "R2_x",
             "worst factor (all 8)"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for run in runs:
+        if run.outcome != "ok":
+            labels = [run.scenario, run.backend, LAWS.get(run.robot, run.robot), run.human]
+            lines.append("| " + " | ".join([*labels, *["–"] * 5, f"✗ {run.outcome}"]) + " |")
+            continue
         for t in times:
             if t > run.t[-1] + 1e-9:
                 continue
@@ -150,7 +159,7 @@ def estimation_table(runs: list[EstimationRun], times=TIMES) -> str:
             worst = float(np.exp(run.worst_log_error[k]))
             cells = [run.scenario, run.backend, LAWS.get(run.robot, run.robot), run.human,
                      f"{run.t[k]:.2f}", *(f"{r[i]:.3g}" for i in (0, 2, 4, 6)),
-                     f"{worst:.3g}" + (" (terminated)" if run.terminated else "")]  # fmt: skip
+                     f"{worst:.3g}"]  # fmt: skip
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -174,8 +183,9 @@ def plot_estimation(runs: list[EstimationRun], scenario: str, path: Path) -> Pat
             for i, color in zip((0, 2, 4, 6), ("C0", "C1", "C2", "C3"), strict=True):
                 with np.errstate(invalid="ignore"):
                     y = np.where(run.ratio[:, i] > 0, run.ratio[:, i], np.nan)
+                failed = "" if run.outcome == "ok" else f", ✗ {run.outcome}"  # not a result
                 ax.plot(run.t, y, styles.get(run.human, ":"), color=color,
-                        label=f"{WEIGHTS[i]} ({run.human})")  # fmt: skip
+                        label=f"{WEIGHTS[i]} ({run.human}{failed})")  # fmt: skip
         ax.set_yscale("log")
         ax.axhline(1.0, color="k", lw=0.5)
         ax.set_title(f"{scenario}, {backend}, {LAWS.get(robot, robot)}")
