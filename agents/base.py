@@ -20,7 +20,7 @@ import numpy as np
 from hri_games.errors import NonFiniteError
 from hri_games.interface import ObservationLayout
 
-__all__ = ["Agent", "Policy", "play_episode"]
+__all__ = ["Agent", "Policy", "partner_action", "play_episode"]
 
 
 @runtime_checkable
@@ -34,6 +34,22 @@ class Policy(Protocol):
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]: ...
+
+
+def partner_action(env_kwargs: dict, side: str, mode: str | None) -> dict[str, str]:
+    """``{"<side>_action": mode}``: the env keyword that makes ``side``'s action mode the one of
+    the model played on that side (its ``action_mode``; None: the model declares none, ``{}``).
+    A different ``<side>_action`` in the user's ``env_kwargs`` contradicts the model: ValueError
+    (the env would otherwise take the model's mode without a word)."""
+    if mode is None:
+        return {}
+    key = f"{side}_action"
+    if key in env_kwargs and env_kwargs[key] != mode:
+        raise ValueError(
+            f"{key}={env_kwargs[key]!r} contradicts the {side} model's action_mode {mode!r}; "
+            f"leave {key} out (it follows the model)"
+        )
+    return {key: mode}
 
 
 def play_episode(policy: Policy, env: Any, observation, *, deterministic: bool = True):
@@ -61,7 +77,8 @@ class Agent:
     batched: bool = True
 
     def __init__(self, *, m: int = 2) -> None:
-        self.layout = ObservationLayout(m)
+        self.layout = ObservationLayout(m)  # checks m (a positive integer)
+        self.m = self.layout.m
 
     @property
     def observation_size(self) -> int:

@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hri_games._validation import check_seed
 from hri_games.agents.base import Agent
-from hri_games.agents.learned import apply_action_transform
+from hri_games.agents.learned import apply_action_transform, run_dt
 from hri_games.interface import STIFFNESS_RANGE
 
 __all__ = ["DISTRIBUTIONS", "SHIPPED", "CoTrainedAgent", "cotrained_factory", "describe_space",
@@ -76,17 +77,15 @@ class CoTrainedAgent(Agent):
                 f"co-trained {self.role}: distribution must be one of {DISTRIBUTIONS}, got "
                 f"{config.get('distribution')!r}"
             )
-        expected = _expected_spaces(self.role, self.action_mode, m)
+        expected = _expected_spaces(self.role, self.action_mode, self.m)
         found = config.get("spaces")
         if found is None or not _same(expected, found):
             raise ValueError(
                 f"co-trained {self.role} checkpoint was trained on other spaces: a {self.role} "
-                f"with m = {m} and action_mode {self.action_mode!r} expects {expected}, the "
+                f"with m = {self.m} and action_mode {self.action_mode!r} expects {expected}, the "
                 f"checkpoint has {found}"
             )
-        trained_dt = float(config["control_dt"])
-        self.dt = trained_dt if dt is None else float(dt)
-        self.m = m
+        self.dt = run_dt(dt, config["control_dt"], f"co-trained {self.role}")
         self.scale = np.asarray(config["observation_scale"], dtype=np.float64)
         self.action_transform = config.get("action_transform")
         self.stiffness = None  # N/m per axis, last commanded (stiffness-mode robots)
@@ -94,7 +93,7 @@ class CoTrainedAgent(Agent):
 
     def reset(self, *, seed: int | None = None) -> None:
         """New episode (the policy is feed-forward); ``seed`` seeds stochastic actions."""
-        if seed is not None:
+        if check_seed(seed, sequence=False) is not None:
             self._rng = np.random.default_rng(seed)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):

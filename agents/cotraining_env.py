@@ -27,6 +27,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from hri_games.agents.base import partner_action
 from hri_games.agents.learned import apply_action_transform
 from hri_games.agents.registry import make_human, make_robot
 from hri_games.interface import MAX_HUMAN_FORCE, ObservationLayout
@@ -123,7 +124,7 @@ class CoTrainingEnv(ParallelEnv):
             modes = set(found.values())
             if len(modes) != 1 or None in modes:
                 raise ValueError(f"the {self.other} partners must share an action_mode: {found}")
-            kwargs[f"{self.other}_action"] = modes.pop()
+            kwargs.update(partner_action(kwargs, self.other, modes.pop()))
         self.game = make_game(**kwargs)
         self.config = self.game.config
         self.possible_agents = list(learners)

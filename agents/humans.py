@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hri_games._validation import check_positive_scalar, per_axis
+from hri_games._validation import check_positive_scalar, check_seed, per_axis
 from hri_games.agents.base import Agent
 from hri_games.interface import (
     HUMAN_DAMPING_TIME,
@@ -149,10 +149,7 @@ class HumanModel(Agent):
     action_modes: tuple[str, ...] = _ACTION_MODES
 
     def __init__(self, *, action_mode: str = "force", dt: float = 1e-3, m: int = 2) -> None:
-        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
-            raise ValueError(f"m must be a positive integer (number of axes), got {m!r}")
-        super().__init__(m=int(m))
-        self.m = int(m)
+        super().__init__(m=m)  # sets self.m, checked
         self.dt = check_positive_scalar(dt, "dt")
         if action_mode not in self.action_modes:
             raise ValueError(
@@ -165,9 +162,7 @@ class HumanModel(Agent):
 
     def reset(self, *, seed: int | None = None) -> None:
         """New episode: clear the memory; an integer ``seed`` re-seeds the noise generator."""
-        if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-                raise TypeError(f"seed must be None or a non-negative int, got {seed!r}")
+        if check_seed(seed, sequence=False) is not None:
             self._rng = np.random.default_rng(int(seed))
         self._memory = {}
 

@@ -56,10 +56,9 @@ class _ImpedanceRobot(Agent):
 
     def __init__(self, *, action_mode: str, damping, dt: float, m: int) -> None:
         super().__init__(m=m)
-        self.m = m
         self.dt = check_positive_scalar(dt, "dt")
         self.action_mode = _check_mode(action_mode)
-        self.damping = per_axis(damping, "damping", m)
+        self.damping = per_axis(damping, "damping", self.m)
         if self.action_mode == "stiffness" and np.any(self.damping != 0.0):
             raise ValueError(
                 f"damping must be 0 with action_mode='stiffness' (got {self.damping}): the "

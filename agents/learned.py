@@ -27,12 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
+from hri_games._validation import check_positive_scalar, check_seed
 from hri_games.agents.base import Agent
 from hri_games.agents.hyperparams import sb3_algorithm
 from hri_games.interface import STIFFNESS_RANGE, stiffness_to_action
 
 __all__ = ["ACTION_TRANSFORMS", "SHIPPED", "CheckpointError", "LearnedAgent",
-           "apply_action_transform", "check_config", "load", "load_shipped"]  # fmt: skip
+           "apply_action_transform", "check_config", "load", "load_shipped", "run_dt"]  # fmt: skip
 
 # registered name -> (role, checkpoint stem in hri_games/agents/checkpoints/)
 SHIPPED = {"ppo": ("robot", "ppo_robot"), "sac": ("robot", "sac_robot"),
@@ -61,6 +62,21 @@ def apply_action_transform(action, transform: dict | None) -> np.ndarray:
     low, high = float(transform["low"]), float(transform["high"])
     stiffness = low * (high / low) ** ((np.clip(a, -1.0, 1.0) + 1.0) / 2.0)
     return stiffness_to_action(stiffness)
+
+
+def run_dt(dt, trained_dt, who: str) -> float:
+    """The control period a trained policy runs at: ``dt`` (s, finite and > 0), or ``trained_dt``
+    (the checkpoint's) if None; a warning names ``who`` when the two differ (a policy's
+    actions mean other things at another period)."""
+    trained_dt = float(trained_dt)
+    if dt is None:
+        return trained_dt
+    dt = check_positive_scalar(dt, "dt")
+    if not np.isclose(dt, trained_dt):
+        warnings.warn(
+            f"{who} was trained at control_dt = {trained_dt} s, run at dt = {dt} s", stacklevel=3
+        )
+    return dt
 
 
 class CheckpointError(ValueError):
@@ -242,31 +258,17 @@ class LearnedAgent(Agent):
         role = config.get("role") if isinstance(config, dict) else None
         size = self.layout.robot_size if role == "robot" else self.layout.human_size
         check_config(config, source, size)
-        _check_spaces(model, config, source, size, m)
+        _check_spaces(model, config, source, size, self.m)
         self.model = model
         self.config = config
         self.role = config["role"]
         self.action_mode = config["action_mode"]
         self.algo = config["algo"]
-        self.m = m
-        trained_dt = float(config["control_dt"])
-        self.dt = trained_dt if dt is None else float(dt)
-        if not np.isclose(self.dt, trained_dt):
-            warnings.warn(
-                f"{self.algo} {self.role} was trained at control_dt = {trained_dt} s, run at "
-                f"dt = {self.dt} s",
-                stacklevel=2,
-            )
-        size = model.observation_space.shape[0]
-        if size != self.observation_size:
-            raise ValueError(
-                f"checkpoint observes {size} values, a {self.role} with m = {m} sees "
-                f"{self.observation_size}"
-            )
-        norm = config.get("observation_normalization")
-        self._mean = None if norm is None else np.asarray(norm["mean"], dtype=np.float64)
-        self._std = None if norm is None else np.sqrt(np.asarray(norm["var"]) + norm["epsilon"])
-        self._clip = None if norm is None else float(norm["clip"])
+        self.dt = run_dt(dt, config["control_dt"], f"{self.algo} {self.role}")
+        norm = config["observation_normalization"]  # required: check_config
+        self._mean = np.asarray(norm["mean"], dtype=np.float64)
+        self._std = np.sqrt(np.asarray(norm["var"]) + norm["epsilon"])
+        self._clip = float(norm["clip"])
         self.action_transform = config.get("action_transform")
         self.stiffness = None  # N/m per axis, the last commanded (stiffness-mode robots)
         self._net = _float64_layers(model, self.algo)
@@ -279,15 +281,13 @@ class LearnedAgent(Agent):
 
     def reset(self, *, seed: int | None = None) -> None:
         """New episode (the policies are feed-forward); ``seed`` seeds stochastic actions."""
-        if seed is not None:
+        if check_seed(seed, sequence=False) is not None:
             self._rng = np.random.default_rng(seed)
 
     def normalize(self, observation: np.ndarray) -> np.ndarray:
         """The observation as the policy saw it in training (``VecNormalize``), float64."""
         obs = np.asarray(observation, dtype=np.float64)
-        if self._mean is not None and self._std is not None and self._clip is not None:
-            obs = np.clip((obs - self._mean) / self._std, -self._clip, self._clip)
-        return obs
+        return np.clip((obs - self._mean) / self._std, -self._clip, self._clip)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """SB3 protocol on one ``(n,)`` or a batch ``(N, n)`` of raw observations."""

@@ -2,8 +2,8 @@
 
 The envs package knows only the policy protocol (:class:`~hri_games.envs.views.SingleAgentView`,
 :class:`~hri_games.envs.vector.CoAssemblyVectorEnv`); this module composes them with
-:func:`~hri_games.agents.base.make_human` / :func:`~hri_games.agents.base.make_robot`. They are
-the entry points of the Gymnasium ids registered by :func:`hri_games.register_envs`:
+:func:`~hri_games.agents.registry.make_human` / :func:`~hri_games.agents.registry.make_robot`.
+They are the entry points of the Gymnasium ids registered by :func:`hri_games.register_envs`:
 
 - ``hri_games/CoAssemblyRobot-v1``: the robot learns against ``human`` (default
   ``"corrective"``); defaults ``robot_action="stiffness"``, ``control_dt=0.01`` and
@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hri_games._validation import as_vector
+from hri_games._validation import as_vector, check_seed
+from hri_games.agents.base import partner_action
 from hri_games.agents.registry import make_human, make_robot
 from hri_games.envs.coassembly import CoAssemblyEnv
 from hri_games.envs.vector import CoAssemblyVectorEnv
@@ -36,17 +37,8 @@ HUMAN_DEFAULTS = {**VIEW_DEFAULTS, "human_action": "impedance"}
 
 def _env_kwargs(defaults: dict, env_kwargs: dict, partner_side: str, partner) -> dict:
     """Defaults, then the user's keywords; the partner's side takes the partner's action mode."""
-    kwargs = {**defaults, **env_kwargs}
-    key = f"{partner_side}_action"
     mode = getattr(partner, "action_mode", None)
-    if mode is not None:
-        if key in env_kwargs and env_kwargs[key] != mode:
-            raise ValueError(
-                f"{key}={env_kwargs[key]!r} contradicts the {partner_side} model's action_mode "
-                f"{mode!r}; leave {key} out (it follows the model)"
-            )
-        kwargs[key] = mode
-    return kwargs
+    return {**defaults, **env_kwargs, **partner_action(env_kwargs, partner_side, mode)}
 
 
 def _control_dt(defaults: dict, env_kwargs: dict) -> float:
@@ -64,6 +56,12 @@ class _StiffnessRandomizedHuman:
             raise ValueError(
                 f"human_stiffness_range must satisfy 0 < low <= high, got {stiffness_range!r}"
             )
+        if "stiffness" in kwargs:  # it would be overwritten by the draws: say so
+            raise ValueError(
+                f"human_kwargs stiffness={kwargs['stiffness']!r} contradicts "
+                f"human_stiffness_range={stiffness_range!r}, which draws the stiffness per "
+                "episode: give one of them"
+            )
         self.name, self.kwargs, self.range = name, kwargs, (low, high)
         self._rng = np.random.default_rng()
         self.model = make_human(name, **{**kwargs, "stiffness": low})
@@ -74,7 +72,7 @@ class _StiffnessRandomizedHuman:
         return self.model.stiffness
 
     def reset(self, *, seed=None) -> None:
-        if seed is not None:
+        if check_seed(seed, sequence=False) is not None:
             self._rng = np.random.default_rng(seed)
         stiffness = float(self._rng.uniform(*self.range))
         self.model = make_human(self.name, **{**self.kwargs, "stiffness": stiffness})

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from hri_games._validation import check_count
 from hri_games.agents.cotrained import CoTrainedAgent, describe_space
 from hri_games.agents.cotraining_env import (
     AGENTS,
@@ -48,6 +49,7 @@ from hri_games.agents.cotraining_env import (
     observation_scale,
 )
 from hri_games.agents.zoo import zoo_members
+from hri_games.seeding import fresh_seed
 
 __all__ = ["ALGORITHMS", "TrainMAResult", "add_arguments", "evaluate", "run", "train_ma"]
 
@@ -91,11 +93,6 @@ class TrainMAResult:
     agents: dict[str, CoTrainedAgent]
     out: Path | None
     files: dict[str, Path] = field(default_factory=dict)
-
-
-def _fresh_seed() -> int:
-    """A seed from fresh entropy (recorded in the run; no fixed default seed)."""
-    return int(np.random.SeedSequence().generate_state(1)[0] % 2**31)
 
 
 def _policy_for(agent_id, *args, **kwargs):
@@ -256,6 +253,7 @@ def evaluate(robot, humans: list[dict], env_kwargs: dict, episodes: int, seed: i
     """Mean costs of ``robot`` with each human member over ``episodes`` seeded episodes."""
     from hri_games.agents.registry import make_human
 
+    episodes = check_count(episodes, "episodes")  # no mean of no episodes
     dt = env_kwargs.get("control_dt", 1e-3)
     out = {}
     for member in humans:
@@ -317,12 +315,12 @@ def train_ma(
     # (measured: a SAC update 10x slower with the default threads on a loaded 2-core machine).
     torch.set_num_threads(1)
     learners = tuple(learners)
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
-        raise ValueError(f"iterations must be a positive integer, got {iterations!r}")
+    iterations = check_count(iterations, "iterations")
+    eval_episodes = check_count(eval_episodes, "eval_episodes")  # before, not after, training
     if algo not in ALGORITHMS:
         raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
     partner, population = _partner_spec(learners, partner, population)
-    seed = _fresh_seed() if seed is None else int(seed)
+    seed = fresh_seed(2**31) if seed is None else int(seed)  # recorded in the run
     env_kwargs = {
         "control_dt": 0.01,
         "scenario": "case2",
@@ -486,17 +484,31 @@ def _population_arg(value: str | None):
     return [v for v in value.split(",") if v]
 
 
+def _json_object(text: str, flag: str, *, null: bool = False) -> dict | None:
+    """The JSON object ``text`` of option ``flag`` (``null`` too if allowed), or a ValueError
+    naming the flag."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{flag} must be a JSON object: {exc} in {text!r}") from None
+    if not isinstance(value, dict) and not (null and value is None):
+        kind = "a JSON object or null" if null else "a JSON object"
+        raise ValueError(f"{flag} must be {kind}, got {text!r}")
+    return value
+
+
 def run(args: argparse.Namespace) -> int:
     """``hri-games train-ma``: train, print where the files are and the evaluation."""
-    try:
-        partner_kwargs = json.loads(args.partner_kwargs)
-        hyperparams = json.loads(args.hyperparams)
-        action_transform = json.loads(args.action_transform)
-        action_transform = json.loads(args.action_transform)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--partner-kwargs and --hyperparams must be JSON objects: {exc}") from exc
+    partner_kwargs = _json_object(args.partner_kwargs, "--partner-kwargs")
+    hyperparams = _json_object(args.hyperparams, "--hyperparams")
+    action_transform = _json_object(args.action_transform, "--action-transform", null=True)
+    if args.partner is None and partner_kwargs:  # it would be dropped: refuse it
+        raise ValueError(
+            f"--partner-kwargs {args.partner_kwargs!r} needs --partner (the kwargs are its)"
+        )
+    check_count(args.eval_episodes, "--eval-episodes")  # before the training, not after it
     partner = None if args.partner is None else {"name": args.partner, "kwargs": partner_kwargs}
-    seed = _fresh_seed() if args.seed is None else args.seed
+    seed = fresh_seed(2**31) if args.seed is None else args.seed
     out = Path(args.out) if args.out else Path("runs") / f"train-ma-{seed}"
     argv = ["hri-games", "train-ma", "--algo", args.algo, "--train", *args.train]
     if args.partner:

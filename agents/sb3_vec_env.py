@@ -32,7 +32,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from hri_games.agents.learned import apply_action_transform
 from hri_games.seeding import fresh_seed
 
-__all__ = ["SB3VectorEnv", "as_sb3_vec_env"]
+__all__ = ["SB3VectorEnv"]
 
 _FINAL_KEYS = ("final_obs", "final_info")
 
@@ -182,8 +182,3 @@ class SB3VectorEnv(VecEnv):
         if self._envs is None:
             return [None] * self.num_envs
         return [env.render() for env in self._envs]
-
-
-def as_sb3_vec_env(venv, action_transform: dict | None = None) -> SB3VectorEnv:
-    """:class:`SB3VectorEnv` over ``venv`` (kept for the old name)."""
-    return SB3VectorEnv(venv, action_transform)

@@ -46,6 +46,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
+from hri_games._validation import check_count
 from hri_games.agents.checkpoint_config import (
     checkpoint_config,
     learner_of,
@@ -105,8 +106,7 @@ def make_training_env(
 
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
-    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
-        raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
+    n_envs = check_count(n_envs, "n_envs")
     env_kwargs = dict(env_kwargs or {})
     if termination_penalty is not None:
         env_kwargs["termination_penalty"] = termination_penalty

@@ -19,12 +19,14 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Protocol, TypeVar, runtime_checkable
 
+from hri_games._ray import THREAD_VARS  # (the module imports Ray only when asked to)
+from hri_games._validation import check_count
+
 __all__ = ["EXECUTORS", "Executor", "ExecutorError", "ProcessExecutor", "SerialExecutor",
            "make_executor"]  # fmt: skip
 
 EXECUTORS = ("process", "ray")
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -70,10 +72,8 @@ class ProcessExecutor:
     """
 
     def __init__(self, workers: int, preload: Sequence[str] = ()) -> None:
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"workers must be a positive integer, got {workers!r}")
-        self.workers = workers
-        for var in _THREAD_VARS:  # read by the workers' numpy / torch when they start
+        self.workers = check_count(workers, "workers")
+        for var in THREAD_VARS:  # read by the workers' numpy / torch when they start
             os.environ.setdefault(var, "1")
         self.context = multiprocessing.get_context("spawn")
         self.preload = tuple(preload)

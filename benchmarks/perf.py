@@ -33,6 +33,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from hri_games._validation import check_count
+
 __all__ = ["CASES", "Case", "case", "main", "register", "run"]
 
 
@@ -620,8 +622,7 @@ def run(names: list[str], quick: bool, rounds: int = 1, progress: bool = False) 
     (module docstring); ``progress``: a progress bar on stderr. One row per case: ``value`` and
     ``ratio`` the medians over the rounds, ``ratios`` every round's, ``met`` the rounds whose
     ratio (or value, without a reference) meets the target, ``ok`` the median's verdict."""
-    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
-        raise ValueError(f"rounds must be an int >= 1, got {rounds!r}")
+    rounds = check_count(rounds, "rounds")
     wanted = set(names)
     for name in names:
         ref = CASES[name].reference

@@ -23,6 +23,7 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
 from hri_games import _ray
+from hri_games._validation import check_count
 from hri_games.benchmarks.executors import ExecutorError
 
 __all__ = ["RayExecutor", "check_address", "import_ray"]
@@ -91,10 +92,8 @@ class RayExecutor:
         max_retries: int = 3,
         connect_timeout: float = 3.0,
     ) -> None:
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"workers must be a positive integer, got {workers!r}")
-        if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
-            raise ValueError(f"max_retries must be a non-negative integer, got {max_retries!r}")
+        workers = check_count(workers, "workers")
+        max_retries = check_count(max_retries, "max_retries", low=0)
         self.ray = import_ray()
         if address is not None:
             check_address(address, connect_timeout)

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hri_games._validation import check_count, check_seed
 from hri_games.benchmarks.cells import Cell, SpecError, canonical
 from hri_games.benchmarks.spec_blocks import count_block, expand_block
 from hri_games.envs.backends import BACKENDS
@@ -157,10 +158,18 @@ def parse_seeds(text: str) -> list[int]:
     return _check_seeds(seeds, "--seeds")
 
 
+def _is_seed(value) -> bool:
+    try:
+        check_seed(value, sequence=False, none=False)
+    except ValueError:  # (a WrongTypeError is one too)
+        return False
+    return True
+
+
 def _check_seeds(seeds, where: str) -> list[int]:
     if not isinstance(seeds, list) or not seeds:
         raise SpecError(f"{where} lists no seeds: give them explicitly, e.g. seeds = [0, 1, 2]")
-    bad = [s for s in seeds if isinstance(s, bool) or not isinstance(s, int) or s < 0]
+    bad = [s for s in seeds if not _is_seed(s)]
     if bad:
         raise SpecError(f"{where}: seeds must be non-negative integers, got {bad}")
     if len(set(seeds)) != len(seeds):
@@ -266,8 +275,10 @@ def parse_spec(
     The number of cells is computed from the lists' lengths before anything is expanded, and a
     spec with more than ``max_cells`` raises :class:`SpecError` (say how to raise the cap).
     """
-    if isinstance(max_cells, bool) or not isinstance(max_cells, int) or max_cells < 1:
-        raise SpecError(f"max_cells must be a positive integer, got {max_cells!r}")
+    try:
+        max_cells = check_count(max_cells, "max_cells")
+    except ValueError as exc:
+        raise SpecError(str(exc)) from None
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise SpecError(f"{source}: unknown key(s) {unknown}; valid keys: {sorted(_TOP_KEYS)}")

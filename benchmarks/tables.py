@@ -24,7 +24,6 @@ same table, and no seed is hidden in the code; pass ``rng`` to choose another.
 from __future__ import annotations
 
 import hashlib
-import inspect
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ from scipy import stats
 
 from hri_games.benchmarks.outcomes import episode_outcome
 from hri_games.benchmarks.store import records_to_csv
+from hri_games.seeding import bootstrap_rng_kwargs
 
 __all__ = [
     "HUMAN_METRICS",
@@ -133,9 +133,6 @@ def bootstrap_rng(records: Iterable[dict]) -> np.random.Generator:
     return np.random.default_rng(int(digest[:16], 16))
 
 
-_RNG_KW = "rng" if "rng" in inspect.signature(stats.bootstrap).parameters else "random_state"
-
-
 IQM_TRIM = 0.25  # the fraction cut from each end: the mean of the middle half
 
 
@@ -167,7 +164,7 @@ def _interval(samples: list[np.ndarray], statistic, rng) -> tuple[float, float]:
         vectorized=True,
         confidence_level=CONFIDENCE,
         method="percentile",
-        **{_RNG_KW: rng},
+        **bootstrap_rng_kwargs(rng),
     )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 

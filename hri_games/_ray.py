@@ -12,10 +12,19 @@ import contextlib
 import os
 from pathlib import Path
 
-__all__ = ["OBJECT_STORE_BYTES", "RayMissingError", "import_ray", "init_cluster", "init_local"]
+__all__ = [
+    "OBJECT_STORE_BYTES",
+    "THREAD_VARS",
+    "RayMissingError",
+    "import_ray",
+    "init_cluster",
+    "init_local",
+]
 
 OBJECT_STORE_BYTES = 100 * 1024**2  # records and policies are small; Ray's minimum is 75 MiB
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+# The thread-count variables set to 1 in workers the caller's environment leaves them unset in
+# (Ray's here, the process pool's in hri_games.benchmarks.executors).
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 class RayMissingError(ImportError):
@@ -52,7 +61,7 @@ def _from_package_folder():
 
 def _runtime_env() -> dict:
     # One BLAS/OpenMP thread per worker unless the caller's environment says otherwise.
-    return {"env_vars": {var: os.environ.get(var, "1") for var in _THREAD_VARS}}
+    return {"env_vars": {var: os.environ.get(var, "1") for var in THREAD_VARS}}
 
 
 def init_local(num_cpus: int, temp_dir: str | None = None, extra: str = "ray"):

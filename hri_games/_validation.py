@@ -82,13 +82,15 @@ def check_bool(value, name: str) -> bool:
     return bool(value)
 
 
-def check_seed(seed, name: str = "seed", *, sequence: bool = True):
-    """A seed: None, a non-negative int (not a bool) or, if ``sequence``, a ``SeedSequence``."""
-    if seed is None or (sequence and isinstance(seed, np.random.SeedSequence)):
+def check_seed(seed, name: str = "seed", *, sequence: bool = True, none: bool = True):
+    """A seed: a non-negative int (not a bool), None if ``none`` (no seed: fresh entropy) and,
+    if ``sequence``, a ``SeedSequence``; returned as given (an int as an int)."""
+    if (none and seed is None) or (sequence and isinstance(seed, np.random.SeedSequence)):
         return seed
     if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer):
-        kinds = "an int, a SeedSequence or None" if sequence else "an int or None"
-        raise WrongTypeError(f"{name} must be {kinds}, got {seed!r}")
+        kinds = ["an int", *(["a SeedSequence"] if sequence else []), *(["None"] if none else [])]
+        kind = kinds[0] if len(kinds) == 1 else f"{', '.join(kinds[:-1])} or {kinds[-1]}"
+        raise WrongTypeError(f"{name} must be {kind}, got {seed!r}")
     if seed < 0:
         raise ValueError(f"{name} must be a non-negative integer, got {seed!r}")
     return int(seed)
@@ -175,14 +177,15 @@ def check_positive_definite(value, name: str, size: int | None = None) -> np.nda
     return arr
 
 
-def check_count(value, name: str) -> int:
-    """A positive whole number (an int, a numpy integer or a whole float: ``4.0`` is 4), as an
+def check_count(value, name: str, *, low: int = 1) -> int:
+    """A whole number ``>= low`` (an int, a numpy integer or a whole float: ``4.0`` is 4), as an
     int; bools, strings, None and fractions refused with an error that names ``name``."""
     whole = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
         value, bool | np.bool_
     )
-    if not (whole and float(value).is_integer() and value >= 1):
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if not (whole and float(value).is_integer() and value >= low):
+        kind = "a positive integer" if low == 1 else f"an integer >= {low}"
+        raise ValueError(f"{name} must be {kind}, got {value!r}")
     return int(value)
 
 

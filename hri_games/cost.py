@@ -14,7 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hri_games._validation import as_vector, check_positive_definite, check_positive_semidefinite
+from hri_games._validation import (
+    as_vector,
+    check_count,
+    check_positive_definite,
+    check_positive_semidefinite,
+)
 
 __all__ = ["QuadraticCost", "full_regressor", "reduced_regressor"]
 
@@ -64,7 +69,7 @@ class QuadraticCost:
     m: int = None  # type: ignore[assignment]  # inferred in __post_init__ when None
 
     def __post_init__(self) -> None:
-        m = self.m
+        m = None if self.m is None else check_count(self.m, "m")
         for w in (self.Q1, self.Q2, self.R1, self.R2):
             if m is None and np.ndim(w) > 0:
                 m = np.shape(w)[0]
@@ -85,7 +90,7 @@ class QuadraticCost:
     def paper(cls, m: int = 2) -> QuadraticCost:
         """Section IV-A initial estimates: Q1 = 100 I, Q2 = I, R1 = 1e-5 I, R2 = 3e-4 I (``m`` axes,
         the paper's 2)."""
-        eye = np.eye(m)
+        eye = np.eye(check_count(m, "m"))
         return cls(Q1=100.0 * eye, Q2=eye, R1=1e-5 * eye, R2=3e-4 * eye)
 
     @classmethod

@@ -39,6 +39,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hri_games._validation import check_count
+
 __all__ = [
     "HUMAN_DAMPING_TIME",
     "HUMAN_OFFSET_SCALE",
@@ -87,7 +89,8 @@ class ObservationLayout:
     """
 
     def __init__(self, m: int = 2) -> None:
-        self.m = m
+        # Every agent's layout is built here (Agent.__init__): the one check of the axis count.
+        self.m = m = check_count(m, "m")
         self.slices: dict[str, slice] = {}
         for i, name in enumerate(HUMAN_FIELDS):
             width = 1 if name == "engaged" else m

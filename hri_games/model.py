@@ -21,7 +21,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm
 
-from hri_games._validation import as_vector, check_positive_definite, check_positive_scalar
+from hri_games._validation import (
+    as_vector,
+    check_count,
+    check_positive_definite,
+    check_positive_scalar,
+)
 
 __all__ = ["ImpedanceModel", "zoh_discretize"]
 
@@ -74,7 +79,7 @@ class ImpedanceModel:
     m: int = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        m = self.m
+        m = None if self.m is None else check_count(self.m, "m")
         for arg in (self.mass, self.damping):
             if m is None and np.ndim(arg) > 0:
                 m = np.shape(arg)[0]
@@ -91,6 +96,7 @@ class ImpedanceModel:
     @classmethod
     def paper(cls, m: int = 2) -> ImpedanceModel:
         """Section IV-A: ``M_d = 3e-3 I`` kg, ``C_d = 10 I`` N s/m (``m`` axes, the paper's 2)."""
+        m = check_count(m, "m")
         return cls(mass=3e-3 * np.eye(m), damping=10.0 * np.eye(m))
 
     @property

@@ -18,7 +18,7 @@ from hri_games.agents import make_human, make_robot
 from hri_games.agents.base import Agent
 from hri_games.agents.learned import SHIPPED, apply_action_transform, load
 from hri_games.agents.populations import HumanPopulationEnv
-from hri_games.agents.sb3_vec_env import as_sb3_vec_env
+from hri_games.agents.sb3_vec_env import SB3VectorEnv
 from hri_games.agents.training import EVAL_SEED_OFFSET, make_training_env, train
 from hri_games.benchmarks.cli import main
 from hri_games.interface import stiffness_to_action
@@ -150,7 +150,7 @@ def test_sb3_adapter_of_a_gymnasium_vector_env_equals_dummy_vec_env():
     """Same-step autoreset through the adapter == SB3's own DummyVecEnv, across resets."""
     kwargs = {"scenario": _short_case1(), "randomize": False, "human": "passive"}
     fns = [lambda: gym.make(hri_games.ROBOT_VIEW_ID, **kwargs) for _ in range(2)]
-    ours = as_sb3_vec_env(SyncVectorEnv(fns, autoreset_mode=AutoresetMode.SAME_STEP))
+    ours = SB3VectorEnv(SyncVectorEnv(fns, autoreset_mode=AutoresetMode.SAME_STEP))
     theirs = DummyVecEnv(fns)
     for venv in (ours, theirs):
         venv.seed(11)
