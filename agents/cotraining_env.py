@@ -124,7 +124,7 @@ class CoTrainingEnv(ParallelEnv):
             modes = set(found.values())
             if len(modes) != 1 or None in modes:
                 raise ValueError(f"the {self.other} partners must share an action_mode: {found}")
-            kwargs.update(partner_action(kwargs, self.other, modes.pop()))
+            kwargs.update(partner_action(kwargs, other, modes.pop()))
         self.game = make_game(**kwargs)
         self.config = self.game.config
         self.possible_agents = list(learners)

@@ -163,7 +163,7 @@ class HumanModel(Agent):
     def reset(self, *, seed: int | None = None) -> None:
         """New episode: clear the memory; an integer ``seed`` re-seeds the noise generator."""
         if check_seed(seed, sequence=False) is not None:
-            self._rng = np.random.default_rng(int(seed))
+            self._rng = np.random.default_rng(seed)
         self._memory = {}
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):

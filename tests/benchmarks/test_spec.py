@@ -96,6 +96,7 @@ def test_robot_entries_with_kwargs_get_labels():
         (spec(seeds=[]), r"lists no seeds"),
         ({k: v for k, v in spec().items() if k != "seeds"}, r"lists no seeds"),
         (spec(seeds=[0, -1]), r"non-negative integers"),
+        (spec(seeds=[0, True, 2.0, None, "3"]), r"seeds must be .* got \[True, 2\.0, None, '3'\]"),
         (spec(colour="red"), r"unknown key\(s\) \['colour'\]; valid keys"),
         (spec(timeseries="false"), r"timeseries must be true or false, got 'false'"),
         (block(env={"backend": "kuka"}), r"runner sets from the cell"),
@@ -110,6 +111,13 @@ def test_bad_specs_raise_clear_errors(data, message):
         return
     with pytest.raises(SpecError, match=message):
         parse_spec(data)
+
+
+@pytest.mark.parametrize("max_cells", [0, -1, True, 1.5, "10", None])
+def test_max_cells_must_be_a_positive_integer(max_cells):
+    with pytest.raises(SpecError, match="max_cells must be a positive integer, got"):
+        parse_spec(spec(), max_cells=max_cells)
+    assert parse_spec(spec(), max_cells=100.0).cells == parse_spec(spec()).cells  # a count
 
 
 def test_built_in_suites_parse_or_name_missing_agents():

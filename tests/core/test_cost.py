@@ -70,11 +70,19 @@ def test_time_major_batches():
         ({"Q1": 1.0, "Q2": 1.0, "R1": 0.0, "R2": 1.0, "m": 2}, "R1 must be positive definite"),
         ({"Q1": np.eye(2), "Q2": np.eye(3), "R1": 1.0, "R2": 1.0}, r"Q2 must have shape \(2, 2\)"),
         ({"Q1": [[1, 2], [0, 1]], "Q2": 1.0, "R1": 1.0, "R2": 1.0}, "Q1 must be symmetric"),
+        ({"Q1": 1.0, "Q2": 1.0, "R1": 1.0, "R2": 1.0, "m": 0}, "m must be a positive integer"),
     ],
 )
 def test_bad_weights_raise(kwargs, message):
     with pytest.raises(ValueError, match=message):
         QuadraticCost(**kwargs)
+
+
+@pytest.mark.parametrize("m", [0, -1, 2.5, "2", None])
+def test_paper_cost_refuses_a_bad_axis_count(m):
+    """m = 0 failed in a reduction ("zero-size array to reduction operation minimum")."""
+    with pytest.raises(ValueError, match=r"m must be a positive integer, got"):
+        QuadraticCost.paper(m)
 
 
 def test_non_diagonal_has_no_reduced_theta():

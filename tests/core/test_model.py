@@ -76,11 +76,26 @@ def test_zoh_handles_singular_A():
         ({"mass": [[1.0, 2.0], [0.0, 1.0]], "damping": np.eye(2)}, "mass must be symmetric"),
         ({"mass": [1.0, np.nan], "damping": [1.0, 1.0]}, "mass must be finite"),
         ({"mass": 1.0, "damping": 1.0}, "needs the dimension m"),
+        ({"mass": 1.0, "damping": 1.0, "m": 0}, "m must be a positive integer, got 0"),
+        ({"mass": 1.0, "damping": 1.0, "m": 1.5}, "m must be a positive integer, got 1.5"),
     ],
 )
 def test_bad_parameters_raise(kwargs, message):
     with pytest.raises(ValueError, match=message):
         ImpedanceModel(**kwargs)
+
+
+@pytest.mark.parametrize("m", [0, -2, 2.5, "2", True])
+def test_paper_model_refuses_a_bad_axis_count(m):
+    """m = 0 failed in a reduction ("zero-size array to reduction operation minimum")."""
+    with pytest.raises(ValueError, match=r"m must be a positive integer, got"):
+        ImpedanceModel.paper(m)
+
+
+def test_paper_model_of_three_axes():
+    model = ImpedanceModel.paper(3.0)  # a whole float is a count
+    assert model.m == 3
+    np.testing.assert_array_equal(model.mass, 3e-3 * np.eye(3))
 
 
 @pytest.mark.parametrize("dt", [0.0, -1e-3, np.nan])

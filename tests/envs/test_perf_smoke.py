@@ -66,7 +66,7 @@ def test_rounds_report_medians_ranges_and_the_rounds_that_met(capsys):
         table = perf._format(rows)
         assert "1.5-2.5x" in table and "2/3" in table and "ERROR RuntimeError" in table
         for rounds in (0, 1.5, True):
-            with pytest.raises(ValueError, match="rounds must be an int >= 1"):
+            with pytest.raises(ValueError, match="rounds must be a positive integer"):
                 perf.run(["smoke_ratio"], quick=True, rounds=rounds)
         with pytest.raises(SystemExit):
             perf.main(["--rounds", "0", "--only", "smoke_ratio"])
