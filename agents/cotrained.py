@@ -10,7 +10,9 @@ observation scale, the action transform, the distribution, the run's config and 
 any exported one by path.
 
 A checkpoint whose spaces differ from those of the env the agent is built for (another ``m``,
-another action mode) refuses to load, naming the spaces it expected and found.
+another action mode) refuses to load, naming the spaces it expected and found. ``dt`` defaults to
+the checkpoint's control period; another one is accepted with a warning, as for the SB3 policies
+(:func:`hri_games.agents.learned.run_dt`).
 """
 
 from __future__ import annotations

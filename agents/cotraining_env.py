@@ -75,7 +75,9 @@ class CoTrainingEnv(ParallelEnv):
         partner: ``{"name": ..., "kwargs": {...}}``, the fixed agent for the other role.
         population: members ``{"label", "name", "kwargs", "weight"}`` for the other role, one
             drawn per episode (:func:`hri_games.agents.zoo.zoo_members` builds them).
-        env_kwargs: CoAssembly keyword arguments (backend, scenario, game, control_dt, ...).
+        env_kwargs: CoAssembly keyword arguments (backend, scenario, game, control_dt, ...); the
+            other agent's ``<role>_action`` follows its partners' ``action_mode`` (a different
+            one given here is refused).
         action_transform: the robot learner's action parametrisation (None: the env's).
         reward_scale: rewards are the env's times this (module doc).
     """

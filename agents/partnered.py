@@ -9,11 +9,12 @@ They are the entry points of the Gymnasium ids registered by :func:`hri_games.re
   ``"corrective"``); defaults ``robot_action="stiffness"``, ``control_dt=0.01`` and
   ``randomize=True`` (a random scenario variant per episode, for learning);
   ``human_stiffness_range=(low, high)`` draws the human's stiffness ``K_h`` (N/m, both axes)
-  uniformly per episode (single views only).
+  uniformly per episode (single views only; ``human_kwargs`` then leaves out ``stiffness``).
 - ``hri_games/CoAssemblyHuman-v1``: the human learns against ``robot`` (default
   ``"fixed_impedance"``); defaults ``human_action="impedance"``, ``control_dt=0.01``.
 
-The partner's ``action_mode`` sets the env's action mode on its side, and the partner is built
+The partner's ``action_mode`` sets the env's action mode on its side (a contradicting
+``human_action`` / ``robot_action`` is refused), and the partner is built
 with ``dt=control_dt``. Views pickle as their factory arguments (SubprocVecEnv re-creates them).
 """
 

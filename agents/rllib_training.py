@@ -433,7 +433,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--partner-kwargs",
         default="{}",
         metavar="JSON",
-        help="keyword arguments of --partner, e.g. '{\"stiffness\": 500}'",
+        help="keyword arguments of --partner (only with it), e.g. '{\"stiffness\": 500}'",
     )
     p.add_argument("--game", choices=("coordination", "general_sum"), default="coordination")
     p.add_argument("--backend", choices=("point", "kuka"), default="point")
