@@ -27,6 +27,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from hri_games.agents.base import partner_action
 from hri_games.agents.learned import apply_action_transform
 from hri_games.agents.registry import make_human, make_robot
 from hri_games.interface import MAX_HUMAN_FORCE, ObservationLayout
@@ -74,7 +75,9 @@ class CoTrainingEnv(ParallelEnv):
         partner: ``{"name": ..., "kwargs": {...}}``, the fixed agent for the other role.
         population: members ``{"label", "name", "kwargs", "weight"}`` for the other role, one
             drawn per episode (:func:`hri_games.agents.zoo.zoo_members` builds them).
-        env_kwargs: CoAssembly keyword arguments (backend, scenario, game, control_dt, ...).
+        env_kwargs: CoAssembly keyword arguments (backend, scenario, game, control_dt, ...); the
+            other agent's ``<role>_action`` follows its partners' ``action_mode`` (a different
+            one given here is refused).
         action_transform: the robot learner's action parametrisation (None: the env's).
         reward_scale: rewards are the env's times this (module doc).
     """
@@ -123,7 +126,7 @@ class CoTrainingEnv(ParallelEnv):
             modes = set(found.values())
             if len(modes) != 1 or None in modes:
                 raise ValueError(f"the {self.other} partners must share an action_mode: {found}")
-            kwargs[f"{self.other}_action"] = modes.pop()
+            kwargs.update(partner_action(kwargs, other, modes.pop()))
         self.game = make_game(**kwargs)
         self.config = self.game.config
         self.possible_agents = list(learners)
