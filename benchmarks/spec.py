@@ -16,7 +16,7 @@ A spec (``benchmarks/suites/*.toml`` or any file given to ``hri-games bench --sp
     backend = ["point", "kuka"]
     robot = ["adaptive_optimal", {name = "fixed_impedance", label = "k500", stiffness = 500.0}]
     human = "passive"
-    env = {force_noise_std = 0.1}              # env keyword arguments, fixed
+    env = {termination_penalty = 0.0}          # env keyword arguments, fixed
     human_args = {}                            # human factory kwargs, fixed
     robot_args = {}                            # robot factory kwargs, fixed (every robot)
     grid = {"env.force_noise_std" = [0.0, 0.3], "human.stiffness" = [100.0, 400.0]}  # swept

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 import pytest
 
@@ -206,3 +208,15 @@ def test_grid_keys_without_a_clash_still_expand_as_before():
     assert dict(cell.human_kwargs) == {"force_noise_std": 0.1, "stiffness": 100.0}
     assert dict(cell.env_kwargs) == {"randomize": True, "force_noise_std": 0.0}
     assert len(suite.cells) == 2 * 2 * 2  # K_h x noise x seeds
+
+
+def test_the_module_docstrings_example_spec_parses_into_its_product(tmp_path):
+    from hri_games.benchmarks import spec as spec_module
+
+    doc = spec_module.__doc__
+    example = textwrap.dedent(doc[doc.index("    name =") : doc.index("\nRobot and human")])
+    (tmp_path / "example.toml").write_text(example, encoding="utf-8")
+    suite = load_suite(tmp_path / "example.toml")
+    # 2 scenarios x 2 backends x 2 robots x 2 noise levels x 2 human stiffnesses, one seed
+    assert len(suite.cells) == 32
+    assert {c.env_kwargs["termination_penalty"] for c in suite.cells} == {0.0}
