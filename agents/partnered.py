@@ -26,6 +26,7 @@ from hri_games._validation import as_vector, check_seed
 from hri_games.agents.base import partner_action
 from hri_games.agents.registry import make_human, make_robot
 from hri_games.envs.coassembly import CoAssemblyEnv
+from hri_games.envs.config import VALID_KWARGS
 from hri_games.envs.vector import CoAssemblyVectorEnv
 from hri_games.envs.views import SingleAgentView
 
@@ -34,6 +35,21 @@ __all__ = ["human_vector_env", "human_view", "robot_vector_env", "robot_view"]
 VIEW_DEFAULTS = {"control_dt": 0.01}
 ROBOT_DEFAULTS = {**VIEW_DEFAULTS, "robot_action": "stiffness", "randomize": True}
 HUMAN_DEFAULTS = {**VIEW_DEFAULTS, "human_action": "impedance"}
+# Each entry point's own keywords (the rest go to the env; the vector env's own autoreset_mode
+# passes through)
+_ROBOT_SIDE = ("human", "human_kwargs", "deterministic_partner")
+_HUMAN_SIDE = ("robot", "robot_kwargs", "deterministic_partner")
+
+
+def _check_keywords(env_kwargs: dict, own: tuple[str, ...], env_id: str) -> None:
+    """A name neither the entry point's nor the env's raises TypeError listing both (the env's
+    own message would list only the env's, as if the entry point's were wrong too)."""
+    unknown = sorted(set(env_kwargs) - set(VALID_KWARGS) - set(own))
+    if unknown:
+        raise TypeError(
+            f"unknown keyword argument(s) {unknown} for {env_id}; valid: its own "
+            f"{sorted(own)} and the CoAssembly env's {sorted(VALID_KWARGS)}"
+        )
 
 
 def _env_kwargs(defaults: dict, env_kwargs: dict, partner_side: str, partner) -> dict:
@@ -96,6 +112,7 @@ def robot_view(
     human_stiffness_range=None, deterministic_partner: bool = True, **env_kwargs,
 ) -> SingleAgentView:  # fmt: skip
     """``hri_games/CoAssemblyRobot-v1``: the robot's view, a named human inside (module doc)."""
+    _check_keywords(env_kwargs, (*_ROBOT_SIDE, "human_stiffness_range"), "CoAssemblyRobot-v1")
     factory_kwargs = dict(
         human=human, human_kwargs=human_kwargs, human_stiffness_range=human_stiffness_range,
         deterministic_partner=deterministic_partner, **env_kwargs,
@@ -112,6 +129,7 @@ def human_view(
     deterministic_partner: bool = True, **env_kwargs,
 ) -> SingleAgentView:  # fmt: skip
     """``hri_games/CoAssemblyHuman-v1``: the human's view, a named robot inside (module doc)."""
+    _check_keywords(env_kwargs, _HUMAN_SIDE, "CoAssemblyHuman-v1")
     factory_kwargs = dict(robot=robot, robot_kwargs=robot_kwargs,
                           deterministic_partner=deterministic_partner, **env_kwargs)  # fmt: skip
     dt = _control_dt(HUMAN_DEFAULTS, env_kwargs)
@@ -131,6 +149,9 @@ def robot_vector_env(
             "human_stiffness_range is not supported by the native vector env (one batched human "
             "model); use vectorization_mode='sync'"
         )
+    _check_keywords(
+        env_kwargs, (*_ROBOT_SIDE, "autoreset_mode"), "the CoAssemblyRobot-v1 vector env"
+    )
     partner = _human(human, human_kwargs, _control_dt(ROBOT_DEFAULTS, env_kwargs))
     kwargs = _env_kwargs(ROBOT_DEFAULTS, env_kwargs, "human", partner)
     return CoAssemblyVectorEnv(num_envs, "robot", partner,
@@ -142,6 +163,9 @@ def human_vector_env(
     deterministic_partner: bool = True, **env_kwargs,
 ) -> CoAssemblyVectorEnv:  # fmt: skip
     """Vector entry point of ``hri_games/CoAssemblyHuman-v1`` (point backend, batched robot)."""
+    _check_keywords(
+        env_kwargs, (*_HUMAN_SIDE, "autoreset_mode"), "the CoAssemblyHuman-v1 vector env"
+    )
     dt = _control_dt(HUMAN_DEFAULTS, env_kwargs)
     partner = make_robot(robot, **{"dt": dt, **(robot_kwargs or {})})
     kwargs = _env_kwargs(HUMAN_DEFAULTS, env_kwargs, "robot", partner)

@@ -7,12 +7,18 @@ from __future__ import annotations
 import argparse
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 from hri_games.agents import make_human, make_robot
 from hri_games.agents.cotraining_env import CoTrainingEnv
-from hri_games.agents.partnered import _StiffnessRandomizedHuman, robot_view
+from hri_games.agents.partnered import (
+    _StiffnessRandomizedHuman,
+    human_vector_env,
+    robot_vector_env,
+    robot_view,
+)
 from hri_games.agents.registry import HUMANS, ROBOTS
 from hri_games.interface import ObservationLayout
 
@@ -181,3 +187,21 @@ def test_train_ma_and_evaluate_refuse_no_evaluation_episodes():
         train_ma("ppo", learners=("robot",), partner="passive", eval_episodes=0)
     with pytest.raises(ValueError, match="episodes must be a positive integer, got 0"):
         evaluate(make_robot("fixed_impedance"), [{"name": "passive"}], {}, 0, seed=0)
+
+
+@pytest.mark.parametrize(
+    ("make", "own"),
+    [
+        (lambda **kw: gym.make("hri_games/CoAssemblyRobot-v1", **kw), "human_stiffness_range"),
+        (lambda **kw: gym.make("hri_games/CoAssemblyHuman-v1", **kw), "robot_kwargs"),
+        (lambda **kw: robot_vector_env(2, **kw), "human_kwargs"),
+        (lambda **kw: human_vector_env(2, **kw), "robot_kwargs"),
+    ],
+)
+def test_a_misspelt_view_keyword_is_refused_with_the_views_own_keywords_listed(make, own):
+    # The env's own message listed only the env's keywords, as if "human" were wrong too.
+    with pytest.raises(TypeError, match=r"unknown keyword argument\(s\) \['humann'\]") as err:
+        make(humann="corrective")
+    message = str(err.value)
+    assert f"'{own}'" in message and "'deterministic_partner'" in message
+    assert "'control_dt'" in message  # and the env's
