@@ -33,11 +33,16 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade pip setuptools wheel
 
-# build/lib is removed first: setuptools reuses it, so a module deleted from the tree would
-# otherwise come back in the install.
-install: $(BIN)/python
-	rm -rf build/lib
+# The dependencies are installed once and redone only when pyproject.toml or constraints.txt
+# change (the stamp); the package itself is reinstalled every time (seconds). build/lib is
+# removed first: setuptools reuses it, so a module deleted from the tree would otherwise come
+# back in the install.
+$(VENV)/.deps-stamp: pyproject.toml constraints.txt | $(BIN)/python
 	$(PIP_INSTALL) ".[dev,clients,peers]"
+	touch $@
+
+install: $(VENV)/.deps-stamp
+	rm -rf build/lib
 	$(PIP_INSTALL) --no-deps --force-reinstall --no-build-isolation .
 
 # The second venv's dependencies (about 3.5 minutes fresh) are redone only when pyproject.toml or
