@@ -1,9 +1,14 @@
-"""The ``hri-games`` command line: ``bench``, ``tables``, ``demo``, ``train(-ma)``, ``perf``.
+"""The hri-games command line: bench, tables, demo, train, train-ma, soak and perf.
 
 ``hri-games bench`` with no arguments runs the ``paper`` suite into ``./results/paper`` and
 prints the comparison tables, the paper-reproduction report's location and the figures'.
 ``hri-games train ...`` parses its flags here and calls :func:`hri_games.agents.training.train`;
 ``hri-games perf ...`` hands its arguments to :func:`hri_games.benchmarks.perf.main`.
+
+Bad input is a usage error (exit 2) that names the flag: argparse types and choices check what
+the parser can; input errors found while setting up a command (an unknown env id, options that do
+not go together) print ``hri-games COMMAND: error: ...``. Errors from inside a run keep their
+traceback.
 
 The command line sits at the top layer (benchmarks), so the core package imports none of it.
 """
@@ -23,6 +28,62 @@ from hri_games.envs.backends import BACKENDS
 from hri_games.seeding import fresh_seed
 
 __all__ = ["main"]
+
+# The robots the demo compares with the fixed 300 N/m one: the paper suite's adaptive robots.
+DEMO_ROBOTS = ("adaptive_optimal", "adaptive_robust")
+
+
+class SetupError(ValueError):
+    """Bad input found while setting a command up (after parsing): ``hri-games CMD: error: ...``."""
+
+
+def _plural(count: int, noun: str) -> str:
+    return f"{count} {noun}" if count == 1 else f"{count} {noun}s"
+
+
+def _int_type(low: int, what: str):
+    """An argparse type: an int >= ``low`` (the error says ``what`` is expected)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
+        return value
+
+    parse.__name__ = what  # argparse names the type in some messages
+    return parse
+
+
+_positive_int = _int_type(1, "a positive integer")
+_non_negative_int = _int_type(0, "a non-negative integer")
+
+
+def _seed(text: str) -> int:
+    """An argparse type: a seed as :func:`hri_games._validation.check_seed` takes it."""
+    from hri_games._validation import check_seed
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be an integer, got {text!r}") from None
+    try:
+        return check_seed(value, "seed", sequence=False)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _json_object(text: str) -> dict:
+    """An argparse type: a JSON object (``{...}``)."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({exc}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object {{...}}, got {text!r}")
+    return value
 
 
 def _suites_help() -> str:
@@ -130,6 +191,11 @@ def _reproduce_command(args, suite_name: str, out: Path) -> str:
     return shlex.join(argv)
 
 
+def _check_bench_args(parser: argparse.ArgumentParser, args) -> None:
+    if args.rerun_stale and not args.resume:
+        parser.error("--rerun-stale acts only with --resume (without it every cell runs)")
+
+
 def _bench(args) -> int:
     from hri_games.benchmarks.executors import make_executor
     from hri_games.benchmarks.outputs import write_outputs
@@ -159,7 +225,7 @@ def _bench(args) -> int:
     executor = make_executor(workers, PRELOAD, kind=kind, address=args.address)
     where = f"Ray at {args.address}" if args.address else f"{workers} {kind} worker(s)"
     print(
-        f"hri-games bench: suite {suite.name!r}, {len(suite.cells)} cells, seeds "
+        f"hri-games bench: suite {suite.name!r}, {_plural(len(suite.cells), 'cell')}, seeds "
         f"{sorted({c.seed for c in suite.cells})}, {where}; writing to {out}/"
     )
     try:
@@ -195,7 +261,7 @@ def _print_summary(result, files: dict) -> None:
     }
     errors = sum(r.get("status") != "ok" for r in recs)
     print(
-        f"{result.ran} cells run, {result.reused} reused, {errors} with errors, "
+        f"{_plural(result.ran, 'cell')} run, {result.reused} reused, {errors} with errors, "
         f"in {result.wall_time:.1f} s wall time."
     )
     if steps and result.ran:
@@ -273,7 +339,34 @@ def _demo(args) -> int:
 
 
 def _penalty(text: str) -> float | str:
-    return text if text == "auto" else float(text)
+    """An argparse type: ``auto`` or a finite number >= 0."""
+    from hri_games._validation import check_number
+
+    if text == "auto":
+        return text
+    try:
+        return check_number(float(text), "the penalty", low=0.0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected 'auto' or a number >= 0, got {text!r}"
+        ) from None
+
+
+def _population(text: str) -> str | list:
+    """An argparse type: a population name or a JSON member list, checked as ``train`` does."""
+    from hri_games.agents.populations import population_spec
+
+    value = text
+    if text.lstrip().startswith("["):
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise argparse.ArgumentTypeError(f"not valid JSON ({exc}): {text!r}") from None
+    try:
+        population_spec(value)
+    except (TypeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return value
 
 
 def _train_arguments(p: argparse.ArgumentParser) -> None:
@@ -283,31 +376,83 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--algo", choices=sorted(ALGORITHMS), required=True)
     p.add_argument("--env", default="hri_games/CoAssemblyRobot-v1", help="Gymnasium env id")
-    p.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of env kwargs")
-    p.add_argument("--timesteps", type=int, default=100_000)
-    p.add_argument("--seed", type=int, help="default: a fresh seed, recorded in the config")
-    p.add_argument("--n-envs", type=int, default=1)
+    p.add_argument("--env-kwargs", type=_json_object, default={}, help="JSON dict of env kwargs")
+    p.add_argument("--timesteps", type=_positive_int, default=100_000)
+    p.add_argument("--seed", type=_seed, help="default: a fresh seed, recorded in the config")
+    p.add_argument("--n-envs", type=_positive_int, default=1)
     p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
                    help="SB3 DummyVecEnv, SubprocVecEnv, or 'native': the package's vector env "
                         "(point backend, same-step autoreset; no --population)")  # fmt: skip
-    p.add_argument("--eval-freq", type=int, default=0, help="env steps between evaluations")
-    p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--eval-freq", type=_non_negative_int, default=0,
+                   help="env steps between evaluations (0: none)")  # fmt: skip
+    p.add_argument("--eval-episodes", type=_positive_int, default=5)
     p.add_argument(
         "--population",
+        type=_population,
         default=None,
         help=f"human population: one of {sorted(POPULATIONS)} or a JSON member list",
     )
     p.add_argument("--termination-penalty", type=_penalty, default=None,
                    help="the env's termination_penalty: 'auto' (its default) or a number "
                         ">= 0 (0 disables it)")  # fmt: skip
-    p.add_argument("--action-transform", type=json.loads, default=None,
+    p.add_argument("--action-transform", type=_json_object, default=None,
                    help='JSON, e.g. {"name": "log_stiffness", "low": 10, "high": 3e3}')  # fmt: skip
-    p.add_argument("--hyperparams", type=json.loads, default=None, help="JSON overrides")
+    p.add_argument("--hyperparams", type=_json_object, default=None, help="JSON overrides")
     p.add_argument("--tensorboard-log", default=None)
     p.add_argument("--out", default=None, help="path prefix for <out>.zip and <out>.json")
-    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--torch-threads", type=_positive_int, default=1)
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--verbose", type=int, default=0)
+
+
+def _check_train_setup(args) -> None:
+    """The input errors ``train`` would find while setting up, as :class:`SetupError`s naming
+    the flags (raised before any training, so that errors from training keep their traceback).
+    Builds one env of the run, as ``train`` does first."""
+    import gymnasium as gym
+    import numpy as np
+
+    from hri_games.agents.checkpoint_config import learner_of
+    from hri_games.agents.learned import apply_action_transform
+    from hri_games.agents.populations import population_spec
+
+    if args.vec_env == "native" and args.population is not None:
+        raise SetupError(
+            "--population needs --vec-env dummy or subproc: the native vector env holds one "
+            "partner model for all its envs"
+        )
+    try:
+        gym.spec(args.env)
+    except gym.error.Error as exc:  # NameNotFound, VersionNotFound, ...
+        raise SetupError(f"--env {args.env}: {exc}") from None
+    env_kwargs = dict(args.env_kwargs)
+    if args.termination_penalty is not None:
+        env_kwargs["termination_penalty"] = args.termination_penalty
+    population = None if args.population is None else population_spec(args.population)
+    run = {"env_id": args.env, "env_kwargs": env_kwargs, "population": population}
+    where = f"--env {args.env}" + (
+        f" --env-kwargs {json.dumps(args.env_kwargs)}" * bool(args.env_kwargs)
+    )
+    try:
+        learner = learner_of(run)  # builds the env (with the first member's kwargs)
+    except (ValueError, gym.error.Error) as exc:  # WrongTypeError is a ValueError
+        raise SetupError(f"{where}: {exc}") from None
+    except TypeError as exc:  # an unknown keyword, or an env that is not a CoAssembly view
+        if "keyword argument" not in str(exc) and "single-agent view" not in str(exc):
+            raise
+        raise SetupError(f"{where}: {exc}") from None
+    if args.action_transform is not None:
+        try:
+            apply_action_transform(np.zeros(2), args.action_transform)
+        except KeyError as exc:
+            raise SetupError(f"--action-transform {args.action_transform}: no key {exc}") from None
+        except (TypeError, ValueError) as exc:
+            raise SetupError(f"--action-transform {args.action_transform}: {exc}") from None
+        if (learner["role"], learner["action_mode"]) != ("robot", "stiffness"):
+            raise SetupError(
+                f"--action-transform needs the robot's stiffness action mode; {args.env} "
+                f"trains the {learner['role']} in {learner['action_mode']!r} mode"
+            )
 
 
 def _train(args) -> int:
@@ -316,10 +461,9 @@ def _train(args) -> int:
 
     from hri_games.agents.training import train
 
+    _check_train_setup(args)
     torch.set_num_threads(args.torch_threads)
     population = args.population
-    if population is not None and population.lstrip().startswith("["):
-        population = json.loads(population)
     result = train(
         args.algo, args.env, args.env_kwargs, args.timesteps, args.seed, args.n_envs,
         args.vec_env, args.eval_freq, args.tensorboard_log, args.out,
@@ -395,8 +539,9 @@ def _parser() -> argparse.ArgumentParser:
         "classifies it).",
     )
     d.add_argument("--backend", choices=BACKENDS, default="point")
-    d.add_argument("--robot", default="adaptive_optimal", help="adaptive_optimal|adaptive_robust")
-    d.add_argument("--seed", type=int, help="seed (default: fresh entropy, printed)")
+    d.add_argument("--robot", choices=DEMO_ROBOTS, default="adaptive_optimal",
+                   help="the adaptive robot (default: adaptive_optimal)")  # fmt: skip
+    d.add_argument("--seed", type=_seed, help="seed >= 0 (default: fresh entropy, printed)")
     _train_arguments(
         sub.add_parser(
             "train",
@@ -426,6 +571,12 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
+    """The sub-command's parser (its ``error`` prints that command's usage)."""
+    (action,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return action.choices[name]
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hri-games`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -439,6 +590,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(perf.main(argv[1:]) or 0)
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.command == "bench":
+        _check_bench_args(_subparser(parser, "bench"), args)
     from hri_games._ray import RayMissingError
     from hri_games.benchmarks.executors import ExecutorError
     from hri_games.benchmarks.spec import SpecError
@@ -456,7 +609,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return handlers[args.command](args)
-    except (SpecError, FileNotFoundError, OutDirLockedError, ExecutorError, RayMissingError) as exc:
+    except (
+        SpecError, SetupError, FileNotFoundError, OutDirLockedError, ExecutorError, RayMissingError
+    ) as exc:  # fmt: skip
         print(f"hri-games {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

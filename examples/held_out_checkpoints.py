@@ -42,17 +42,35 @@ def episodes(env, policy, count: int, seed: int):
     return np.array(costs), stops
 
 
+def mean_and_sem(costs) -> str:
+    """``mean ± standard error``; the mean alone for one episode (no spread to estimate)."""
+    if len(costs) < 2:
+        return f"{costs.mean():.3g}"
+    return f"{costs.mean():.3g} ± {costs.std(ddof=1) / np.sqrt(len(costs)):.2g}"
+
+
+def positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
 def row(name, parts, weights, stops, total):
     means = [c.mean() for c in parts]
-    sems = [c.std(ddof=1) / np.sqrt(len(c)) for c in parts]
-    cells = [f"{m:.3g} ± {s:.2g}" for m, s in zip(means, sems, strict=True)]
+    cells = [mean_and_sem(c) for c in parts]
     pooled = float(np.dot(weights, means))
     return f"| `{name}` | " + " | ".join(cells) + f" | {pooled:.3g} | {stops} / {total} |"
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=20)
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--episodes", type=positive_int, default=20,
+                        help="episodes per population member and per human (the ± spread, a "
+                             "standard error, needs 2 or more)")  # fmt: skip
     args = parser.parse_args(argv)
     members = POPULATIONS["default"]
     weights = [m["weight"] for m in members]
@@ -82,8 +100,7 @@ def main(argv=None) -> None:
         costs, stops = episodes(env, human, args.episodes, SEED)
         env.close()
         label = f"{name} {kwargs}" if kwargs else name
-        print(f"| `{label}` | {costs.mean():.3g} ± {costs.std(ddof=1) / np.sqrt(len(costs)):.2g}"
-              f" | {stops} / {args.episodes} |")  # fmt: skip
+        print(f"| `{label}` | {mean_and_sem(costs)} | {stops} / {args.episodes} |")
 
 
 if __name__ == "__main__":

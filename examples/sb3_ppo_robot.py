@@ -58,14 +58,35 @@ class Fixed300:
         return np.tile(action, (len(observation), 1)), state
 
 
+def int_at_least(low: int):
+    """An argparse type: an int >= ``low``."""
+
+    def parse(text: str) -> int:
+        value = int(text)
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
+        return value
+
+    parse.__name__ = "integer"  # argparse's "invalid integer value: 'x'"
+    return parse
+
+
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=100_000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--episodes", type=int, default=20, help="held-out evaluation episodes")
-    parser.add_argument("--evaluations", type=int, default=10, help="points of the curve")
-    parser.add_argument("--eval-episodes", type=int, default=4, help="episodes per point")
-    parser.add_argument("--out", type=Path, default=Path("results/recipe"))
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--timesteps", type=int_at_least(1), default=100_000,
+                        help="PPO's training steps, summed over its 4 envs")  # fmt: skip
+    parser.add_argument("--seed", type=int_at_least(0), default=0, help="training seed")
+    parser.add_argument("--episodes", type=int_at_least(2), default=20,
+                        help="held-out episodes (2 or more: a standard error)")  # fmt: skip
+    parser.add_argument("--evaluations", type=int_at_least(1), default=10,
+                        help="points of the learning curve")  # fmt: skip
+    parser.add_argument("--eval-episodes", type=int_at_least(1), default=4,
+                        help="episodes per point")  # fmt: skip
+    parser.add_argument("--out", type=Path, default=Path("results/recipe"),
+                        help="output folder")  # fmt: skip
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # small MLPs: threads only contend on 2 cores

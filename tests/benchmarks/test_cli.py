@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import stat
 import sys
 
@@ -55,8 +56,8 @@ def test_bench_on_a_spec_file_writes_everything(tmp_path, capsys):
     before = (out / "tables.md").read_text()
     assert main(["tables", str(out), "--no-figures"]) == 0
     assert (out / "tables.md").read_text() == before
-    # --resume runs nothing again
-    assert main([*argv, "--resume", "--quiet"]) == 0
+    # --resume runs nothing again (--rerun-stale too: the records are this commit's)
+    assert main([*argv, "--resume", "--rerun-stale", "--quiet"]) == 0
     assert "0 cells run, 2 reused" in capsys.readouterr().out
 
 
@@ -239,3 +240,124 @@ def test_the_reproduce_command_round_trips_the_options_that_change_cells(tmp_pat
             "no_timeseries")  # fmt: skip
     assert {k: getattr(again, k) for k in same} == {k: getattr(args, k) for k in same}
     assert again.out == str(tmp_path / "out")
+
+
+def _exit_code(argv) -> int:
+    """``main(argv)``'s exit status, whether it returns it or argparse raises SystemExit."""
+    try:
+        return main(argv)
+    except SystemExit as exit_:
+        return exit_.code
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--timesteps", "-5"], "argument --timesteps: expected a positive integer, got -5"),
+        (["--n-envs", "0"], "argument --n-envs: expected a positive integer, got 0"),
+        (["--eval-episodes", "0"], "argument --eval-episodes: expected a positive integer"),
+        (["--eval-freq", "-1"], "argument --eval-freq: expected a non-negative integer"),
+        (["--torch-threads", "0"], "argument --torch-threads: expected a positive integer"),
+        (["--seed", "-1"], "argument --seed: seed must be a non-negative integer, got -1"),
+        (["--termination-penalty", "-1"], "argument --termination-penalty: expected 'auto' or"),
+        (["--population", "nope"], "argument --population: population must be one of"),
+        (["--population", "[1"], "argument --population: not valid JSON"),
+        (["--env-kwargs", "[1]"], "argument --env-kwargs: expected a JSON object"),
+        (["--hyperparams", "{"], "argument --hyperparams: not valid JSON"),
+        # found while setting up: the message names the flags, no traceback
+        (["--env", "hri_games/Nope-v1"], "error: --env hri_games/Nope-v1: Environment `Nope"),
+        (["--env", "CartPole-v1"], "--env CartPole-v1: CartPole-v1 is not a CoAssembly"),
+        (["--vec-env", "native", "--population", "default"],
+         "train: error: --population needs --vec-env dummy or subproc"),
+        (["--env-kwargs", '{"scenario": "x"}'],
+         """train: error: --env hri_games/CoAssemblyRobot-v1 --env-kwargs {"scenario": "x"}: """
+         "scenario: unknown scenario 'x'"),
+        (["--env-kwargs", '{"foo": 1}'], "unknown keyword argument(s) ['foo']"),
+        (["--action-transform", '{"name": "log"}'], "train: error: --action-transform {'name'"),
+        (["--action-transform", '{"name": "log_stiffness"}'], "no key 'low'"),
+        (["--env", "hri_games/CoAssemblyHuman-v1", "--action-transform",
+          '{"name": "log_stiffness", "low": 10, "high": 3000}'],
+         "--action-transform needs the robot's stiffness action mode"),
+    ],
+)  # fmt: skip
+def test_bad_train_arguments_are_usage_errors_naming_the_flag(flags, message, monkeypatch, capsys):
+    import hri_games.agents.training as training
+
+    monkeypatch.setattr(training, "train", lambda *a, **k: pytest.fail("train was called"))
+    assert _exit_code(["train", "--algo", "ppo", "--no-progress-bar", *flags]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err
+    assert err.startswith(("usage: hri-games train ", "hri-games train: error: ")), err
+
+
+def test_train_keeps_the_traceback_of_an_error_inside_training(monkeypatch):
+    """Only the set-up's input errors become usage errors: a bug in training stays a bug."""
+    import hri_games.agents.training as training
+
+    def broken_train(*args, **kwargs):
+        raise ValueError("a bug inside training")
+
+    monkeypatch.setattr(training, "train", broken_train)
+    with pytest.raises(ValueError, match="a bug inside training"):
+        main(["train", "--algo", "ppo", "--timesteps", "8", "--no-progress-bar"])
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--seed", "-3"], "argument --seed: seed must be a non-negative integer, got -3"),
+        (["--seed", "x"], "argument --seed: seed must be an integer, got 'x'"),
+        (["--robot", "ppo"], "argument --robot: invalid choice: 'ppo' (choose from "
+                             "'adaptive_optimal', 'adaptive_robust')"),
+        (["--robot", "stiff"], "argument --robot: invalid choice: 'stiff'"),
+    ],
+)  # fmt: skip
+def test_bad_demo_arguments_are_usage_errors_before_the_banner(flags, message, capsys):
+    assert _exit_code(["demo", *flags]) == 2
+    printed = capsys.readouterr()
+    assert message in printed.err and printed.out == "", printed
+
+
+def test_the_demo_robots_are_the_paper_suites_adaptive_ones(capsys):
+    """What ``--robot`` accepts is what the demo can compare with its fixed 300 N/m robot."""
+    from hri_games.benchmarks.cli import DEMO_ROBOTS
+    from hri_games.benchmarks.spec import load_suite
+
+    case2 = load_suite("paper").filter(scenarios=["case2"])
+    assert set(DEMO_ROBOTS) == {c.robot for c in case2.cells} - {"stiff"}
+    with pytest.raises(SystemExit):
+        main(["demo", "--help"])
+    assert "--robot {adaptive_optimal,adaptive_robust}" in capsys.readouterr().out
+
+
+def test_rerun_stale_without_resume_is_refused(tmp_path, capsys):
+    argv = ["bench", "--suite", "smoke", "--rerun-stale", "--out", str(tmp_path / "out")]
+    assert _exit_code(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: hri-games bench ")
+    assert "error: --rerun-stale acts only with --resume" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_top_level_help_lists_every_command_in_plain_text(capsys):
+    from hri_games.benchmarks.cli import _parser
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert "``" not in text
+    words = set(re.findall(r"[\w-]+", text.split("\n\n")[1]))  # the description
+    (subparsers,) = (a for a in _parser()._actions if a.dest == "command")
+    assert set(subparsers.choices) <= words, (sorted(subparsers.choices), words)
+
+
+def test_one_cell_is_one_cell_in_the_bench_output(tmp_path, capsys):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(SPEC)
+    argv = ["bench", "--spec", str(spec), "--robot", "stiff", "--out", str(tmp_path / "out"),
+            "--workers", "1", "--quiet", "--no-figures"]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "suite 'clitest', 1 cell, seeds [0]" in out
+    assert "1 cell run, 0 reused, 0 with errors" in out
