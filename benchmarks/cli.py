@@ -430,9 +430,9 @@ def _check_train_setup(args) -> None:
         env_kwargs["termination_penalty"] = args.termination_penalty
     population = None if args.population is None else population_spec(args.population)
     run = {"env_id": args.env, "env_kwargs": env_kwargs, "population": population}
-    where = f"--env {args.env}" + (
-        f" --env-kwargs {json.dumps(args.env_kwargs)}" * bool(args.env_kwargs)
-    )
+    where = f"--env {args.env}"
+    if args.env_kwargs:
+        where += f" --env-kwargs {json.dumps(args.env_kwargs)}"
     try:
         learner = learner_of(run)  # builds the env (with the first member's kwargs)
     except (ValueError, gym.error.Error) as exc:  # WrongTypeError is a ValueError
