@@ -333,7 +333,8 @@ def parse_spec(
                 )
     duplicates = len(cells) - len({c.cell_id for c in cells})
     if duplicates:
-        raise SpecError(f"{where}: {duplicates} cells repeat another cell's configuration")
+        repeat = "cell repeats" if duplicates == 1 else "cells repeat"
+        raise SpecError(f"{where}: {duplicates} {repeat} another cell's configuration")
     return Suite(
         name=name,
         description=str(data.get("description", "")).strip(),

@@ -220,3 +220,17 @@ def test_the_module_docstrings_example_spec_parses_into_its_product(tmp_path):
     # 2 scenarios x 2 backends x 2 robots x 2 noise levels x 2 human stiffnesses, one seed
     assert len(suite.cells) == 32
     assert {c.env_kwargs["termination_penalty"] for c in suite.cells} == {0.0}
+
+
+@pytest.mark.parametrize(("robots", "message"), [
+    (["stiff", "stiff"], "2 cells repeat another cell's configuration"),  # one per seed
+    (["stiff", "compliant", "stiff"], "2 cells repeat"),
+])  # fmt: skip
+def test_repeated_cells_are_refused_and_counted(robots, message):
+    with pytest.raises(SpecError, match=message):
+        parse_spec(block(robot=robots))
+
+
+def test_one_repeated_cell_is_named_in_the_singular():
+    with pytest.raises(SpecError, match="1 cell repeats another cell's configuration"):
+        parse_spec(block(robot=["stiff", "stiff"], seeds=[0]))
