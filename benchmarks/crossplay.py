@@ -113,7 +113,8 @@ def _failures_by_cell(records: Sequence[dict]) -> dict[tuple[str, str], str]:
 
 
 def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METRICS[0]) -> Path:
-    """The robot x human matrix of ``metric`` as an annotated heatmap (mean and interval); a
+    """The robot x human matrix of ``metric`` as an annotated heatmap (mean, and its interval
+    where the cell has several seeds: the title says which); a
     cell with failed seeds is grey and hatched, out of the colour scale, marked ✗ with what
     failed (the mean of its other seeds, if any, written above)."""
     import matplotlib
@@ -134,15 +135,18 @@ def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METR
             row = m["cells"].get((robot, human))
             if row is not None and (robot, human) not in failures:
                 grid[i, j] = row["mean"]
-    fig, ax = plt.subplots(figsize=(1.9 * len(humans) + 2.5, 0.75 * len(robots) + 2.0))
+    # constrained layout makes room for the colorbar's label (tight_layout clipped it)
+    size = (1.9 * len(humans) + 2.5, max(0.75 * len(robots) + 2.0, 3.6))
+    fig, ax = plt.subplots(figsize=size, layout="constrained")
     cmap = plt.get_cmap("viridis_r").with_extremes(bad=FAILED_STYLE["color"])
     image = ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, aspect="auto")
     low = float(np.nanmin(grid)) if np.isfinite(grid).any() else 0.0
     span = float(np.nanmax(grid)) - low if np.isfinite(grid).any() else 1.0
-    fig.colorbar(image, ax=ax, label=f"{metric.label} (mean over seeds)")
+    fig.colorbar(image, ax=ax).set_label(f"{metric.label}\n(mean over seeds)", fontsize=9)
     ax.set_xticks(range(len(humans)), [f"{h} †" if h in m["held_out"] else h for h in humans],
                   rotation=30, ha="right")  # fmt: skip
     ax.set_yticks(range(len(robots)), robots)
+    intervals = 0  # cells that show an interval (none has one with a single seed)
     for i, robot in enumerate(robots):
         for j, human in enumerate(humans):
             row = m["cells"].get((robot, human))
@@ -152,6 +156,7 @@ def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METR
                 label = f"{row['mean']:.3g}"
                 if math.isfinite(row["mean_lo"]) and row["n"] > 1:
                     label += f"\n[{row['mean_lo']:.3g}, {row['mean_hi']:.3g}]"
+                    intervals += 1
                 elif failure:
                     label += f" (n={row['n']})"
             if failure:  # not a result: hatched grey, what failed written on it
@@ -165,9 +170,17 @@ def heatmap(records: Sequence[dict], path: str | Path, metric: MetricSpec = METR
                 light = (row["mean"] - low) < 0.5 * span  # viridis_r: low values are light
                 ax.text(j, i, label, ha="center", va="center", fontsize=7,
                         color="k" if light else "w")  # fmt: skip
-    title = f"Cross-play: {metric.label}; † held-out humans; 95% bootstrap intervals"
+    title = f"Cross-play: {metric.label}; † held-out humans\n"
+    shown = [r for r in m["cells"].values() if math.isfinite(r["mean"])]
+    if intervals and intervals == len(shown):  # the title promises only what the cells show
+        title += "mean [95% bootstrap interval]"
+    elif intervals:
+        title += "mean [95% bootstrap interval where a cell has several seeds]"
+    elif all(r["n"] <= 1 for r in shown):
+        title += "mean over seeds (one seed per cell: no interval)"
+    else:
+        title += "mean over seeds"
     if failures:
         title += f"\n{FAILED_MARK}, grey hatched: seeds diverged, errored or hit a safety limit"
-    ax.set_title(title)
-    fig.tight_layout()
+    ax.set_title(title, fontsize=10)
     return save_figure(fig, path, dpi=120)

@@ -9,10 +9,15 @@
 
 Failed episodes (diverged, errored or safety-stopped: :mod:`.outcomes`) are never drawn as
 results: their curves carry the outcome in the legend, their bars are grey and hatched with the
-outcome written on them (or only the outcome when they have no value), their map cells carry a
-✗. A stiffness excursion far outside the other curves (the literal law's spike to the top of
-``STIFFNESS_RANGE``) is clipped, so the others stay readable, and annotated with its extreme
-value and time. Axes show absolute values (no offset such as "+3e2").
+outcome written on them (``FAILED_STYLE``; with no value left, a placeholder bar the height of
+the axes, out of the value scale), their map cells carry a ✗. A stiffness excursion far outside
+the other curves (the literal law's spike to the top of ``STIFFNESS_RANGE``) is clipped, so the
+others stay readable, and annotated with its extreme value and time. Axes show absolute values
+(no offset such as "+3e2"). A bar panel whose results are all exactly 0 (human effort in case 1,
+where no human acts) says so in words instead of a scale around 0. The case figures' force
+column draws the true human force ``f`` over the measured one in grey (``f_measured``, with
+the env's sensor noise: Fig. 3's noise on Y), and their one legend sits below the panels, where it
+hides no curve.
 """
 
 from __future__ import annotations
@@ -20,12 +25,15 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")  # files only; never a window
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.lines import Line2D
+from matplotlib.patches import Rectangle
 
 from hri_games.benchmarks.outcomes import episode_outcome
 from hri_games.benchmarks.series import TimeSeries
@@ -46,6 +54,9 @@ FAILED_MARK = "✗"
 # A curve is clipped where it leaves the span of the bulk of every curve (its 1st-99th
 # percentiles) by more than this share of that span.
 CLIP_SLACK = 0.25
+FORCE_TITLE = "human force (N): true f, measured in grey"
+# the measured force, drawn under the true one
+MEASURED_STYLE: dict[str, Any] = {"color": "0.55", "lw": 0.5, "alpha": 0.5}
 
 
 def figure_case(
@@ -70,8 +81,10 @@ def case_figure(
 ):
     """The matplotlib figure of :func:`figure_case`."""
     failures = dict(failures or {})
-    columns = ["position (m)", *(["interaction force f (N)"] if force else []), "stiffness (N/m)"]
-    fig, axes = plt.subplots(2, len(columns), figsize=(4.2 * len(columns), 5.6), squeeze=False)
+    columns = ["position (m)", *([FORCE_TITLE] if force else []), "stiffness (N/m)"]
+    fig, axes = plt.subplots(
+        2, len(columns), figsize=(4.2 * len(columns), 6.2), squeeze=False, layout="constrained"
+    )
     first = next(iter(series.values()))
     names = {
         label: f"{label} {FAILED_MARK} {failures[label]}" if label in failures else label
@@ -82,11 +95,13 @@ def case_figure(
         ax.plot(first.t, first.x_d[:, row], "k--", lw=1, label="x_d (prescribed)")
         if np.any(first.engaged > 0.5):
             ax.plot(first.t, first.x_h[:, row], ":", color="grey", lw=1, label="x_h (intent)")
-        for label, ts in series.items():
-            ax.plot(ts.t, ts.x[:, row], lw=1.2, label=names[label])
-            if force:
-                axes[row, 1].plot(ts.t, ts.f[:, row], lw=1, label=names[label])
-            axes[row, -1].plot(ts.t, ts.stiffness[:, row], lw=1.2, label=names[label])
+        for n, (label, ts) in enumerate(series.items()):
+            colour = f"C{n % 10}"
+            ax.plot(ts.t, ts.x[:, row], lw=1.2, color=colour, label=names[label])
+            if force:  # what the robot's sensor reads (with the env's noise) under the true f
+                axes[row, 1].plot(ts.t, ts.f_measured[:, row], **MEASURED_STYLE)
+                axes[row, 1].plot(ts.t, ts.f[:, row], lw=1, color=colour)
+            axes[row, -1].plot(ts.t, ts.stiffness[:, row], lw=1.2, color=colour)
         curves = {k: (ts.t, ts.stiffness[:, row]) for k, ts in series.items()}
         _clip_excursions(axes[row, -1], curves, unit="N/m")
         for col, name in enumerate(columns):
@@ -94,10 +109,15 @@ def case_figure(
             axes[row, col].set_xlabel("t (s)")
             axes[row, col].grid(alpha=0.3)
             axes[row, col].ticklabel_format(axis="y", useOffset=False)
-    axes[0, 0].legend(fontsize=7)
-    axes[0, -1].legend(fontsize=7)
+    # One legend for every panel (a robot has one colour throughout), outside the axes: inside
+    # one it covered x_h or a stiffness curve.
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if force:
+        handles.append(Line2D([], [], **{**MEASURED_STYLE, "lw": 1.5}))
+        labels.append("measured force (sensor noise), all robots")
+    ncol = len(labels) if len(labels) <= 4 else math.ceil(len(labels) / 2)
+    fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
     return fig
 
 
@@ -258,28 +278,55 @@ def bars_figure(
         labels = list(dict.fromkeys([*("/".join(str(r[c]) for c in by) for r in rows), *failures]))
         for i, label in enumerate(labels):
             _bar(ax, i, values.get(label), failures.get(label))
+        unit = rows[0]["unit"] if rows else ""
+        if _all_zero([values[k] for k in labels if k in values and k not in failures]):
+            _mark_all_zero(ax, unit, others=any(k in failures for k in labels))
         ticks = [f"{label} {FAILED_MARK}" if label in failures else label for label in labels]
         ax.set_xticks(range(len(labels)), ticks, rotation=60, ha="right", fontsize=7)
         ax.set_xlim(-0.6, len(labels) - 0.4)
-        unit = rows[0]["unit"] if rows else ""
         ax.set_title(f"{metric}" + (f" ({unit})" if unit else ""), fontsize=9)
         ax.grid(axis="y", alpha=0.3)
         ax.ticklabel_format(axis="y", useOffset=False)
     if failures:
         note = f"grey hatched, {FAILED_MARK}: episodes that diverged, errored or hit a safety limit"
-        fig.text(0.5, 0.01, note + "; their values are not results", ha="center", fontsize=7)
+        note += "; their values are not results (a full-height bar: no value left)"
+        fig.text(0.5, 0.01, note, ha="center", fontsize=7)
     fig.tight_layout(rect=(0, 0.04 if failures else 0, 1, 1))
     return fig
 
 
+def _all_zero(rows: Sequence[dict]) -> bool:
+    """Whether some result is drawn and every one is exactly 0 (its interval too)."""
+    bounds = [r[k] for r in rows for k in ("mean_lo", "mean_hi") if not math.isnan(r[k])]
+    return bool(rows) and all(r["mean"] == 0 for r in rows) and all(b == 0 for b in bounds)
+
+
+def _mark_all_zero(ax, unit: str, *, others: bool) -> None:
+    """An all-zero panel: a scale around 0 says nothing, so keep only the 0 tick and write the
+    value on it (the panel stays, so the figure's layout does not depend on the data)."""
+    ax.set_ylim(-0.05, 1.0)
+    ax.set_yticks([0.0])
+    text = "0" + (f" {unit}" if unit else "") + " for every entry"
+    text += f" without {FAILED_MARK}" if others else ""  # failed entries are no results
+    box = {"fc": "w", "ec": "none", "alpha": 0.8, "pad": 1}
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=9,
+            color="0.2", bbox=box)  # fmt: skip
+
+
 def _bar(ax, i: int, row: dict | None, failure: str | None) -> None:
-    """One condition's bar (with its interval), greyed and labelled if episodes failed in it."""
+    """One condition's bar (with its interval), greyed and labelled if episodes failed in it;
+    a failed condition with no value left gets a grey hatched placeholder the height of the
+    axes, drawn in axes coordinates so it sets no end of the value scale."""
     mean = row["mean"] if row is not None else math.nan
     if row is not None and math.isfinite(mean):
         lo = row["mean_lo"] if math.isfinite(row["mean_lo"]) else mean
         hi = row["mean_hi"] if math.isfinite(row["mean_hi"]) else mean
         style = FAILED_STYLE if failure else {"color": "C0"}
         ax.bar([i], [mean], yerr=[[mean - lo], [hi - mean]], capsize=3, **style)
+    elif failure:
+        ax.add_patch(Rectangle((i - 0.4, 0.0), 0.8, 1.0, transform=ax.get_xaxis_transform(),
+                               facecolor=FAILED_STYLE["color"], hatch=FAILED_STYLE["hatch"],
+                               edgecolor=FAILED_STYLE["edgecolor"]))  # fmt: skip
     if failure:
         ax.text(
             i, 0.03, f"{FAILED_MARK} {failure}", transform=ax.get_xaxis_transform(), rotation=90,

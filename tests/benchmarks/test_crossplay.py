@@ -3,6 +3,7 @@ are the zoo's test split, the suite runs end to end on a slice and writes matrix
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from hri_games.agents.zoo import HUMAN_ZOO, SPLITS
@@ -119,3 +120,40 @@ def test_heatmap_greys_failed_cells_out_of_the_colour_scale(tmp_path, monkeypatc
     assert "1 (n=1)\n✗ diverged 2/3" in texts and "✗ safety stop 3/3" in texts
     hatched = [p.get_xy() for p in ax.patches if p.get_hatch()]
     assert sorted(hatched) == [(0.5, -0.5), (0.5, 0.5)]  # the two corrective_1000 cells
+
+
+def _heatmap_figure(records, tmp_path, monkeypatch):
+    """The figure heatmap() would save, drawn on its canvas (so the extents are final)."""
+    from hri_games.benchmarks import plots
+
+    figures = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path, dpi=110: figures.append(fig))
+    heatmap(records, tmp_path / "h.png")
+    figures[0].canvas.draw()
+    return figures[0]
+
+
+def _inside(fig, artist) -> bool:
+    box = artist.get_window_extent()
+    return fig.bbox.contains(box.x0, box.y0) and fig.bbox.contains(box.x1, box.y1)
+
+
+def test_heatmap_labels_fit_and_the_title_promises_intervals_only_where_cells_show_them(
+    tmp_path, monkeypatch
+):
+    one_seed = [r for r in _records() if r["seed"] == 0]
+    for records, promise in (
+        (one_seed, "mean over seeds (one seed per cell: no interval)"),
+        (_records(), "mean [95% bootstrap interval]"),  # 4 seeds a cell: every cell has one
+        (_records_with_failures(), "mean [95% bootstrap interval where a cell has several seeds]"),
+    ):
+        fig = _heatmap_figure(records, tmp_path, monkeypatch)
+        ax, colorbar = fig.axes
+        title = ax.title.get_text()
+        assert title.splitlines()[1] == promise, title
+        intervals = [t.get_text() for t in ax.texts if "[" in t.get_text()]
+        assert bool(intervals) == ("95%" in title)
+        assert "(mean over seeds)" in colorbar.yaxis.label.get_text()
+        labels = [ax.title, colorbar.yaxis.label, *ax.get_xticklabels(), *ax.get_yticklabels()]
+        assert [label.get_text() for label in labels if not _inside(fig, label)] == []
+        plt.close(fig)

@@ -114,9 +114,15 @@ def test_bars_of_failed_cells_are_greyed_hatched_and_labelled():
     fig = bars_figure(rows, metrics=["human_effort"], by=["backend", "robot"], failures=failures)
     (ax,) = fig.axes
     bars = _bars_by_position(ax)
-    assert sorted(bars) == [0, 1]  # the cell without a value draws no bar
+    assert sorted(bars) == [0, 1, 2]
     assert bars[0].get_hatch() is None and bars[0].get_facecolor() == to_rgba("C0")
-    assert bars[1].get_hatch() == "//" and bars[1].get_facecolor() == to_rgba("0.8")
+    for failed in (1, 2):  # with a value (kuka/lit) or without one (kuka/rob): grey, hatched
+        assert bars[failed].get_hatch() == "//" and bars[failed].get_facecolor() == to_rgba("0.8")
+    # the cell without a value is a placeholder the height of the axes, out of the value scale
+    fig.canvas.draw()
+    box, frame = bars[2].get_window_extent(), ax.get_window_extent()
+    assert (box.y0, box.y1) == (frame.y0, frame.y1)
+    assert ax.get_ylim()[1] < 40.0  # set by the bars 31 + 1 high, not by the placeholder
     marks = {round(t.get_position()[0]): t.get_text() for t in ax.texts}
     assert marks == {1: "✗ diverged 3/3", 2: "✗ error 1/1"}
     ticks = [t.get_text() for t in ax.get_xticklabels()]
@@ -161,8 +167,9 @@ def test_a_stiffness_spike_is_clipped_and_annotated_and_failed_curves_say_so():
     (note,) = k_x.texts
     assert "off scale" in note.get_text() and "literal: 3000 N/m at t = 1" in note.get_text()
     assert not k_y.texts and k_y.get_ylim()[1] >= 300.0  # nothing to clip on Y
-    legend = [t.get_text() for t in k_x.get_legend().get_texts()]
-    assert legend == ["literal ✗ diverged", "stabilised"]
+    (legend,) = fig.legends  # one legend for the figure (a robot has one colour throughout)
+    texts = [t.get_text() for t in legend.get_texts()]
+    assert texts[-3:-1] == ["literal ✗ diverged", "stabilised"]
     plt.close(fig)
 
 
@@ -187,4 +194,72 @@ def test_the_robustness_map_marks_errored_and_stopped_cells():
     fig = robustness_figure(records, metric="m", x="noise", y="k", panel=None, label="m")
     texts = sorted(t.get_text() for t in fig.axes[0].texts)
     assert texts == ["1", "1", "1 ✗", "1 ✗"]
+    plt.close(fig)
+
+
+def test_an_all_zero_panel_says_so_and_keeps_its_place():
+    zero = [{**_row(label, 0.0), "mean_lo": 0.0, "mean_hi": 0.0} for label in ("point/a", "kuka/a")]
+    tracking = [{**_row(label, 2.0), "metric": "tracking_rms", "unit": "m"}
+                for label in ("point/a", "kuka/a")]  # fmt: skip
+    fig = bars_figure(zero + tracking, metrics=["human_effort", "tracking_rms"],
+                      by=["backend", "robot"])  # fmt: skip
+    effort, track = fig.axes
+    assert [t.get_text() for t in effort.texts] == ["0 N s for every entry"]
+    assert list(effort.get_yticks()) == [0.0]  # no scale of +-0.04 around nothing
+    assert not track.texts and len(track.get_yticks()) > 2  # a panel with values is unchanged
+    fig.canvas.draw()
+    (note,) = effort.texts
+    extent = note.get_window_extent()
+    assert fig.bbox.contains(extent.x0, extent.y0) and fig.bbox.contains(extent.x1, extent.y1)
+    # the panel keeps its place and size: the figure's layout does not depend on the values
+    assert np.isclose(effort.get_window_extent().width, track.get_window_extent().width)
+    plt.close(fig)
+
+
+def test_a_panel_with_one_nonzero_value_is_not_called_all_zero():
+    rows = [_row("point/a", 0.0, n=1), {**_row("kuka/a", 0.0), "mean_hi": 0.2}]
+    rows[0].update(mean_lo=np.nan, mean_hi=np.nan)
+    fig = bars_figure(rows, metrics=["human_effort"], by=["backend", "robot"])
+    assert not fig.axes[0].texts
+    plt.close(fig)
+
+
+def _noisy_series(k0: float, seed: int) -> TimeSeries:
+    """_series with a true force on X and the measured force = true + 0.5 N noise on Y."""
+    ts = _series(k0)
+    f = np.zeros_like(ts.x)
+    f[:, 0] = 15.0 * ts.engaged
+    measured = f + np.stack(
+        [np.zeros(ts.t.size), np.random.default_rng(seed).normal(0, 0.5, ts.t.size)], axis=1
+    )
+    return TimeSeries(**{**ts.to_dict(), "dt": ts.dt, "f": f, "f_measured": measured})
+
+
+def _overlaps(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def test_the_case_figure_legend_hides_no_data_and_the_force_panel_says_what_it_draws():
+    series = {"a": _noisy_series(300.0, 0), "b": _noisy_series(80.0, 1)}
+    fig = case_figure(series, title="t", force=True)
+    fig.canvas.draw()
+    (legend,) = fig.legends
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    box = legend.get_window_extent()
+    assert fig.bbox.contains(box.x0, box.y0) and fig.bbox.contains(box.x1, box.y1)
+    assert not any(_overlaps(box, ax.get_window_extent()) for ax in fig.axes)  # outside them all
+    texts = [t.get_text() for t in legend.get_texts()]
+    assert texts == ["x_d (prescribed)", "x_h (intent)", "a", "b",
+                     "measured force (sensor noise), all robots"]  # fmt: skip
+    force_y = fig.axes[4]  # row Y, column force
+    assert "true f" in force_y.get_title() and "measured" in force_y.get_title()
+    drawn = [line.get_ydata() for line in force_y.get_lines()]
+    for ts in series.values():  # both are drawn: the true force (0 on Y) and the noisy reading
+        assert any(np.array_equal(y, ts.f[:, 1]) for y in drawn)
+        assert any(np.array_equal(y, ts.f_measured[:, 1]) for y in drawn)
+    lo, hi = force_y.get_ylim()
+    assert lo < -1.0 and hi > 1.0  # the 0.5 N noise is on the axis, not a flat 0
+    for text in [t for ax in fig.axes for t in (ax.title, ax.xaxis.label)] + [fig._suptitle]:
+        extent = text.get_window_extent()
+        assert fig.bbox.contains(extent.x0, extent.y0) and fig.bbox.contains(extent.x1, extent.y1)
     plt.close(fig)
