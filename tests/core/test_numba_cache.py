@@ -28,7 +28,7 @@ def _call(root, stamped: bool) -> str:
     )
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # under tmp_path
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                          timeout=300, check=False)  # fmt: skip
+                          cwd=root, timeout=300, check=False)  # fmt: skip  # (the install's)
     assert done.returncode == 0, done.stderr
     return done.stdout.strip()
 

@@ -9,9 +9,10 @@ import pytest
 from hri_games.benchmarks import perf
 
 
-def test_perf_quick_runs_every_case():
+def test_perf_quick_runs_every_case(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "hri_games.benchmarks.perf", "--quick"],
+        cwd=tmp_path,  # outside the checkout: the installed package runs, as a user's would
         capture_output=True,
         text=True,
         timeout=300,

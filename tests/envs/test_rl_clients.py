@@ -10,6 +10,7 @@ import textwrap
 
 import gymnasium as gym
 import numpy as np
+import pybullet
 import pytest
 import supersuit as ss
 import torchrl.envs as torchrl_envs
@@ -38,6 +39,29 @@ pytestmark = [
 BACKENDS = ["point", pytest.param("kuka", marks=pytest.mark.kuka)]
 CYCLES = 1000  # control steps of 10 ms: 10 of the scenario's 12 s, through the intervention
 DT = 0.01
+MAX_CLIENTS = 64  # client ids are reused from 0, so the connected ones sit among the first
+
+
+def _connected_clients() -> set[int]:
+    return {i for i in range(MAX_CLIENTS) if pybullet.isConnected(physicsClientId=i)}
+
+
+@pytest.fixture(autouse=True)
+def _no_physics_client_left():
+    """Each test closes every env it makes (a kuka env holds a PyBullet client until closed)."""
+    before = _connected_clients()
+    yield
+    left = _connected_clients() - before
+    assert not left, f"the test left PyBullet clients {sorted(left)} connected"
+
+
+@pytest.fixture
+def closing():
+    """``closing(env)`` returns ``env`` and closes it when the test ends, passed or failed."""
+    made = []
+    yield lambda env: made.append(env) or env
+    for env in made:
+        env.close()
 
 
 class CountSteps:
@@ -55,17 +79,20 @@ class CountSteps:
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_pettingzoo_battery_runs_whole_episodes(backend):
+def test_pettingzoo_battery_runs_whole_episodes(backend, closing):
     def make(**extra):
-        return coassembly_v1.parallel_env(backend=backend, control_dt=DT, **extra)
+        return closing(coassembly_v1.parallel_env(backend=backend, control_dt=DT, **extra))
+
+    def make_aec():
+        return closing(coassembly_v1.env(backend=backend, control_dt=DT))
 
     counted = CountSteps(make())
     parallel_api_test(counted.env, num_cycles=CYCLES)
     assert counted.steps >= CYCLES  # random play survives: the checker saw the task
-    api_test(coassembly_v1.env(backend=backend, control_dt=DT), num_cycles=CYCLES)
-    seed_test(lambda: coassembly_v1.env(backend=backend, control_dt=DT), num_cycles=CYCLES)
+    api_test(make_aec(), num_cycles=CYCLES)
+    seed_test(make_aec, num_cycles=CYCLES)
     parallel_seed_test(lambda: make(force_noise_std=0.5), num_cycles=CYCLES)
-    state_test(coassembly_v1.env(backend=backend, control_dt=DT), make(), num_cycles=CYCLES)
+    state_test(make_aec(), make(), num_cycles=CYCLES)
     max_cycles_test(coassembly_v1)  # truncation after max_cycles control steps
 
 
@@ -116,13 +143,14 @@ def test_ids_work_in_processes_that_never_imported_the_package(tmp_path):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_supersuit_padding_into_sb3(backend, tmp_path):
+def test_supersuit_padding_into_sb3(backend, tmp_path, closing):
     """SuperSuit's recipe for PettingZoo + SB3 (one shared policy): pad the two agents' spaces to
     one shape, turn the ParallelEnv into a vector env and train a few PPO steps."""
 
-    padded = ss.pad_action_space_v0(
+    # closing: the vector env's close() closes its copy of the env, not the env it was given
+    padded = closing(ss.pad_action_space_v0(
         ss.pad_observations_v0(coassembly_v1.parallel_env(backend=backend, control_dt=DT))
-    )
+    ))  # fmt: skip
     parallel_api_test(padded, num_cycles=200)
     assert padded.observation_space("robot").shape == padded.observation_space("human").shape
     venv = ss.concat_vec_envs_v1(
