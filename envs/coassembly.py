@@ -145,6 +145,8 @@ class CoAssemblyEnv(ParallelEnv):
     def step(self, actions: dict):
         """One control step: ``actions = {"robot": a_r, "human": a_h}`` (see the spec page)."""
         if not self.agents:
+            if self._closed:  # both backends alike (the kuka one would refuse, the point not)
+                raise RuntimeError("step() called after close(): make a new env")
             raise RuntimeError(
                 "step() called without a running episode (it ended, or reset() was never "
                 "called): call reset() first"
@@ -261,8 +263,13 @@ class CoAssemblyEnv(ParallelEnv):
             row[sl["engaged"].start],
         )  # fmt: skip
 
+    _closed = False  # set by close(); a class default, so that __init__ may close on failure
+
     def close(self) -> None:
-        """Release the physics client and the window; calling it twice is harmless."""
+        """Release the physics client and the window; calling it twice is harmless. The env is
+        then done: step() and reset() raise RuntimeError (reset: the backend's refusal)."""
+        self._closed = True
+        self.agents = []  # no running episode: step() refuses
         sim = getattr(self, "_sim", None)
         if sim is not None:
             sim.backend.close()

@@ -24,7 +24,8 @@ Like ``SyncVectorEnv``, ``autoreset_mode`` takes the enum or its value (``"NextS
 Seeding follows Gymnasium's vector envs: ``reset(seed=s)`` (an int) seeds sub-env ``i`` like a
 single view reset with ``seed=s + i``, so it reproduces ``SyncVectorEnv`` of views reset with the
 same seed; ``reset(seed=[s_0, ..., s_N-1])`` seeds sub-env ``i`` like a view reset with
-``seed=s_i``; a ``SeedSequence`` spawns one child per sub-env. ``seed=None`` continues every
+``seed=s_i``; a ``SeedSequence`` spawns one child per sub-env (from a copy: the same
+``SeedSequence`` seeds the same episodes every time). ``seed=None`` continues every
 sub-env's generator. The batched partner gets one integer seed per seeded reset (its noise is not
 per sub-env: with a stochastic partner, the sub-envs equal single views only in distribution).
 
@@ -39,13 +40,13 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from hri_games._validation import check_count, check_seed
+from hri_games._validation import check_bool, check_count, check_seed
 from hri_games.envs import stages
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.simulation import AGENTS, Simulation, StepResult
 from hri_games.envs.spaces import action_space, observation_space
 from hri_games.envs.vector_outputs import BatchedOutputs, partner_observations
-from hri_games.envs.views import split_seed
+from hri_games.envs.views import spawn_unchanged, split_seed
 from hri_games.errors import NonFiniteError
 
 __all__ = ["CoAssemblyVectorEnv"]
@@ -88,6 +89,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         if agent not in ("robot", "human"):
             raise ValueError(f"agent must be 'robot' or 'human', got {agent!r}")
         autoreset_mode = _autoreset_mode(autoreset_mode)
+        deterministic_partner = check_bool(deterministic_partner, "deterministic_partner")
         if not callable(getattr(partner_policy, "predict", None)):
             raise TypeError(f"partner_policy needs a predict method, got {partner_policy!r}")
         if getattr(partner_policy, "batched", True) is False:
@@ -108,7 +110,7 @@ class CoAssemblyVectorEnv(VectorEnv):
         self.agent, self.partner = agent, ("human" if agent == "robot" else "robot")
         self._column = AGENTS.index(agent)  # the learner's column of the step's per-agent arrays
         self.partner_policy = partner_policy
-        self.deterministic_partner = bool(deterministic_partner)
+        self.deterministic_partner = deterministic_partner
         mode = {"robot": config.robot_action, "human": config.human_action}
         self.single_observation_space = observation_space(agent, config.m)
         self.single_action_space = action_space(agent, mode[agent], config.m)
@@ -131,6 +133,8 @@ class CoAssemblyVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         """Reset every sub-env (seeding: module docstring); ``options`` apply to all."""
+        if options is not None and not isinstance(options, dict):  # as the ParallelEnv's reset
+            raise TypeError(f"options must be a dict or None, got {options!r}")
         seeds, partner_seed = self._seeds(seed)
         self._started = False  # until every sub-env is reset: a failed reset refuses to step
         for i, sub_seed in enumerate(seeds):
@@ -149,8 +153,9 @@ class CoAssemblyVectorEnv(VectorEnv):
         if seed is None:
             return [None] * N, None
         if isinstance(seed, np.random.SeedSequence):
-            root = seed
-            children = root.spawn(N)
+            # N children and the partner's, as main's root.spawn(N) then root.spawn(1), from a
+            # copy: the caller's SeedSequence is not changed, so it seeds the same episodes again
+            *children, partner_root = spawn_unchanged(seed, N + 1)
         else:
             if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
                 seed = [int(seed) + i for i in range(N)]  # Gymnasium's convention
@@ -162,8 +167,8 @@ class CoAssemblyVectorEnv(VectorEnv):
                 raise ValueError(f"seed: a list needs {N} seeds (one per sub-env), got {len(seed)}")
             seed = [check_seed(s, f"seed[{i}]", sequence=False) for i, s in enumerate(seed)]
             children = [np.random.SeedSequence(int(s)) for s in seed]
-            root = np.random.SeedSequence([int(s) for s in seed])
-        _, partner_seed = split_seed(root.spawn(1)[0])
+            partner_root = np.random.SeedSequence([int(s) for s in seed]).spawn(1)[0]
+        _, partner_seed = split_seed(partner_root)
         return [split_seed(child)[0] for child in children], partner_seed
 
     def step(self, actions):

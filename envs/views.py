@@ -15,7 +15,9 @@ as they were. Seeds follow the ParallelEnv's rules (None, an int >= 0 that is no
 Seeding: ``reset(seed=s)`` splits ``numpy.random.SeedSequence(s)`` into the env's generator and an
 integer seed for the partner's ``reset``; ``reset(seed=None)`` continues both (the partner is
 reset with ``seed=None``: new episode, same stream). A ``SeedSequence`` is accepted as a seed too,
-which is how the native vector env's sub-envs reproduce single views exactly.
+which is how the native vector env's sub-envs reproduce single views exactly; it is not
+changed (its children are spawned from a copy), so the same ``SeedSequence`` gives the same
+episode every time.
 """
 
 from __future__ import annotations
@@ -29,13 +31,27 @@ from hri_games._validation import check_bool, check_seed
 from hri_games.envs.spaces import check_action_shape
 from hri_games.errors import NonFiniteError
 
-__all__ = ["SingleAgentView", "split_seed"]
+__all__ = ["SingleAgentView", "spawn_unchanged", "split_seed"]
+
+
+def spawn_unchanged(seq: np.random.SeedSequence, n: int) -> list[np.random.SeedSequence]:
+    """``seq.spawn(n)`` without changing ``seq``: ``spawn`` advances ``n_children_spawned``, so a
+    caller's SeedSequence used twice would seed two different episodes. Spawned from a copy, the
+    children are those ``seq.spawn(n)`` would give now, every time."""
+    copy = np.random.SeedSequence(
+        seq.entropy,
+        spawn_key=seq.spawn_key,
+        pool_size=seq.pool_size,
+        n_children_spawned=seq.n_children_spawned,
+    )
+    return copy.spawn(n)
 
 
 def split_seed(seed) -> tuple[np.random.SeedSequence, int]:
-    """``(env seed sequence, partner int seed)`` of a view's seed (int or SeedSequence)."""
+    """``(env seed sequence, partner int seed)`` of a view's seed (int or SeedSequence; a
+    SeedSequence is left unchanged)."""
     root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-    env_seq, partner_seq = root.spawn(2)
+    env_seq, partner_seq = spawn_unchanged(root, 2)
     return env_seq, int(partner_seq.generate_state(1, np.uint32)[0])
 
 
@@ -85,6 +101,8 @@ class SingleAgentView(gym.Env):
     def reset(self, *, seed=None, options=None):
         """Start an episode (seeding: module docstring); ``options`` go to the ParallelEnv."""
         seed = check_seed(seed, "seed")  # the ParallelEnv's rules, before anything changes
+        if options is not None and not isinstance(options, dict):  # the ParallelEnv's check
+            raise TypeError(f"options must be a dict or None, got {options!r}")
         env_seed, partner_seed = (None, None) if seed is None else split_seed(seed)
         super().reset(seed=int(seed) if isinstance(seed, (int, np.integer)) else None)
         observations, infos = self.env.reset(seed=env_seed, options=options)

@@ -316,9 +316,16 @@ class PointBackend(Backend):
         self._Ad, self._Bd = np.zeros((N, 2 * m, 2 * m)), np.zeros((N, 2 * m, m))
         self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
 
+    _closed = False  # set by close(): a class default (instances pickled before it load open)
+
     # -- state -------------------------------------------------------------------------------
     def reset(self, position, velocity, envs=None) -> None:
-        """Place envs (all, or the indices ``envs``) at ``position`` with ``velocity``."""
+        """Place envs (all, or the indices ``envs``) at ``position`` with ``velocity``; refused
+        after :meth:`close`, as by the kuka backend (a closed env is done on both)."""
+        if self._closed:
+            raise RuntimeError(
+                "reset() on a closed point backend (env.close() was called): make a new env"
+            )
         sel = slice(None) if envs is None else envs
         self.envs["x"][sel] = position
         self.envs["v"][sel] = velocity
@@ -328,6 +335,10 @@ class PointBackend(Backend):
 
     def velocity(self) -> np.ndarray:
         return self.envs["v"].copy()
+
+    def close(self) -> None:
+        """Nothing to release; later resets are refused (see :meth:`reset`). Harmless twice."""
+        self._closed = True
 
     # -- discretisation ----------------------------------------------------------------------
     def _update_full(self, stiffness: np.ndarray, human_damping: np.ndarray) -> None:
