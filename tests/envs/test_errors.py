@@ -5,10 +5,13 @@ import re
 import numpy as np
 import pytest
 
+from hri_games.agents.partnered import robot_view
 from hri_games.envs import coassembly_v1
 from hri_games.envs.backends.point import PointBackend
 from hri_games.envs.config import VALID_KWARGS
+from hri_games.envs.spaces import state_slices
 from hri_games.envs.vector import CoAssemblyVectorEnv
+from hri_games.envs.views import SingleAgentView
 
 
 def good_actions():
@@ -64,6 +67,35 @@ def test_out_of_range_actions_are_clipped_not_rejected(env):
         {"robot": np.array([5.0, -5.0]), "human": np.array([0, 0, -9, -9])}
     )
     np.testing.assert_allclose(infos["robot"]["robot_stiffness"], [3000.0, 0.0])
+
+
+# The expected values are the spec page's table (coassembly_v1, "Action Space"): clipped to
+# [-1, 1], K_h = 500 (a_k + 1) in [0, 1000] N/m, p = x + 0.1 a_p, f = 100 a in [-100, 100] N.
+@pytest.mark.parametrize(
+    "stiffness_action, expected", [([9.0, -9.0], [1000.0, 0.0]), ([-4.0, 3.0], [0.0, 1000.0])]
+)
+def test_the_humans_impedance_actions_are_clipped(env, stiffness_action, expected):
+    _, _, _, _, infos = env.step({"robot": np.zeros(2), "human": [0, 0, *stiffness_action]})
+    for agent in ("robot", "human"):
+        np.testing.assert_array_equal(infos[agent]["human_stiffness"], expected)
+
+
+def test_the_humans_arm_offset_is_clipped_to_its_reach():
+    env = coassembly_v1.parallel_env()
+    _, infos = env.reset(seed=0)
+    start = infos["human"]["x"]  # p is x at the start of the control step plus the offset
+    env.step({"robot": np.zeros(2), "human": np.array([9.0, -9.0, 1.0, 1.0])})
+    point = env.state()[state_slices()["human_point"]]  # float32, as all of state()
+    np.testing.assert_allclose(point, start + np.array([0.1, -0.1]), rtol=0, atol=1e-7)
+
+
+def test_force_actions_are_clipped_to_the_force_scale():
+    env = coassembly_v1.parallel_env(robot_action="force", human_action="force")
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step({"robot": np.array([-7.0, 2.0]), "human": np.array([9.0, -9.0])})
+    # the step's mean forces of a held force: u, f at the scale's bounds
+    np.testing.assert_allclose(infos["human"]["f"], [100.0, -100.0], rtol=1e-12)
+    np.testing.assert_allclose(infos["robot"]["u"], [-100.0, 100.0], rtol=1e-12)
 
 
 def test_step_before_reset_and_after_the_end():
@@ -122,6 +154,34 @@ def test_bad_reset_arguments(env):
         env.reset(seed=1.5)
 
 
+@pytest.mark.parametrize("make", ["parallel", "view", "vector"])
+@pytest.mark.parametrize("options", ["scenario", [1], ("scenario", "case2"), 0])
+def test_reset_options_must_be_a_dict(make, options):
+    env = {
+        "parallel": coassembly_v1.parallel_env,
+        "view": robot_view,
+        "vector": lambda: CoAssemblyVectorEnv(2, "robot", _Zero()),
+    }[make]()
+    with pytest.raises(TypeError, match=r"options must be a dict or None, got "):
+        env.reset(seed=0, options=options)
+    env.close()
+
+
+def test_view_step_before_reset():
+    view = robot_view()
+    with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
+        view.step(np.zeros(2))
+
+
+@pytest.mark.parametrize("bad", ["no", 0, 1, None, "False"])
+def test_deterministic_partner_must_be_a_bool(bad):
+    match = r"deterministic_partner must be True or False, got "
+    with pytest.raises(TypeError, match=match):
+        CoAssemblyVectorEnv(2, "robot", _Zero(), deterministic_partner=bad)
+    with pytest.raises(TypeError, match=match):
+        SingleAgentView(coassembly_v1.parallel_env(), "robot", _Zero(), deterministic_partner=bad)
+
+
 class _Zero:
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         return np.zeros((len(observation), 4)), state
@@ -153,3 +213,42 @@ def test_vector_env_errors():
         CoAssemblyVectorEnv(2, "robot", _Zero(), backend="kuka")
     with pytest.raises(TypeError, match="unknown keyword"):
         CoAssemblyVectorEnv(2, "robot", _Zero(), stiffnes=3)
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        ({"agent": "cobot"}, ValueError, r"agent must be 'robot' or 'human', got 'cobot'"),
+        ({"partner_policy": object()}, TypeError, r"partner_policy needs a predict method"),
+        ({"render_mode": "rgb_array"}, ValueError, r"render_mode: the native vector env does not"),
+    ],
+)
+def test_vector_env_constructor_errors(kwargs, error, match):
+    arguments = {"num_envs": 2, "agent": "robot", "partner_policy": _Zero(), **kwargs}
+    with pytest.raises(error, match=match):
+        CoAssemblyVectorEnv(**arguments)
+
+
+@pytest.mark.parametrize("seed", [1.5, "3", True, {0: 1}, np.float64(2.0)])
+def test_vector_env_seed_of_the_wrong_type(seed):
+    vec = CoAssemblyVectorEnv(3, "robot", _Zero())
+    message = r"seed must be an int, a list of 3 ints, a SeedSequence or None, got "
+    with pytest.raises(TypeError, match=message):
+        vec.reset(seed=seed)
+
+
+@pytest.mark.parametrize("backend", ["point", pytest.param("kuka", marks=pytest.mark.kuka)])
+def test_a_closed_env_refuses_step_and_reset(backend):
+    env = coassembly_v1.parallel_env(backend=backend)
+    env.reset(seed=0)
+    env.close()
+    env.close()  # twice is harmless (Gymnasium's env checker asks it)
+    with pytest.raises(RuntimeError, match=r"^step\(\) called after close\(\): make a new env$"):
+        env.step(good_actions())
+    closed = (
+        rf"^reset\(\) on a closed {backend} backend \(env.close\(\) was called\): make a new env$"
+    )
+    with pytest.raises(RuntimeError, match=closed):
+        env.reset(seed=0)
+    with pytest.raises(RuntimeError, match=r"^step\(\) called after close\(\)"):
+        env.step(good_actions())  # the refused reset started nothing
