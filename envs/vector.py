@@ -174,6 +174,8 @@ class CoAssemblyVectorEnv(VectorEnv):
     def step(self, actions):
         """One control step of every sub-env (autoreset: module docstring)."""
         if not self._started:
+            if getattr(self, "closed", False):  # as the ParallelEnv (close_extras ended it)
+                raise RuntimeError("step() called after close(): make a new env")
             raise RuntimeError(
                 "step() called before reset(), or after a reset or autoreset of a sub-env "
                 "failed (no valid episode): call reset()"
@@ -234,6 +236,7 @@ class CoAssemblyVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs) -> None:
         # Gymnasium < 1.3 calls close() from __del__ even when __init__ raised before _sim.
+        self._started = False  # step() refuses from now on, reset() too (the backend's refusal)
         sim = getattr(self, "_sim", None)
         if sim is not None:
             sim.backend.close()

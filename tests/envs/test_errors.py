@@ -252,3 +252,14 @@ def test_a_closed_env_refuses_step_and_reset(backend):
         env.reset(seed=0)
     with pytest.raises(RuntimeError, match=r"^step\(\) called after close\(\)"):
         env.step(good_actions())  # the refused reset started nothing
+
+
+def test_a_closed_vector_env_refuses_step_and_reset():
+    vec = CoAssemblyVectorEnv(2, "robot", _Zero())
+    vec.reset(seed=0)
+    vec.close()
+    vec.close()
+    with pytest.raises(RuntimeError, match=r"^step\(\) called after close\(\): make a new env$"):
+        vec.step(np.zeros((2, 2)))
+    with pytest.raises(RuntimeError, match=r"^reset\(\) on a closed point backend"):
+        vec.reset(seed=0)
