@@ -128,10 +128,10 @@ class CoAssemblyEnv(ParallelEnv):
         """Start an episode. ``seed``: int, ``numpy.random.SeedSequence`` or None (continue the
         env's generator; fresh entropy on a new env). ``options``: ``scenario``, ``randomize``,
         ``initial_offset`` (see the spec page)."""
+        self.agents = []  # a reset that fails leaves no episode: step() refuses until one works
         check_seed(seed, "seed")  # None, an int >= 0 (not a bool) or a SeedSequence
         if options is not None and not isinstance(options, dict):
             raise TypeError(f"options must be a dict or None, got {options!r}")
-        self.agents = []  # a reset that fails leaves no episode: step() refuses until one works
         row = self._sim.reset_env(0, seed, options)
         self._view = None
         self.agents = list(AGENTS)

@@ -63,7 +63,10 @@ def check_number(
         value, int | float | np.integer | np.floating
     ):
         raise WrongTypeError(f"{name} must be a number, got {value!r} ({type(value).__name__})")
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:  # an int beyond float's range: as infinite as inf
+        out = np.inf
     unit = f" {unit}" if unit else ""
     if not np.isfinite(out):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
@@ -180,10 +183,13 @@ def check_positive_definite(value, name: str, size: int | None = None) -> np.nda
 def check_count(value, name: str, *, low: int = 1) -> int:
     """A whole number ``>= low`` (an int, a numpy integer or a whole float: ``4.0`` is 4), as an
     int; bools, strings, None and fractions refused with an error that names ``name``."""
-    whole = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
-        value, bool | np.bool_
-    )
-    if not (whole and float(value).is_integer() and value >= low):
+    if isinstance(value, bool | np.bool_):
+        whole = False
+    elif isinstance(value, int | np.integer):
+        whole = True  # (float() of a huge int would overflow)
+    else:
+        whole = isinstance(value, float | np.floating) and float(value).is_integer()
+    if not (whole and value >= low):
         kind = "a positive integer" if low == 1 else f"an integer >= {low}"
         raise ValueError(f"{name} must be {kind}, got {value!r}")
     return int(value)
@@ -197,6 +203,8 @@ def check_positive_scalar(value, name: str) -> float:
         out = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+    except OverflowError:  # an int beyond float's range
+        out = np.inf
     if not np.isfinite(out) or out <= 0.0:
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
     return out

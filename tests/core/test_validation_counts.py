@@ -53,3 +53,18 @@ def test_bootstrap_gets_its_generator_under_the_keyword_it_takes():
     runs = [stats.bootstrap(data, np.mean, n_resamples=50, **bootstrap_rng_kwargs(
         np.random.default_rng(5))).confidence_interval for _ in range(2)]  # fmt: skip
     assert runs[0] == runs[1]  # the generator is used: the same seed, the same interval
+
+
+def test_an_int_beyond_floats_range_is_an_error_naming_the_argument_not_an_overflow():
+    from hri_games._validation import check_number, check_positive_scalar
+    from hri_games.envs import coassembly_v1
+
+    huge = 10**400  # float(huge) raises OverflowError
+    assert check_count(huge, "n") == huge  # a whole number: a valid count
+    with pytest.raises(ValueError, match=r"^x must be a finite number, got 1000"):
+        check_number(huge, "x")
+    with pytest.raises(ValueError, match=r"^dt must be a finite number > 0, got 1000"):
+        check_positive_scalar(huge, "dt")
+    for name in ("force_noise_std", "physics_dt", "termination_penalty"):
+        with pytest.raises(ValueError, match=rf"^{name} must be a finite"):
+            coassembly_v1.parallel_env(**{name: huge})

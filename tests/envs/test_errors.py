@@ -263,3 +263,15 @@ def test_a_closed_vector_env_refuses_step_and_reset():
         vec.step(np.zeros((2, 2)))
     with pytest.raises(RuntimeError, match=r"^reset\(\) on a closed point backend"):
         vec.reset(seed=0)
+
+
+@pytest.mark.parametrize(
+    "bad", [{"seed": 1.5}, {"seed": -1}, {"options": "case2"}, {"options": {"scenario": "case9"}}]
+)
+def test_a_refused_reset_ends_the_running_episode(env, bad):
+    env.reset(seed=0)
+    with pytest.raises((TypeError, ValueError)):
+        env.reset(**bad)
+    assert env.agents == []  # no half-reset episode to step on
+    with pytest.raises(RuntimeError, match="without a running episode"):
+        env.step({"robot": np.zeros(2), "human": np.zeros(4)})
