@@ -118,7 +118,12 @@ class SingleAgentView(gym.Env):
         """One control step: the learner's ``action`` and the partner's ``predict``."""
         if self._partner_obs is None:
             raise RuntimeError("step() called before reset()")
-        self._check_action(action)  # before the partner acts: a refused action changes nothing
+        # Refused before the partner acts: a refused step leaves a stateful partner as it was
+        if self._closed:
+            raise RuntimeError("step() called after close(): make a new env")
+        if not self.env.agents:
+            raise RuntimeError("step() called after the episode ended: call reset() first")
+        self._check_action(action)
         partner_action, self._partner_state = self.partner_policy.predict(
             self._partner_obs,
             state=self._partner_state,
@@ -154,7 +159,10 @@ class SingleAgentView(gym.Env):
     def render(self):
         return self.env.render()
 
+    _closed = False  # set by close() (a class default: an unpickled view is open)
+
     def close(self) -> None:
+        self._closed = True
         self.env.close()
 
     # -- pickling (SubprocVecEnv): rebuild from the factory arguments when known -------------

@@ -275,3 +275,30 @@ def test_a_refused_reset_ends_the_running_episode(env, bad):
     assert env.agents == []  # no half-reset episode to step on
     with pytest.raises(RuntimeError, match="without a running episode"):
         env.step({"robot": np.zeros(2), "human": np.zeros(4)})
+
+
+class _CountingHuman:
+    """A partner that counts its predict calls (a stateful partner's state, in one number)."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        self.calls += 1
+        return np.zeros(4), state
+
+
+@pytest.mark.parametrize("how", ["ended", "closed"])
+def test_a_view_refuses_a_step_after_the_episode_or_the_env_ended_before_the_partner_acts(how):
+    partner = _CountingHuman()
+    view = SingleAgentView(coassembly_v1.parallel_env(max_cycles=2), "robot", partner)
+    view.reset(seed=0)
+    view.step(np.zeros(2))
+    _, _, terminated, truncated, _ = view.step(np.zeros(2))
+    assert truncated and not terminated and partner.calls == 2  # max_cycles ended it
+    if how == "closed":
+        view.close()
+    message = "after close" if how == "closed" else "after the episode ended: call reset"
+    with pytest.raises(RuntimeError, match=message):
+        view.step(np.zeros(2))
+    assert partner.calls == 2  # the refused step did not move the partner
