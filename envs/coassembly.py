@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from hri_games._validation import check_seed
+from hri_games._validation import check_options, check_seed
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.simulation import AGENTS, TERMS, Simulation
 from hri_games.envs.spaces import (
@@ -130,8 +130,7 @@ class CoAssemblyEnv(ParallelEnv):
         ``initial_offset`` (see the spec page)."""
         self.agents = []  # a reset that fails leaves no episode: step() refuses until one works
         check_seed(seed, "seed")  # None, an int >= 0 (not a bool) or a SeedSequence
-        if options is not None and not isinstance(options, dict):
-            raise TypeError(f"options must be a dict or None, got {options!r}")
+        check_options(options)
         row = self._sim.reset_env(0, seed, options)
         self._view = None
         self.agents = list(AGENTS)

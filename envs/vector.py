@@ -40,7 +40,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from hri_games._validation import check_bool, check_count, check_seed
+from hri_games._validation import check_bool, check_count, check_options, check_seed
 from hri_games.envs import stages
 from hri_games.envs.config import config_from_kwargs
 from hri_games.envs.simulation import AGENTS, Simulation, StepResult
@@ -133,8 +133,7 @@ class CoAssemblyVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         """Reset every sub-env (seeding: module docstring); ``options`` apply to all."""
-        if options is not None and not isinstance(options, dict):  # as the ParallelEnv's reset
-            raise TypeError(f"options must be a dict or None, got {options!r}")
+        check_options(options)
         seeds, partner_seed = self._seeds(seed)
         self._started = False  # until every sub-env is reset: a failed reset refuses to step
         for i, sub_seed in enumerate(seeds):
@@ -153,8 +152,8 @@ class CoAssemblyVectorEnv(VectorEnv):
         if seed is None:
             return [None] * N, None
         if isinstance(seed, np.random.SeedSequence):
-            # N children and the partner's, as main's root.spawn(N) then root.spawn(1), from a
-            # copy: the caller's SeedSequence is not changed, so it seeds the same episodes again
+            # N children and the partner's, those of spawn(N) then spawn(1) on the SeedSequence,
+            # from a copy: the caller's is not changed, so it seeds the same episodes again
             *children, partner_root = spawn_unchanged(seed, N + 1)
         else:
             if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):

@@ -27,7 +27,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from hri_games._validation import check_bool, check_seed
+from hri_games._validation import check_bool, check_options, check_seed
 from hri_games.envs.spaces import check_action_shape
 from hri_games.errors import NonFiniteError
 
@@ -101,8 +101,7 @@ class SingleAgentView(gym.Env):
     def reset(self, *, seed=None, options=None):
         """Start an episode (seeding: module docstring); ``options`` go to the ParallelEnv."""
         seed = check_seed(seed, "seed")  # the ParallelEnv's rules, before anything changes
-        if options is not None and not isinstance(options, dict):  # the ParallelEnv's check
-            raise TypeError(f"options must be a dict or None, got {options!r}")
+        check_options(options)  # before the view's own seeding: a refused reset changes nothing
         env_seed, partner_seed = (None, None) if seed is None else split_seed(seed)
         super().reset(seed=int(seed) if isinstance(seed, (int, np.integer)) else None)
         observations, infos = self.env.reset(seed=env_seed, options=options)

@@ -180,6 +180,13 @@ def check_positive_definite(value, name: str, size: int | None = None) -> np.nda
     return arr
 
 
+def check_options(options, name: str = "options") -> dict | None:
+    """A reset's ``options``: a dict or None (TypeError naming ``name`` otherwise)."""
+    if options is not None and not isinstance(options, dict):
+        raise TypeError(f"{name} must be a dict or None, got {options!r}")
+    return options
+
+
 def check_count(value, name: str, *, low: int = 1) -> int:
     """A whole number ``>= low`` (an int, a numpy integer or a whole float: ``4.0`` is 4), as an
     int; bools, strings, None and fractions refused with an error that names ``name``."""

@@ -9,7 +9,7 @@ from hri_games.agents.partnered import robot_vector_env, robot_view
 from hri_games.envs.views import spawn_unchanged
 
 # The first observation x of reset(seed=SeedSequence(2024)) (randomize=True: the start depends on
-# the seed), recorded with the install of main at 291f5d2, before the fix.
+# the seed), recorded with the code at commit 291f5d2, before the fix: the first use must stay.
 MAIN_VIEW_X = [0.41505695732025216, -0.19704298805076792]
 MAIN_VECTOR_X = [
     [0.4451916225014148, -0.16926636345259688],
